@@ -1,0 +1,152 @@
+"""The training objectives of vMF-Contact (paper Sec. III-D), one function each.
+
+Per-contact losses take ``(...)``-shaped batches of contacts (e.g. ``(B, N')``) and reduce them with an
+optional ``weight`` (same shape; 0 drops a contact, e.g. an unmatched one) by ``reduction``:
+``"mean"`` (weighted mean; 0 when every weight is 0), ``"sum"``, or ``"none"`` (per-contact values).
+Directions are unit vectors ``(..., 3)``; widths in metres.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+from vmfcontact.distributions import vmf
+
+__all__ = [
+    "cosine_loss",
+    "nll_loss",
+    "bayesian_loss",
+    "approach_bin_loss",
+    "width_loss",
+    "score_loss",
+    "chamfer_distance",
+]
+
+
+def _reduce(loss: Tensor, weight: Tensor | None, reduction: str) -> Tensor:
+    if weight is not None:
+        try:
+            weight = weight.to(loss.dtype).expand_as(loss)
+        except RuntimeError:
+            raise ValueError(f"weight of shape {tuple(weight.shape)} does not match the loss {tuple(loss.shape)}") from None
+        loss = loss * weight
+    if reduction == "none":
+        return loss
+    if reduction == "sum":
+        return loss.sum()
+    if reduction == "mean":
+        if weight is None:
+            return loss.mean()
+        return loss.sum() / weight.sum().clamp_min(torch.finfo(loss.dtype).tiny)
+    raise ValueError(f"reduction must be 'mean', 'sum' or 'none', got {reduction!r}")
+
+
+def cosine_loss(mu: Tensor, target: Tensor, weight: Tensor | None = None, reduction: str = "mean") -> Tensor:
+    """``1 - b.mu``: the deterministic baseline loss. mu, target: ``(..., 3)`` unit vectors."""
+    return _reduce(1.0 - (mu * target).sum(-1), weight, reduction)
+
+
+def nll_loss(
+    mu: Tensor, kappa: Tensor, target: Tensor, weight: Tensor | None = None, reduction: str = "mean"
+) -> Tensor:
+    """``-log vMF(b | mu, kappa)``: the first-order (likelihood) baseline loss.
+
+    mu, target: ``(..., 3)`` unit vectors; kappa: ``(...)`` likelihood concentration.
+    """
+    return _reduce(-vmf.log_prob(target, mu, kappa), weight, reduction)
+
+
+def bayesian_loss(
+    mu_post: Tensor,
+    kappa_post: Tensor,
+    kappa: Tensor,
+    target: Tensor,
+    gamma: float = 1e-6,
+    weight: Tensor | None = None,
+    reduction: str = "mean",
+) -> Tensor:
+    """``-E_{mu ~ vMF(mu_post, kappa_post)}[log vMF(b | mu, kappa)] - gamma H(vMF(kappa_post))``.
+
+    The NatPN Bayesian loss (paper Eqs. ell + entropy). mu_post: ``(..., 3)`` posterior mean; kappa_post:
+    ``(...)`` posterior concentration; kappa: ``(...)`` likelihood concentration; target: ``(..., 3)``.
+    gamma: entropy regulariser (1e-6 in the authors' code, 1e-5 in NatPN).
+    """
+    ell = vmf.expected_log_likelihood(target, mu_post, kappa_post, kappa)
+    return _reduce(-ell - gamma * vmf.entropy(kappa_post), weight, reduction)
+
+
+def approach_bin_loss(
+    scores: Tensor, approach: Tensor, bin_vectors: Tensor, weight: Tensor | None = None, reduction: str = "mean"
+) -> Tensor:
+    """Soft approach-bin regression ``sum_t (delta_t - a.a_t)^2``.
+
+    scores: ``(..., T)`` predicted bin scores; approach: ``(..., 3)`` ground-truth approach (unit);
+    bin_vectors: ``(..., T, 3)`` the T candidate approach directions of each contact (unit, perpendicular to
+    its baseline). Returns per contact the sum over bins, reduced.
+    """
+    if scores.shape[-1] != bin_vectors.shape[-2] or bin_vectors.shape[-1] != 3:
+        raise ValueError(
+            f"scores (..., T) and bin_vectors (..., T, 3) disagree: {tuple(scores.shape)} vs {tuple(bin_vectors.shape)}"
+        )
+    target = (bin_vectors * approach.unsqueeze(-2)).sum(-1)
+    return _reduce(((scores - target) ** 2).sum(-1), weight, reduction)
+
+
+def width_loss(pred: Tensor, target: Tensor, weight: Tensor | None = None, reduction: str = "mean") -> Tensor:
+    """L1 on the grasp width (metres). pred, target: ``(...)``."""
+    return _reduce((pred - target).abs(), weight, reduction)
+
+
+def score_loss(logits: Tensor, target: Tensor, weight: Tensor | None = None, reduction: str = "mean") -> Tensor:
+    """Binary cross-entropy of the grasp score. logits: ``(...)`` pre-sigmoid; target: ``(...)`` in [0, 1]
+    (1 for contacts matched to a ground-truth grasp, 0 for unmatched ones)."""
+    return _reduce(F.binary_cross_entropy_with_logits(logits, target.to(logits.dtype), reduction="none"), weight, reduction)
+
+
+def chamfer_distance(
+    pred: Tensor,
+    target: Tensor,
+    pred_mask: Tensor | None = None,
+    target_mask: Tensor | None = None,
+    point_reduction: str = "mean",
+    chunk_elements: int = 1 << 24,
+) -> Tensor:
+    """Extended (squared-L2, two-sided) Chamfer distance between batches of patches.
+
+    pred: ``(B, P, 3)`` reconstructed patches; target: ``(B, Q, 3)`` ground-truth patches (metres).
+    pred_mask ``(B, P)`` / target_mask ``(B, Q)``: True for real points (ragged patches are padded).
+    ``point_reduction="mean"`` averages each direction over its points (PoinTr's CD-L2);
+    ``"sum"`` sums them (the paper's formula). Returns ``(B,)`` in square metres; a patch with no real
+    point on either side scores 0 (weight it out with the masks' ``any(-1)``).
+    Differences are formed directly (no ``|p|^2 + |q|^2 - 2pq`` expansion, which cancels in float32 for
+    millimetre gaps at tabletop coordinates), ``chunk_elements`` at a time over B.
+    """
+    if pred.ndim != 3 or target.ndim != 3 or pred.shape[-1] != 3 or target.shape[-1] != 3 or len(pred) != len(target):
+        raise ValueError(f"pred (B, P, 3) and target (B, Q, 3) expected, got {tuple(pred.shape)} and {tuple(target.shape)}")
+    if point_reduction not in ("mean", "sum"):
+        raise ValueError(f"point_reduction must be 'mean' or 'sum', got {point_reduction!r}")
+    b, p, _ = pred.shape
+    q = target.shape[1]
+    pm = torch.ones(b, p, dtype=torch.bool, device=pred.device) if pred_mask is None else pred_mask.bool()
+    tm = torch.ones(b, q, dtype=torch.bool, device=pred.device) if target_mask is None else target_mask.bool()
+    if pm.shape != (b, p) or tm.shape != (b, q):
+        raise ValueError(f"masks must be (B, P) and (B, Q), got {tuple(pm.shape)} and {tuple(tm.shape)}")
+    step = max(1, chunk_elements // max(1, p * q * 3))
+    out = []
+    for s in range(0, b, step):
+        d = ((pred[s : s + step, :, None, :] - target[s : s + step, None, :, :]) ** 2).sum(-1)  # (b, P, Q)
+        pmc, tmc = pm[s : s + step], tm[s : s + step]
+        big = torch.finfo(d.dtype).max
+        d_pt = d.masked_fill(~tmc[:, None, :], big).min(dim=2).values  # each pred point to its nearest target
+        d_tp = d.masked_fill(~pmc[:, :, None], big).min(dim=1).values  # each target point to its nearest pred
+        valid = pmc.any(-1) & tmc.any(-1)
+        d_pt = torch.where(pmc & valid[:, None], d_pt, torch.zeros_like(d_pt))
+        d_tp = torch.where(tmc & valid[:, None], d_tp, torch.zeros_like(d_tp))
+        sp, st = d_pt.sum(-1), d_tp.sum(-1)
+        if point_reduction == "mean":
+            sp = sp / pmc.sum(-1).clamp_min(1)
+            st = st / tmc.sum(-1).clamp_min(1)
+        out.append(sp + st)
+    return torch.cat(out) if out else pred.new_zeros(0)

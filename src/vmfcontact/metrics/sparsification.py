@@ -1,0 +1,172 @@
+"""Sparsification curves (Ilg et al. 2018): does the uncertainty rank the errors?
+
+Sort samples by uncertainty, remove the most uncertain fraction f, and average the error of the rest:
+``S(f)``. The oracle ``O(f)`` removes by true error. ``AUSC = int S df`` and ``AUSE = int (S - O) df``
+(trapezoid over the fraction grid). Defaults follow the vMF-Contact authors: fractions 0, 0.05, ..., 0.95,
+no normalisation, errors in degrees (see :func:`angular_error_deg`).
+
+Conventions made explicit here:
+
+* at fraction f the ``floor(f n)`` most uncertain samples are removed;
+* samples with *equal* uncertainty are removed together in expectation (their errors are averaged over the
+  tie), so the curve does not depend on the order samples arrived in, and a constant uncertainty gives a
+  flat curve;
+* non-finite (error, uncertainty) pairs are dropped and counted.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import torch
+from torch import Tensor
+from torchmetrics import Metric
+from torchmetrics.utilities import dim_zero_cat
+
+__all__ = ["Sparsification", "sparsification", "default_fractions", "angular_error_deg", "plot_sparsification"]
+
+
+def default_fractions(num: int = 20, stop: float = 1.0) -> Tensor:
+    """``num`` fractions ``0, stop/num, ..., stop (num-1)/num`` (the authors' 0, 0.05, ..., 0.95 by default)."""
+    return torch.arange(num, dtype=torch.float64) * (stop / num)
+
+
+def angular_error_deg(a: Tensor, b: Tensor) -> Tensor:
+    """Angle in degrees between direction vectors a, b ``(..., 3)`` (need not be unit); ``(...)``.
+
+    Uses ``atan2(|a x b|, a.b)``, accurate at 0 and 180 degrees where ``acos`` is not.
+    """
+    cross = torch.linalg.cross(a, b, dim=-1).norm(dim=-1)
+    return torch.rad2deg(torch.atan2(cross, (a * b).sum(-1)))
+
+
+def _check_fractions(fractions: Tensor) -> Tensor:
+    f = torch.as_tensor(fractions, dtype=torch.float64).flatten()
+    if f.numel() < 2 or not bool(torch.isfinite(f).all()) or f.min() < 0 or f.max() >= 1 or not bool((f.diff() > 0).all()):
+        raise ValueError(f"fractions must be >= 2 increasing values in [0, 1), got {f.tolist()}")
+    return f
+
+
+def _kept_means(sorted_error: Tensor, n_keep: Tensor) -> Tensor:
+    """Mean of the first ``n_keep`` entries of a float64 vector, for each n_keep."""
+    cum = torch.cumsum(sorted_error, 0)
+    return cum[n_keep - 1] / n_keep.to(cum.dtype)
+
+
+def sparsification(
+    error: Tensor, uncertainty: Tensor, fractions: Tensor | None = None, normalize: bool = False
+) -> dict[str, Tensor]:
+    """Sparsification curve, oracle, AUSC and AUSE of finite 1-D ``error`` ranked by ``uncertainty``.
+
+    Higher uncertainty = less trustworthy. ``normalize=True`` divides curve and oracle by the full-set
+    mean error. Returns float64 tensors: ``ausc``, ``ause`` (scalars), ``fractions``, ``curve``,
+    ``oracle`` (each ``(F,)``); NaN everywhere when there are no samples.
+    """
+    f = _check_fractions(default_fractions() if fractions is None else fractions)
+    e = error.detach().flatten().to(torch.float64)
+    u = uncertainty.detach().flatten().to(torch.float64)
+    n = e.numel()
+    if n == 0:
+        nan = torch.full_like(f, math.nan)
+        return {"ausc": nan[0], "ause": nan[0], "fractions": f, "curve": nan, "oracle": nan.clone()}
+    f = f.to(e.device)
+    n_keep = n - torch.floor(f * n + 1e-9).long()
+    order = torch.argsort(u, stable=True)
+    u_sorted, e_by_u = u[order], e[order]
+    _, inverse, counts = torch.unique_consecutive(u_sorted, return_inverse=True, return_counts=True)
+    tie_mean = torch.zeros(len(counts), dtype=e.dtype, device=e.device).index_add_(0, inverse, e_by_u) / counts
+    curve = _kept_means(tie_mean[inverse], n_keep)
+    oracle = _kept_means(torch.sort(e).values, n_keep)
+    if normalize:
+        scale = e.mean()
+        curve, oracle = curve / scale, oracle / scale
+    return {
+        "ausc": torch.trapezoid(curve, f),
+        "ause": torch.trapezoid(curve - oracle, f),
+        "fractions": f,
+        "curve": curve,
+        "oracle": oracle,
+    }
+
+
+class Sparsification(Metric):
+    """torchmetrics ``Metric`` pooling (error, uncertainty) pairs over updates and DDP ranks.
+
+    ``update(error (n,), uncertainty (n,))``; ``compute()`` returns :func:`sparsification`'s dict plus
+    ``num_samples`` and ``num_nonfinite`` (pairs dropped because either value was NaN/inf).
+    States are lists concatenated across ranks (AUSE does not decompose over batches or ranks).
+    """
+
+    is_differentiable = False
+    higher_is_better = False
+    full_state_update = False
+
+    def __init__(self, fractions: Sequence[float] | Tensor | None = None, normalize: bool = False, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.fractions = _check_fractions(default_fractions() if fractions is None else torch.as_tensor(fractions))
+        self.normalize = normalize
+        self.add_state("error", default=[], dist_reduce_fx="cat")
+        self.add_state("uncertainty", default=[], dist_reduce_fx="cat")
+        self.add_state("num_nonfinite", default=torch.tensor(0, dtype=torch.long), dist_reduce_fx="sum")
+
+    def update(self, error: Tensor, uncertainty: Tensor) -> None:  # type: ignore[override]
+        """Add samples: error and uncertainty, 1-D tensors of equal length."""
+        if error.ndim != 1 or uncertainty.ndim != 1 or error.shape != uncertainty.shape:
+            raise ValueError(
+                f"error and uncertainty must be 1-D of equal length, got {tuple(error.shape)} and {tuple(uncertainty.shape)}"
+            )
+        error, uncertainty = error.detach(), uncertainty.detach()
+        ok = torch.isfinite(error) & torch.isfinite(uncertainty)
+        self.num_nonfinite += (~ok).sum()
+        self.error.append(error[ok].to(torch.float64))
+        self.uncertainty.append(uncertainty[ok].to(torch.float64))
+
+    def compute(self) -> dict[str, Tensor]:  # type: ignore[override]
+        e = dim_zero_cat(self.error) if len(self.error) else torch.zeros(0, dtype=torch.float64, device=self.device)
+        u = dim_zero_cat(self.uncertainty) if len(self.uncertainty) else torch.zeros_like(e)
+        out = sparsification(e, u, self.fractions, self.normalize)
+        out["num_samples"] = torch.tensor(e.numel())
+        out["num_nonfinite"] = self.num_nonfinite.clone()
+        return out
+
+
+def plot_sparsification(
+    results: Mapping[str, Mapping[str, Tensor]] | Mapping[str, Tensor],
+    path: str | Path | None = None,
+    title: str = "Sparsification",
+    ylabel: str = "mean error of kept samples",
+):
+    """Plot sparsification curve(s) and oracle(s); write a PNG when ``path`` is given. Returns the Figure.
+
+    results: one :func:`sparsification` dict, or ``{label: dict}`` (e.g. aleatoric / epistemic / total).
+    Uses matplotlib's Agg backend (headless).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    if "curve" in results:
+        results = {"": results}  # type: ignore[dict-item]
+    fig, ax = plt.subplots(figsize=(5, 3.6), dpi=120)
+    for i, (label, r) in enumerate(results.items()):  # type: ignore[union-attr]
+        color = f"C{i}"
+        f = r["fractions"].cpu().numpy()
+        name = f"{label} " if label else ""
+        ax.plot(f, r["curve"].cpu().numpy(), "-o", ms=3, color=color, label=f"{name}AUSC {float(r['ausc']):.3g}")
+        ax.plot(f, r["oracle"].cpu().numpy(), "--", color=color, alpha=0.6, label=f"{name}oracle (AUSE {float(r['ause']):.3g})")
+    ax.set_xlabel("fraction of samples removed")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    if path is not None:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp.png")
+        fig.savefig(tmp)
+        tmp.replace(path)
+    return fig
