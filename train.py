@@ -16,6 +16,7 @@ def main(cfg: DictConfig) -> None:
             "Check the installed stack with: python -m vmfcontact.selfcheck"
         )
     run(cfg)
+    return None
 
 
 if __name__ == "__main__":

@@ -1,4 +1,52 @@
-# Training configuration. Groups (encoder/, loss/, flow/, data/, logger/, trainer/, experiment/)
-# land with the training issue; `recon` is a plain boolean (a group named true/false breaks Hydra).
-recon: false
+# python train.py encoder=pointnext loss=bayes recon=true      (every key below is an override)
+# Groups mirror the code: conf/<group>/<option>.yaml instantiates with _target_.
+defaults:
+  - encoder: pointnext     # pointnet2 | pointnext | spotr
+  - loss: bayes            # cosine | nll | bayes
+  - flow: residual         # the density flow (used by loss=bayes only)
+  - data: scenes
+  - logger: wandb          # wandb (offline unless logged in) | csv | none
+  - trainer: cpu           # cpu | gpu | ddp
+  - _self_
+  - experiment: null       # e.g. experiment=smoke
+
+recon: false               # FoldingNet reconstruction head (a plain boolean: recon=true, recon=false,true)
 seed: 0
+max_steps: 20000
+pretrain_steps: 4000       # encoder + heads only; then flow and reconstruction join (paper)
+ckpt_path: null            # resume: "last" (this run directory's last.ckpt) or a path
+run_test: true             # after training: test (in-distribution) and ood sets -> metrics.json
+
+model:
+  heads:
+    _target_: vmfcontact.nn.heads.ContactHeads
+    in_dim: ${encoder.out_dim}
+    hidden_dim: 128
+    num_bins: 19           # approach bins over 0-180 degrees
+    max_width: 0.08        # m (Franka hand)
+    kappa_range: [0.01, 500.0]
+    max_offset: 0.0        # m; > 0 enables the contact-offset head
+  folding:
+    _target_: vmfcontact.nn.folding.FoldingHead
+    in_dim: ${encoder.out_dim}
+    grid_size: 6           # 36 points per patch
+    hidden_dim: 128
+    radius: ${loss.patch_radius}
+  prior_concentration: 1.0 # k0 of the prior vMF(-n, k0)
+  exact_posterior: true    # false: the paper's (non-unit) posterior mean
+
+optim:
+  lr: 1.0e-4               # backbone, attention, heads, reconstruction
+  flow_lr: 3.0e-4
+  weight_decay: 0.0
+  scheduler: cosine        # cosine | plateau | none
+  lipschitz_iterations: 5  # normflows update_lipschitz after every optimiser step
+
+hydra:
+  run:
+    dir: outputs/${hydra:runtime.choices.encoder}_${loss.baseline}_recon${recon}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra:runtime.choices.encoder}_${loss.baseline}_recon${recon}
+  job:
+    chdir: false

@@ -1,5 +1,19 @@
-"""Geometry shared across the package: frames on the sphere (more lands here with grasp poses)."""
+"""Geometry shared across the package: frames on the sphere, approach bins, grasp poses."""
 
 from vmfcontact.geometry.frames import orthonormal_basis
+from vmfcontact.geometry.grasp import (
+    FRANKA_DEPTH,
+    approach_bins,
+    bin_reference,
+    contact_grasp_to_pose,
+    pose_to_contact_grasp,
+)
 
-__all__ = ["orthonormal_basis"]
+__all__ = [
+    "orthonormal_basis",
+    "FRANKA_DEPTH",
+    "approach_bins",
+    "bin_reference",
+    "contact_grasp_to_pose",
+    "pose_to_contact_grasp",
+]

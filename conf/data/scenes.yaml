@@ -1,0 +1,14 @@
+# Scene files from python -m vmfcontact.generate (train/val/test split by scene; OOD test from ood_dir).
+_target_: vmfcontact.data.datamodule.SceneDataModule
+data_dir: data/scenes
+ood_dir: null
+num_points: 20000          # N
+num_gt_points: 8192
+batch_size: 8
+val_fraction: 0.1
+test_fraction: 0.1
+num_workers: 2
+rotate: true               # random rotation about the vertical
+jitter: 0.001              # m
+split_seed: 0
+generate: null             # {num_scenes, objects, seed, ood_objects, extra}: make missing data on the fly

@@ -1,0 +1,6 @@
+# Baseline loss: -ELL - gamma H(posterior); trains the flow (aleatoric + epistemic)
+defaults:
+  - base
+  - _self_
+
+baseline: bayes

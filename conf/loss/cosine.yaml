@@ -1,0 +1,6 @@
+# Baseline loss: 1 - b.mu (deterministic)
+defaults:
+  - base
+  - _self_
+
+baseline: cosine

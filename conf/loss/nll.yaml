@@ -1,0 +1,6 @@
+# Baseline loss: -log vMF(b | mu, kappa) (aleatoric only)
+defaults:
+  - base
+  - _self_
+
+baseline: nll

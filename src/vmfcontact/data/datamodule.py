@@ -1,0 +1,215 @@
+"""Scene files -> training batches: dataset, collation of ragged grasps, and the Lightning DataModule.
+
+Splits are by *scene* (all views of a scene land in the same split), chosen by a seeded permutation of
+the scene indices, so they do not change when more views are added. Out-of-distribution test scenes come
+from a separate directory (another object set).
+
+Each item is one view: ``num_points`` points sampled from the cloud (without replacement when it has
+enough, with replacement otherwise), centred on the cloud's mean (``center`` is returned to undo it),
+optionally rotated about the vertical (world z) and jittered. Ground-truth surfaces are subsampled to
+``num_gt_points``. Grasps are padded per batch with a mask.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import lightning as L
+import numpy as np
+import torch
+from torch import Tensor
+from torch.utils.data import DataLoader, Dataset
+
+from vmfcontact.data.scene import SceneFileError, load_scene
+
+__all__ = ["SceneDataset", "SceneDataModule", "collate_scenes", "scene_files", "ensure_dataset"]
+
+GRASP_KEYS = ("grasp_contacts", "grasp_baselines", "grasp_approaches", "grasp_widths")
+
+
+def scene_files(directory: str | Path) -> list[Path]:
+    """Sorted scene files (``scene_*.npz``) of a directory; a clear error when there are none."""
+    d = Path(directory)
+    if not d.is_dir():
+        raise FileNotFoundError(f"scene directory {d} does not exist (generate one: python -m vmfcontact.generate out_dir={d})")
+    files = sorted(d.glob("scene_*.npz"))
+    if not files:
+        raise FileNotFoundError(f"no scene files (scene_*.npz) in {d}")
+    return files
+
+
+def _scene_index(path: Path) -> int:
+    return int(path.stem.split("_")[1])
+
+
+def ensure_dataset(directory: str | Path, num_scenes: int, objects: str, seed: int, extra: Sequence[str] = ()) -> Path:
+    """Generate ``num_scenes`` scenes into ``directory`` with the generator CLI unless they exist (resumable)."""
+    d = Path(directory)
+    have = {_scene_index(p) for p in d.glob("scene_*.npz")} if d.is_dir() else set()
+    if len(have) >= num_scenes:
+        return d
+    cmd = [sys.executable, "-m", "vmfcontact.generate", f"out_dir={d}", f"num_scenes={num_scenes}",
+           f"objects={objects}", f"seed={seed}", "progress=false", *extra]  # fmt: skip
+    print(f"[vmfcontact] generating {num_scenes} scenes into {d}: {' '.join(cmd[1:])}", flush=True)
+    subprocess.run(cmd, check=True)
+    return d
+
+
+def _rotation_z(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], dtype=np.float32)
+
+
+class SceneDataset(Dataset):
+    """One item per scene file (view).
+
+    Args:
+        files: scene files. num_points: N points per cloud. num_gt_points: ground-truth surface samples.
+        rotate: random rotation about the vertical. jitter: std (metres) of Gaussian point jitter, clipped at 3 std.
+    """
+
+    def __init__(
+        self, files: Sequence[str | Path], num_points: int = 20000, num_gt_points: int = 8192,
+        rotate: bool = False, jitter: float = 0.0,
+    ) -> None:  # fmt: skip
+        self.files = [Path(f) for f in files]
+        self.num_points, self.num_gt_points = int(num_points), int(num_gt_points)
+        self.rotate, self.jitter = bool(rotate), float(jitter)
+
+    def __len__(self) -> int:
+        return len(self.files)
+
+    def __getitem__(self, i: int) -> dict[str, Tensor]:
+        path = self.files[i]
+        scene = load_scene(path)
+        p = len(scene.points)
+        if p == 0:
+            raise SceneFileError(f"{path}: the point cloud is empty; cannot sample {self.num_points} points")
+        rng = np.random.default_rng(int(torch.randint(0, 2**62, ()).item()))  # follows torch/Lightning seeding
+        pick = rng.choice(p, self.num_points, replace=p < self.num_points)
+        pts, nrm = scene.points[pick], scene.normals[pick]
+        gt = scene.gt_points
+        gt = gt[rng.choice(len(gt), self.num_gt_points, replace=len(gt) < self.num_gt_points)] if len(gt) else np.zeros((0, 3), np.float32)
+        center = pts.mean(0)
+        rot = _rotation_z(rng.uniform(0, 2 * math.pi)) if self.rotate else np.eye(3, dtype=np.float32)
+
+        def place(x: np.ndarray) -> np.ndarray:  # positions: centre, then rotate
+            return ((x - center) @ rot.T).astype(np.float32)
+
+        def turn(v: np.ndarray) -> np.ndarray:  # directions: rotate only
+            return (v @ rot.T).astype(np.float32)
+
+        pts = place(pts)
+        if self.jitter > 0:
+            pts = pts + np.clip(rng.normal(0, self.jitter, pts.shape), -3 * self.jitter, 3 * self.jitter).astype(np.float32)
+        return {
+            "points": torch.from_numpy(pts),
+            "normals": torch.from_numpy(turn(nrm)),
+            "gt_points": torch.from_numpy(place(gt)),
+            "grasp_contacts": torch.from_numpy(place(scene.grasp_contacts)),
+            "grasp_baselines": torch.from_numpy(turn(scene.grasp_baselines)),
+            "grasp_approaches": torch.from_numpy(turn(scene.grasp_approaches)),
+            "grasp_widths": torch.from_numpy(scene.grasp_widths.astype(np.float32)),
+            "center": torch.from_numpy(center.astype(np.float32)),
+            "rotation": torch.from_numpy(rot),
+            "scene_index": torch.tensor(int(scene.meta.get("scene_index", -1))),
+        }
+
+
+def collate_scenes(items: list[dict[str, Tensor]]) -> dict[str, Tensor]:
+    """Stack fixed-size fields; pad the ragged grasp arrays to the batch's largest G with ``grasp_mask``."""
+    out = {k: torch.stack([it[k] for it in items]) for k in ("points", "normals", "gt_points", "center", "rotation", "scene_index")}
+    g = max(len(it["grasp_widths"]) for it in items)
+    b = len(items)
+    out["grasp_mask"] = torch.zeros(b, g, dtype=torch.bool)
+    for k in GRASP_KEYS:
+        shape = items[0][k].shape[1:]
+        out[k] = torch.zeros((b, g, *shape), dtype=torch.float32)
+    for i, it in enumerate(items):
+        n = len(it["grasp_widths"])
+        out["grasp_mask"][i, :n] = True
+        for k in GRASP_KEYS:
+            out[k][i, :n] = it[k]
+    # padded baselines/approaches are unit too, so no NaN can arise from them
+    out["grasp_baselines"][~out["grasp_mask"]] = torch.tensor([1.0, 0.0, 0.0])
+    out["grasp_approaches"][~out["grasp_mask"]] = torch.tensor([0.0, 0.0, -1.0])
+    return out
+
+
+class SceneDataModule(L.LightningDataModule):
+    """Train/val/test splits by scene of ``data_dir``, plus an optional OOD test set from ``ood_dir``.
+
+    ``test_dataloader`` returns ``[in-distribution, out-of-distribution]`` loaders (the second only when
+    ``ood_dir`` is set). ``generate`` (a dict: ``num_scenes``, ``objects``, ``seed``, ``ood_objects``,
+    ``extra``) makes missing data on the fly with the generator CLI (used by ``experiment=smoke``).
+    """
+
+    def __init__(
+        self,
+        data_dir: str,
+        ood_dir: str | None = None,
+        num_points: int = 20000,
+        num_gt_points: int = 8192,
+        batch_size: int = 8,
+        val_fraction: float = 0.1,
+        test_fraction: float = 0.1,
+        num_workers: int = 0,
+        rotate: bool = True,
+        jitter: float = 0.001,
+        split_seed: int = 0,
+        generate: dict | None = None,
+    ) -> None:
+        super().__init__()
+        self.data_dir, self.ood_dir = data_dir, ood_dir
+        self.num_points, self.num_gt_points, self.batch_size = num_points, num_gt_points, batch_size
+        self.val_fraction, self.test_fraction = val_fraction, test_fraction
+        self.num_workers, self.rotate, self.jitter, self.split_seed = num_workers, rotate, jitter, split_seed
+        self.generate = dict(generate) if generate else None
+        self.splits: dict[str, list[Path]] = {}
+
+    def prepare_data(self) -> None:
+        if not self.generate:
+            return
+        g = self.generate
+        extra = list(g.get("extra", []))
+        ensure_dataset(self.data_dir, g["num_scenes"], g["objects"], g.get("seed", 0), extra)
+        if self.ood_dir and g.get("ood_objects"):
+            ensure_dataset(self.ood_dir, g.get("ood_num_scenes", g["num_scenes"]), g["ood_objects"], g.get("seed", 0) + 1, extra)
+
+    def setup(self, stage: str | None = None) -> None:
+        files = scene_files(self.data_dir)
+        scenes = sorted({_scene_index(f) for f in files})
+        perm = np.random.default_rng(self.split_seed).permutation(len(scenes))
+        n_val = max(1, round(self.val_fraction * len(scenes))) if self.val_fraction > 0 else 0
+        n_test = max(1, round(self.test_fraction * len(scenes))) if self.test_fraction > 0 else 0
+        if n_val + n_test >= len(scenes):
+            raise ValueError(f"{len(scenes)} scenes in {self.data_dir} are too few for val/test fractions "
+                             f"{self.val_fraction}/{self.test_fraction}: generate more scenes")  # fmt: skip
+        val = {scenes[i] for i in perm[:n_val]}
+        test = {scenes[i] for i in perm[n_val : n_val + n_test]}
+        self.splits = {
+            "train": [f for f in files if _scene_index(f) not in val | test],
+            "val": [f for f in files if _scene_index(f) in val],
+            "test": [f for f in files if _scene_index(f) in test],
+        }
+        if self.ood_dir:
+            self.splits["ood"] = scene_files(self.ood_dir)
+
+    def _loader(self, split: str, train: bool) -> DataLoader:
+        ds = SceneDataset(self.splits[split], self.num_points, self.num_gt_points,
+                          rotate=self.rotate and train, jitter=self.jitter if train else 0.0)  # fmt: skip
+        return DataLoader(ds, batch_size=self.batch_size, shuffle=train, num_workers=self.num_workers,
+                          collate_fn=collate_scenes, drop_last=False, persistent_workers=self.num_workers > 0)  # fmt: skip
+
+    def train_dataloader(self) -> DataLoader:
+        return self._loader("train", True)
+
+    def val_dataloader(self) -> DataLoader:
+        return self._loader("val", False)
+
+    def test_dataloader(self) -> list[DataLoader]:
+        return [self._loader(s, False) for s in ("test", "ood") if s in self.splits]

@@ -1,0 +1,71 @@
+"""Training targets: match predicted contacts to ground-truth grasps, and cut ground-truth surface patches."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from vmfcontact.ops import knn
+
+__all__ = ["GraspTargets", "match_grasps", "surface_patches"]
+
+_FAR = 1e6  # metres: where padded ground-truth entries are parked so that no query matches them
+
+
+@dataclass
+class GraspTargets:
+    """Per predicted contact: matched ``(B, M)`` bool; gt_index ``(B, M)`` into the padded ground truth
+    (0 where unmatched); baseline/approach ``(B, M, 3)`` unit; width ``(B, M)`` metres; distance ``(B, M)`` m."""
+
+    matched: Tensor
+    gt_index: Tensor
+    baseline: Tensor
+    approach: Tensor
+    width: Tensor
+    distance: Tensor
+
+
+def match_grasps(
+    contacts: Tensor,
+    gt_contacts: Tensor,
+    gt_baselines: Tensor,
+    gt_approaches: Tensor,
+    gt_widths: Tensor,
+    gt_mask: Tensor,
+    radius: float = 0.02,
+) -> GraspTargets:
+    """Each predicted contact takes its nearest ground-truth contact within ``radius`` (paper: 2 cm).
+
+    contacts ``(B, M, 3)``; gt_* ``(B, G, ...)`` padded, with gt_mask ``(B, G)`` True for real grasps
+    (each stored contact of a pair is its own entry, baseline pointing away from it). Contacts with no
+    ground truth within the radius are unmatched (negatives for the grasp score).
+    """
+    b, m = contacts.shape[:2]
+    if gt_contacts.shape[1] == 0:
+        z = contacts.new_zeros(b, m)
+        return GraspTargets(z.bool(), z.long(), contacts.new_zeros(b, m, 3), contacts.new_zeros(b, m, 3), z, z + _FAR)
+    parked = torch.where(gt_mask[..., None], gt_contacts, torch.full_like(gt_contacts, _FAR))
+    d2, idx = knn(parked, contacts, 1)
+    d2, idx = d2[..., 0], idx[..., 0]
+    matched = d2 <= radius**2
+    idx = torch.where(matched, idx, torch.zeros_like(idx))
+
+    def take(x: Tensor) -> Tensor:
+        return torch.gather(x, 1, idx.view(b, m, *([1] * (x.ndim - 2))).expand(b, m, *x.shape[2:]))
+
+    return GraspTargets(matched, idx, take(gt_baselines), take(gt_approaches), take(gt_widths), d2.sqrt())
+
+
+def surface_patches(contacts: Tensor, gt_points: Tensor, k: int = 32, radius: float = 0.02) -> tuple[Tensor, Tensor]:
+    """Ground-truth surface patch around each contact: its k nearest surface points within ``radius``.
+
+    contacts ``(B, M, 3)``; gt_points ``(B, Q, 3)`` (uniform samples of the complete object surfaces).
+    Returns ``(points (B, M, k, 3), mask (B, M, k))``; mask is False for neighbours beyond the radius.
+    """
+    k = min(k, gt_points.shape[1])
+    d2, idx = knn(gt_points, contacts, k)
+    b, m = contacts.shape[:2]
+    pts = torch.gather(gt_points, 1, idx.reshape(b, m * k, 1).expand(b, m * k, 3)).reshape(b, m, k, 3)
+    return pts, d2 <= radius**2

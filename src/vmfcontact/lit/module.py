@@ -1,0 +1,246 @@
+"""The LightningModule: the paper's schedule, parameter groups, logging of errors and uncertainty."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import torch
+from torch import Tensor
+from torchmetrics import MeanMetric
+from torchmetrics.classification import BinaryAveragePrecision
+
+from vmfcontact.metrics import Sparsification, angular_error_deg, plot_sparsification
+from vmfcontact.nn.model import GraspOutput, VmfContact
+from vmfcontact.objective import GraspObjective
+
+__all__ = ["VmfContactModule"]
+
+# uncertainty scores for sparsification (higher = less trustworthy), by name
+UNCERTAINTIES = {
+    "al": lambda o: -o.kappa,  # aleatoric: likelihood concentration
+    "ep": lambda o: -o.log_evidence,  # epistemic: evidence
+    "total": lambda o: -o.posterior_kappa,  # total: posterior concentration
+}
+
+
+class _EvalMetrics(torch.nn.Module):
+    """Metrics of one evaluation set (val, test, ood)."""
+
+    def __init__(self, with_flow: bool, fractions: list[float] | None) -> None:
+        super().__init__()
+        self.one_minus_cos = MeanMetric()
+        self.angle_deg = MeanMetric()
+        self.width_mae = MeanMetric()
+        self.score_ap = BinaryAveragePrecision()
+        self.kinds = ["al", "ep", "total"] if with_flow else ["al"]
+        self.sparsification = torch.nn.ModuleDict({k: Sparsification(fractions) for k in self.kinds})
+        self.log_evidence = MeanMetric() if with_flow else None
+
+    def update(self, out: GraspOutput, targets: Any) -> None:
+        m = targets.matched
+        self.score_ap.update(out.score.flatten(), m.flatten().long())
+        if m.any():
+            cos = (out.baseline * targets.baseline).sum(-1)[m]
+            self.one_minus_cos.update(1 - cos)
+            err = angular_error_deg(out.baseline[m], targets.baseline[m])
+            self.angle_deg.update(err)
+            self.width_mae.update((out.width - targets.width).abs()[m])
+            for k in self.kinds:
+                self.sparsification[k].update(err, UNCERTAINTIES[k](out)[m])
+        if self.log_evidence is not None:
+            self.log_evidence.update(out.log_evidence.flatten())
+
+    def compute(self) -> tuple[dict[str, float], dict[str, dict[str, Tensor]]]:
+        vals: dict[str, float] = {}
+        curves: dict[str, dict[str, Tensor]] = {}
+        for name, metric in (("one_minus_cos", self.one_minus_cos), ("angle_deg", self.angle_deg), ("width_mae", self.width_mae)):
+            vals[name] = float(metric.compute()) if metric.update_count else math.nan
+        vals["score_ap"] = float(self.score_ap.compute()) if self.score_ap.update_count else math.nan
+        if self.log_evidence is not None:
+            vals["log_evidence"] = float(self.log_evidence.compute())
+        for k in self.kinds:
+            r = self.sparsification[k].compute()
+            vals[f"ausc_{k}"], vals[f"ause_{k}"] = float(r["ausc"]), float(r["ause"])
+            curves[k] = r
+        return vals, curves
+
+    def reset(self) -> None:
+        for m in self.modules():
+            if hasattr(m, "reset") and m is not self:
+                m.reset()
+
+
+class VmfContactModule(L.LightningModule):
+    """Trains :class:`VmfContact` with :class:`GraspObjective`.
+
+    Args:
+        model, objective: the network and the loss.
+        lr: backbone, heads and reconstruction (paper 1e-4); flow_lr: the flow (paper 3e-4); weight_decay.
+        scheduler: ``cosine`` (over ``max_steps``), ``plateau`` (on ``val/loss``) or ``none``.
+        max_steps: for the cosine schedule. lipschitz_iterations: power iterations after each step.
+        fractions: sparsification fraction grid (None: the authors' 0, 0.05, ..., 0.95).
+        plot_dir: where validation sparsification plots (PNG) go (None: the logger's directory).
+        num_logged_clouds: predicted-grasp point clouds sent to wandb each validation epoch.
+    """
+
+    def __init__(
+        self,
+        model: VmfContact,
+        objective: GraspObjective,
+        lr: float = 1e-4,
+        flow_lr: float = 3e-4,
+        weight_decay: float = 0.0,
+        scheduler: str = "cosine",
+        max_steps: int = 100_000,
+        lipschitz_iterations: int = 5,
+        fractions: list[float] | None = None,
+        plot_dir: str | None = None,
+        num_logged_clouds: int = 2,
+    ) -> None:
+        super().__init__()
+        if scheduler not in ("cosine", "plateau", "none"):
+            raise ValueError(f"scheduler must be cosine, plateau or none, got {scheduler!r}")
+        if objective.uses_flow and model.flow is None:
+            raise ValueError("loss 'bayes' needs a flow in the model (model.flow is None)")
+        self.model, self.objective = model, objective
+        self.lr, self.flow_lr, self.weight_decay = lr, flow_lr, weight_decay
+        self.scheduler_name, self.max_steps = scheduler, max_steps
+        self.lipschitz_iterations = lipschitz_iterations
+        self.plot_dir, self.num_logged_clouds = plot_dir, num_logged_clouds
+        with_flow = model.flow is not None
+        self.eval_metrics = torch.nn.ModuleDict({s: _EvalMetrics(with_flow, fractions) for s in ("val", "test", "ood")})
+        self.final_metrics: dict[str, dict[str, float]] = {}
+        self.run_config: dict | None = None  # the composed Hydra config, stored in checkpoints
+        self.save_hyperparameters(ignore=["model", "objective"])
+
+    # ------------------------------------------------------------------------------------ forward
+    def forward(self, batch: dict[str, Tensor]) -> GraspOutput:
+        return self.model(batch["points"], batch["normals"])
+
+    def _step(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, Tensor], GraspOutput, Any]:
+        step = self.global_step
+        use_flow = self.model.flow is not None and (not self.training or self.objective.flow_active(step))
+        use_rec = self.model.folding is not None and self.objective.reconstruction_active(step)
+        out = self.model(batch["points"], batch["normals"], use_flow=use_flow, use_folding=use_rec)
+        flow_loss = None
+        if use_flow and self.training:
+            flow_loss = self.model.flow.loss(out.features.detach())
+        loss, parts, targets = self.objective(out, batch, step, flow_loss)
+        return loss, parts, out, targets
+
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        if self.run_config is not None:
+            checkpoint["vmfcontact_config"] = self.run_config
+
+    # ----------------------------------------------------------------------------------- training
+    def training_step(self, batch: dict[str, Tensor], batch_idx: int) -> Tensor:
+        loss, parts, _, _ = self._step(batch)
+        if not torch.isfinite(loss):
+            bad = [k for k, v in parts.items() if not torch.isfinite(v)]
+            raise FloatingPointError(
+                f"non-finite training loss at step {self.global_step} (batch {batch_idx}); non-finite terms: {bad}. "
+                "Check the input clouds for NaN/inf and lower the learning rate; nothing was applied from this batch."
+            )
+        bs = batch["points"].shape[0]
+        self.log("train/loss", loss, prog_bar=True, batch_size=bs)
+        for k, v in parts.items():
+            self.log(f"train/{k}", v, batch_size=bs)
+        return loss
+
+    def on_train_batch_end(self, outputs: Any, batch: Any, batch_idx: int) -> None:
+        if self.model.flow is not None:
+            self.model.flow.update_lipschitz(self.lipschitz_iterations)
+
+    def configure_optimizers(self):
+        g = self.model.parameter_groups()
+        groups = [{"params": g["backbone"] + g["reconstruction"], "lr": self.lr, "name": "backbone"}]
+        if g["flow"]:
+            groups.append({"params": g["flow"], "lr": self.flow_lr, "name": "flow"})
+        opt = torch.optim.AdamW(groups, weight_decay=self.weight_decay)
+        if self.scheduler_name == "cosine":
+            sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(1, self.max_steps), eta_min=0.0)
+            return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+        if self.scheduler_name == "plateau":
+            sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=3)
+            return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "monitor": "val/loss"}}
+        return opt
+
+    # --------------------------------------------------------------------------------- evaluation
+    def _eval_step(self, split: str, batch: dict[str, Tensor]) -> GraspOutput:
+        loss, _, out, targets = self._step(batch)
+        self.log(f"{split}/loss", loss, batch_size=batch["points"].shape[0], add_dataloader_idx=False)
+        self.eval_metrics[split].update(out, targets)
+        return out
+
+    def validation_step(self, batch: dict[str, Tensor], batch_idx: int) -> None:
+        out = self._eval_step("val", batch)
+        if batch_idx == 0:
+            self._last_val = (batch, out)
+
+    def test_step(self, batch: dict[str, Tensor], batch_idx: int, dataloader_idx: int = 0) -> None:
+        self._eval_step("test" if dataloader_idx == 0 else "ood", batch)
+
+    def _finish(self, split: str) -> dict[str, dict[str, Tensor]]:
+        vals, curves = self.eval_metrics[split].compute()
+        for k, v in vals.items():
+            self.log(f"{split}/{k}", v, sync_dist=False)
+        self.final_metrics[split] = vals
+        self.eval_metrics[split].reset()
+        return curves
+
+    def on_validation_epoch_end(self) -> None:
+        curves = self._finish("val")
+        if self.trainer.sanity_checking:
+            return
+        self._log_pictures(curves)
+
+    def on_test_epoch_end(self) -> None:
+        self._finish("test")
+        if getattr(self.trainer, "test_dataloaders", None) and len(self.trainer.test_dataloaders) > 1:
+            self._finish("ood")
+
+    def _log_pictures(self, curves: dict[str, dict[str, Tensor]]) -> None:
+        if not curves or not len(curves["al"]["curve"]) or torch.isnan(curves["al"]["curve"]).all():
+            return
+        out_dir = Path(self.plot_dir or (self.trainer.log_dir or "."))
+        path = out_dir / "plots" / f"sparsification_step{self.global_step:07d}.png"
+        fig = plot_sparsification(curves, path, title=f"val sparsification (step {self.global_step})", ylabel="angular error (deg)")
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+        wandb_run = _wandb_run(self.logger)
+        if wandb_run is None:
+            return
+        import wandb
+
+        logs: dict[str, Any] = {"val/sparsification": wandb.Image(str(path))}
+        batch, out = getattr(self, "_last_val", (None, None))
+        if out is not None:
+            for i in range(min(self.num_logged_clouds, out.contacts.shape[0])):
+                logs[f"val/grasps_{i}"] = wandb.Object3D(_grasp_cloud(batch["points"][i], out, i))
+        wandb_run.log(logs, step=self.global_step)
+
+
+def _wandb_run(logger: Any):
+    from lightning.pytorch.loggers import WandbLogger
+
+    loggers = logger if isinstance(logger, list) else [logger]
+    for lg in loggers:
+        if isinstance(lg, WandbLogger):
+            return lg.experiment
+    return None
+
+
+def _grasp_cloud(points: Tensor, out: GraspOutput, i: int, max_points: int = 4000):
+    """(K, 6) xyz + rgb: the scene in grey, contacts coloured by score (red low, green high)."""
+    import numpy as np
+
+    p = points[:max_points].detach().cpu().numpy()
+    scene = np.c_[p, np.full((len(p), 3), 128.0)]
+    c = out.contacts[i].detach().cpu().numpy()
+    s = out.score[i].detach().cpu().numpy()[:, None]
+    cols = np.c_[255 * (1 - s), 255 * s, np.zeros_like(s)]
+    return np.r_[scene, np.c_[c, cols]].astype(np.float32)

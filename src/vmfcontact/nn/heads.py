@@ -1,0 +1,81 @@
+"""Per-contact prediction heads (paper Fig. 3 (II)): vMF baseline likelihood, approach bins, width, score."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+__all__ = ["ContactHeads", "HeadOutput"]
+
+
+@dataclass
+class HeadOutput:
+    """Raw per-contact predictions for features ``(B, N', C)``.
+
+    mean: ``(B, N', 3)`` unit baseline direction (the vMF likelihood mean mu_c);
+    kappa: ``(B, N')`` likelihood concentration in ``kappa_range`` (aleatoric certainty);
+    approach_scores: ``(B, N', T)`` soft bin scores (regress ``a . a_t``, see ``geometry.approach_bins``);
+    width: ``(B, N')`` metres in ``(0, max_width)``; score_logit: ``(B, N')`` pre-sigmoid grasp score;
+    offset: ``(B, N', 3)`` metres added to the contact position, or None when disabled.
+    """
+
+    mean: Tensor
+    kappa: Tensor
+    approach_scores: Tensor
+    width: Tensor
+    score_logit: Tensor
+    offset: Tensor | None
+
+
+def _mlp(c_in: int, hidden: int, c_out: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(c_in, hidden), nn.LayerNorm(hidden), nn.ReLU(inplace=True), nn.Linear(hidden, c_out))
+
+
+class ContactHeads(nn.Module):
+    """Pointwise heads on the contact features.
+
+    Args:
+        in_dim: feature size C. hidden_dim: width of each head's hidden layer.
+        num_bins: approach bins T. max_width: metres (Franka hand: 0.08).
+        kappa_range: bounds of the concentration; parametrised in log space, starting near their geometric mean.
+        max_offset: metres; ``0`` disables the contact-offset head.
+    """
+
+    def __init__(
+        self,
+        in_dim: int = 240,
+        hidden_dim: int = 128,
+        num_bins: int = 19,
+        max_width: float = 0.08,
+        kappa_range: tuple[float, float] = (0.01, 500.0),
+        max_offset: float = 0.0,
+    ) -> None:
+        super().__init__()
+        lo, hi = kappa_range
+        if not 0 < lo < hi:
+            raise ValueError(f"kappa_range must satisfy 0 < low < high, got {kappa_range}")
+        self.log_kappa_lo, self.log_kappa_hi = math.log(lo), math.log(hi)
+        self.max_width, self.max_offset, self.num_bins = max_width, max_offset, num_bins
+        self.direction = _mlp(in_dim, hidden_dim, 4)  # 3 for the mean, 1 for the concentration
+        self.approach = _mlp(in_dim, hidden_dim, num_bins)
+        self.width = _mlp(in_dim, hidden_dim, 1)
+        self.score = _mlp(in_dim, hidden_dim, 1)
+        self.offset = _mlp(in_dim, hidden_dim, 3) if max_offset > 0 else None
+
+    def forward(self, features: Tensor) -> HeadOutput:
+        d = self.direction(features)
+        mean = F.normalize(d[..., :3], dim=-1, eps=1e-6)
+        log_kappa = self.log_kappa_lo + (self.log_kappa_hi - self.log_kappa_lo) * torch.sigmoid(d[..., 3])
+        offset = None if self.offset is None else self.max_offset * torch.tanh(self.offset(features))
+        return HeadOutput(
+            mean=mean,
+            kappa=log_kappa.exp(),
+            approach_scores=self.approach(features),
+            width=self.max_width * torch.sigmoid(self.width(features).squeeze(-1)),
+            score_logit=self.score(features).squeeze(-1),
+            offset=offset,
+        )

@@ -1,0 +1,135 @@
+"""The vMF-Contact network: encoder -> heads -> flow evidence -> posterior -> optional FoldingNet patches."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor, nn
+
+from vmfcontact.distributions import vmf
+from vmfcontact.geometry import approach_bins
+from vmfcontact.nn.flow import DensityFlow
+from vmfcontact.nn.folding import FoldingHead
+from vmfcontact.nn.heads import ContactHeads
+
+__all__ = ["VmfContact", "GraspOutput"]
+
+
+@dataclass
+class GraspOutput:
+    """Everything the model predicts for a batch of B clouds with N' contact candidates each.
+
+    Geometry (metres, world/camera frame of the input):
+      contacts ``(B, N', 3)`` contact points (encoder samples plus the optional offset);
+      index ``(B, N')`` int64 indices of the contact candidates in the input cloud;
+      approach_bins ``(B, N', T, 3)`` the candidate approach directions of each baseline;
+      approach ``(B, N', 3)`` the best-scoring bin's direction; width ``(B, N')``;
+      patches ``(B, N', P, 3)`` reconstructed local surface (None without the FoldingNet head).
+    Likelihood (aleatoric): baseline ``(B, N', 3)`` unit mean mu_c; kappa ``(B, N')`` its concentration.
+    Evidence and posterior (None without a flow): log_evidence ``(B, N')`` log m_c; prior_direction
+      ``(B, N', 3)`` = -normal at the contact; posterior_direction ``(B, N', 3)``; posterior_kappa ``(B, N')``.
+    Scores: approach_scores ``(B, N', T)``; score_logit ``(B, N')`` (grasp success, pre-sigmoid).
+    features ``(B, N', C)`` the contact features the heads saw.
+    """
+
+    contacts: Tensor
+    index: Tensor
+    baseline: Tensor
+    kappa: Tensor
+    approach_scores: Tensor
+    approach_bins: Tensor
+    approach: Tensor
+    width: Tensor
+    score_logit: Tensor
+    features: Tensor
+    prior_direction: Tensor
+    log_evidence: Tensor | None = None
+    posterior_direction: Tensor | None = None
+    posterior_kappa: Tensor | None = None
+    patches: Tensor | None = None
+
+    @property
+    def score(self) -> Tensor:
+        """Grasp score in [0, 1], ``(B, N')``."""
+        return torch.sigmoid(self.score_logit)
+
+    @property
+    def evidence(self) -> Tensor | None:
+        """Evidence m_c ``(B, N')`` (epistemic certainty), or None without a flow."""
+        return None if self.log_evidence is None else self.log_evidence.exp()
+
+
+class VmfContact(nn.Module):
+    """vMF-Contact: ``forward(xyz (B, N, 3), normals (B, N, 3)) -> GraspOutput``.
+
+    Args:
+        encoder: a point encoder returning ``EncoderOutput`` (``vmfcontact.nn.encoders``), with ``out_dim``.
+        heads: the per-contact heads (their ``in_dim`` must equal the encoder's ``out_dim``).
+        flow: the density flow giving evidence; None for models trained without it (cosine, NLL).
+        folding: the FoldingNet head; None without reconstruction.
+        prior_concentration: k0 of the prior ``vMF(-n_c, k0)``.
+        exact_posterior: conjugate update (default) or the paper's form.
+    """
+
+    def __init__(
+        self,
+        encoder: nn.Module,
+        heads: ContactHeads,
+        flow: DensityFlow | None = None,
+        folding: FoldingHead | None = None,
+        prior_concentration: float = 1.0,
+        exact_posterior: bool = True,
+    ) -> None:
+        super().__init__()
+        self.encoder, self.heads, self.flow, self.folding = encoder, heads, flow, folding
+        self.prior_concentration = float(prior_concentration)
+        self.exact_posterior = bool(exact_posterior)
+
+    def forward(self, xyz: Tensor, normals: Tensor, use_flow: bool = True, use_folding: bool = True) -> GraspOutput:
+        """xyz, normals ``(B, N, 3)`` (metres; unit normals towards the camera) -> :class:`GraspOutput`.
+
+        ``use_flow`` / ``use_folding`` skip those parts (e.g. while pre-training); their fields are then None.
+        """
+        if xyz.ndim != 3 or xyz.shape[-1] != 3 or normals.shape != xyz.shape:
+            raise ValueError(f"xyz and normals must both be (B, N, 3), got {tuple(xyz.shape)} and {tuple(normals.shape)}")
+        enc = self.encoder(xyz)
+        feats = enc.features
+        h = self.heads(feats)
+        contacts = enc.xyz if h.offset is None else enc.xyz + h.offset
+        idx = enc.index.unsqueeze(-1).expand(-1, -1, 3)
+        prior_dir = -torch.nn.functional.normalize(torch.gather(normals, 1, idx), dim=-1, eps=1e-6)
+        bins = approach_bins(h.mean, self.heads.num_bins)
+        best = h.approach_scores.argmax(-1)
+        approach = torch.gather(bins, 2, best[..., None, None].expand(-1, -1, 1, 3)).squeeze(2)
+        out = GraspOutput(
+            contacts=contacts,
+            index=enc.index,
+            baseline=h.mean,
+            kappa=h.kappa,
+            approach_scores=h.approach_scores,
+            approach_bins=bins,
+            approach=approach,
+            width=h.width,
+            score_logit=h.score_logit,
+            features=feats,
+            prior_direction=prior_dir,
+        )
+        if self.flow is not None and use_flow:
+            out.log_evidence = self.flow.log_evidence(feats)
+            k0 = torch.full_like(out.log_evidence, self.prior_concentration)
+            out.posterior_direction, out.posterior_kappa = vmf.posterior_update(
+                prior_dir, k0, h.mean, out.log_evidence.exp(), exact=self.exact_posterior
+            )
+        if self.folding is not None and use_folding:
+            out.patches = self.folding(feats, contacts)
+        return out
+
+    def parameter_groups(self) -> dict[str, list[nn.Parameter]]:
+        """Parameters by role: ``backbone`` (encoder, attention, heads), ``flow``, ``reconstruction``."""
+        groups = {
+            "backbone": list(self.encoder.parameters()) + list(self.heads.parameters()),
+            "flow": [] if self.flow is None else list(self.flow.parameters()),
+            "reconstruction": [] if self.folding is None else list(self.folding.parameters()),
+        }
+        return groups

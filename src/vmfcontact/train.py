@@ -1,0 +1,118 @@
+"""Training entry: compose the model from the Hydra config, fit, test, write ``metrics.json``.
+
+``train.py`` at the repository root calls :func:`run`; see ``conf/train.yaml`` for every option.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import netrc
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import hydra
+import lightning as L
+from hydra.core.hydra_config import HydraConfig
+from lightning.pytorch.callbacks import ModelCheckpoint
+from omegaconf import DictConfig, OmegaConf
+
+from vmfcontact.lit import VmfContactModule
+from vmfcontact.nn.model import VmfContact
+
+__all__ = ["run", "build_model", "wandb_offline_default"]
+
+
+def wandb_offline_default() -> bool:
+    """Offline unless the user is logged in (``WANDB_API_KEY`` or a netrc entry) or ``WANDB_MODE`` says otherwise."""
+    mode = os.environ.get("WANDB_MODE", "").lower()
+    if mode in ("offline", "disabled", "dryrun"):
+        return True
+    if mode == "online" or os.environ.get("WANDB_API_KEY"):
+        return False
+    try:
+        return netrc.netrc().authenticators("api.wandb.ai") is None
+    except (FileNotFoundError, netrc.NetrcParseError):
+        return True
+
+
+def build_model(cfg: DictConfig) -> tuple[VmfContact, Any]:
+    """The network and the objective described by ``cfg`` (encoder, loss, flow, recon, model)."""
+    objective = hydra.utils.instantiate(cfg.loss, _convert_="all")
+    model = VmfContact(
+        encoder=hydra.utils.instantiate(cfg.encoder),
+        heads=hydra.utils.instantiate(cfg.model.heads, _convert_="all"),
+        flow=hydra.utils.instantiate(cfg.flow, _convert_="all") if objective.uses_flow else None,
+        folding=hydra.utils.instantiate(cfg.model.folding) if cfg.recon else None,
+        prior_concentration=cfg.model.prior_concentration,
+        exact_posterior=cfg.model.exact_posterior,
+    )
+    return model, objective
+
+
+def _logger(cfg: DictConfig):
+    if not cfg.get("logger") or "_target_" not in cfg.logger:
+        return False
+    lcfg = OmegaConf.to_container(cfg.logger, resolve=True)
+    if lcfg.get("offline", None) == "auto":
+        lcfg["offline"] = wandb_offline_default()
+    return hydra.utils.instantiate(lcfg)
+
+
+def _atomic_json(path: Path, obj: Any) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True, default=float))
+    tmp.replace(path)
+
+
+def _clean(d: dict[str, float]) -> dict[str, float | None]:
+    return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in d.items()}
+
+
+def run(cfg: DictConfig) -> dict[str, Any]:
+    """Train (or resume) one configuration; returns what it writes to ``<run dir>/metrics.json``."""
+    t0 = time.time()
+    out_dir = Path(HydraConfig.get().runtime.output_dir) if HydraConfig.initialized() else Path(cfg.get("out_dir", "."))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    L.seed_everything(cfg.seed, workers=True)
+    model, objective = build_model(cfg)
+    module = VmfContactModule(
+        model, objective, lr=cfg.optim.lr, flow_lr=cfg.optim.flow_lr, weight_decay=cfg.optim.weight_decay,
+        scheduler=cfg.optim.scheduler, max_steps=cfg.max_steps, lipschitz_iterations=cfg.optim.lipschitz_iterations,
+        plot_dir=str(out_dir),
+    )  # fmt: skip
+    module.run_config = OmegaConf.to_container(cfg, resolve=True)
+    datamodule = hydra.utils.instantiate(cfg.data, _convert_="all")
+    ckpt_dir = out_dir / "checkpoints"
+    checkpoint = ModelCheckpoint(dirpath=ckpt_dir, save_last=True, save_top_k=0, every_n_train_steps=max(1, min(500, cfg.max_steps)))
+    trainer = hydra.utils.instantiate(cfg.trainer, logger=_logger(cfg), callbacks=[checkpoint])
+    ckpt_path = cfg.get("ckpt_path")
+    if ckpt_path == "last":
+        ckpt_path = str(ckpt_dir / "last.ckpt") if (ckpt_dir / "last.ckpt").exists() else None
+    trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
+    trainer.validate(module, datamodule=datamodule, verbose=False)
+    if cfg.get("run_test", True):
+        trainer.test(module, datamodule=datamodule, verbose=False)
+    choices = HydraConfig.get().runtime.choices if HydraConfig.initialized() else {}
+    result = {
+        "config": {
+            "encoder": choices.get("encoder", cfg.encoder._target_),
+            "loss": objective.baseline,
+            "recon": bool(cfg.recon),
+            "max_steps": int(cfg.max_steps),
+            "pretrain_steps": int(cfg.pretrain_steps),
+            "num_points": int(cfg.data.num_points),
+            "num_contacts": int(cfg.encoder.num_contacts),
+            "seed": int(cfg.seed),
+        },
+        "global_step": int(trainer.global_step),
+        "seconds": round(time.time() - t0, 1),
+        "checkpoint": str(ckpt_dir / "last.ckpt"),
+        **{split: _clean(vals) for split, vals in module.final_metrics.items()},
+    }
+    _atomic_json(out_dir / "metrics.json", result)
+    OmegaConf.save(cfg, out_dir / "config.yaml")
+    print(f"[vmfcontact] wrote {out_dir / 'metrics.json'}")
+    return result
