@@ -2,6 +2,8 @@
 # Groups mirror the code: conf/<group>/<option>.yaml instantiates with _target_.
 defaults:
   - encoder: pointnext     # pointnet2 | pointnext | spotr
+  - scale: paper           # paper | tiny (applies conf/encoder_scale/<encoder>_tiny.yaml)
+  - optional encoder_scale@encoder: ${encoder}_${scale}
   - loss: bayes            # cosine | nll | bayes
   - flow: residual         # the density flow (used by loss=bayes only)
   - data: scenes

@@ -76,3 +76,18 @@ def test_evidence_budget_and_clamp():
     assert z.tolist() == [-30.0, 0.0, 30.0] and y.grad.tolist() == [1.0, 1.0, 1.0]
     with pytest.raises(ValueError, match="budget"):
         DensityFlow(budget="huge")
+
+
+def test_clamp_keeps_the_clamped_value_for_huge_inputs():
+    y = torch.tensor([-1.3e10, 1e12], requires_grad=True)
+    z = straight_through_clamp(y, -30, 30)
+    assert z.tolist() == [-30.0, 30.0]
+
+
+def test_evaluating_before_training_does_not_calibrate_on_that_batch():
+    # Lightning's sanity check evaluates first: nothing may be initialised from that (eval-mode) batch
+    flow = DensityFlow(in_dim=6, latent_dim=4, num_blocks=2, hidden_dim=8, n_modes=2).eval()
+    with torch.no_grad():
+        flow.log_prob(torch.randn(64, 6) * 1e-3)
+    affine = {k: v for k, v in flow.flow.state_dict().items() if k.endswith((".s", ".t"))}
+    assert len(affine) == 4 and all(float(v.abs().max()) == 0.0 for v in affine.values())

@@ -1,18 +1,12 @@
 # @package _global_
+defaults:
+  - override /scale: tiny
 # Tiny preset that finishes on a laptop CPU in about a minute: small clouds, tiny widths, few steps,
 # a few scenes generated on the fly into data/cache/ when missing. Works with every encoder and loss:
 #   python train.py experiment=smoke encoder=spotr loss=nll recon=true
 max_steps: 30
 pretrain_steps: 10
 run_test: true
-
-encoder:
-  num_contacts: 256
-  out_dim: 24
-  width_multiplier: 0.125
-  attention_args:
-    num_layers: 1
-    num_heads: 2             # head size 12 (a multiple of 6 for the 3-D rotary encoding)
 
 model:
   heads:
@@ -50,6 +44,3 @@ trainer:
   val_check_interval: null
   check_val_every_n_epoch: 5
   enable_progress_bar: false
-
-logger:
-  offline: true

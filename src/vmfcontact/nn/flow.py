@@ -34,8 +34,12 @@ BUDGETS = {
 
 
 def straight_through_clamp(x: Tensor, lo: float, hi: float) -> Tensor:
-    """``clamp(x, lo, hi)`` in the forward pass, identity gradient in the backward pass."""
-    return x + (x.clamp(lo, hi) - x).detach()
+    """``clamp(x, lo, hi)`` in the forward pass, identity gradient in the backward pass.
+
+    Written as ``clamp(x) + (x - x.detach())`` (the second term is exactly 0), not ``x + (clamp(x) - x)``,
+    which loses the clamped value to rounding when |x| is huge (e.g. -1e10 + 1e10 - 30 = 0 in float32).
+    """
+    return x.detach().clamp(lo, hi) + (x - x.detach())
 
 
 class DensityFlow(nn.Module):
@@ -45,7 +49,7 @@ class DensityFlow(nn.Module):
         in_dim: feature size C of the contact features ``(..., C)``.
         latent_dim: size H of the projected latent the flow models; ``None`` models the features
             themselves (the paper's setting; slow to evaluate, see the module docstring).
-        num_blocks: residual blocks (each followed by an ActNorm).
+        num_blocks: residual blocks (each followed by an elementwise affine).
         hidden_dim: width of each block's Lipschitz MLP (two hidden layers).
         n_modes: components of the trainable Gaussian-mixture base (20 in the paper).
         lipschitz_const: Lipschitz bound of each block's MLP (< 1 keeps it invertible).
@@ -79,7 +83,9 @@ class DensityFlow(nn.Module):
             # the power-series distribution's parameters are read with .item(): constants, not weights
             block.iresblock.geom_p.requires_grad_(False)
             block.iresblock.lamb.requires_grad_(False)
-            flows += [block, nf.flows.ActNorm(d)]
+            # a trainable affine starting at the identity: the latent is already batch-normalised, and
+            # ActNorm's data-dependent init would fire on whatever batch comes first (even in eval mode)
+            flows += [block, nf.flows.AffineConstFlow((d,))]
         base = nf.distributions.GaussianMixture(n_modes, d, trainable=True)
         self.flow = nf.NormalizingFlow(base, flows).float()  # normflows' GMM parameters are float64
         self.budget = budget
