@@ -16,3 +16,21 @@ torch.set_num_threads(int(os.environ.get("VMFCONTACT_TEST_THREADS", "2")))
 def generator() -> torch.Generator:
     """A seeded CPU generator, fresh for each test."""
     return torch.Generator().manual_seed(0)
+
+
+SMOKE_SIM = [
+    "sim.camera.width=320", "sim.camera.height=240", "sim.camera.fx=270", "sim.camera.fy=270",
+    "sim.labels.pairs_per_object=8", "sim.labels.gt_points=4000", "sim.scene.max_objects=4",
+]  # fmt: skip
+
+
+@pytest.fixture(scope="session")
+def smoke_data(tmp_path_factory):
+    """Small real datasets made by the pybullet generator: ``{"id": dir (8 scenes), "ood": dir (2 scenes)}``."""
+    from vmfcontact.data.datamodule import ensure_dataset
+
+    root = tmp_path_factory.mktemp("scenes")
+    return {
+        "id": ensure_dataset(root / "everyday", 8, "everyday", 0, SMOKE_SIM),
+        "ood": ensure_dataset(root / "blobs", 2, "blobs", 1, SMOKE_SIM),
+    }

@@ -56,7 +56,7 @@ def test_eval_is_deterministic_and_training_estimator_is_unbiased():
 
 
 def test_log_prob_gradients_flow_in_training():
-    flow = DensityFlow(in_dim=6, latent_dim=4, num_blocks=1, hidden_dim=8, n_modes=2)
+    flow = DensityFlow(in_dim=6, latent_dim=4, num_blocks=1, hidden_dim=8, n_modes=2, detach_input=False, evidence_gradient=True)
     x = torch.randn(32, 6, requires_grad=True)
     flow.loss(x).backward()
     assert torch.isfinite(x.grad).all() and x.grad.abs().sum() > 0
@@ -91,3 +91,18 @@ def test_evaluating_before_training_does_not_calibrate_on_that_batch():
         flow.log_prob(torch.randn(64, 6) * 1e-3)
     affine = {k: v for k, v in flow.flow.state_dict().items() if k.endswith((".s", ".t"))}
     assert len(affine) == 4 and all(float(v.abs().max()) == 0.0 for v in affine.values())
+
+
+def test_projection_has_orthonormal_rows_and_detaches_by_default():
+    flow = DensityFlow(in_dim=12, latent_dim=4)
+    w = flow.proj.weight
+    torch.testing.assert_close(w @ w.T, torch.eye(4), atol=1e-5, rtol=0)
+    x = torch.randn(16, 12, requires_grad=True)
+    flow.loss(x).backward()
+    assert x.grad is None
+
+
+def test_evidence_is_detached_unless_asked():
+    x = torch.randn(16, 6)
+    assert not DensityFlow(in_dim=6, latent_dim=4).log_evidence(x).requires_grad
+    assert DensityFlow(in_dim=6, latent_dim=4, evidence_gradient=True).log_evidence(x).requires_grad

@@ -8,3 +8,5 @@ n_modes: 20
 lipschitz_const: 0.97
 budget: normal             # log N_H: constant | half_dim | dim | normal
 log_evidence_range: [-30.0, 30.0]
+detach_input: true         # the flow models the features; it does not reshape the encoder
+evidence_gradient: false   # true: the Bayesian loss also trains the flow (NatPN); see nn/flow.py

@@ -108,6 +108,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             "seed": int(cfg.seed),
         },
         "global_step": int(trainer.global_step),
+        "start_step": module.start_step,
         "seconds": round(time.time() - t0, 1),
         "checkpoint": str(ckpt_dir / "last.ckpt"),
         **{split: _clean(vals) for split, vals in module.final_metrics.items()},

@@ -6,7 +6,8 @@ from a separate directory (another object set).
 
 Each item is one view: ``num_points`` points sampled from the cloud (without replacement when it has
 enough, with replacement otherwise), centred on the cloud's mean (``center`` is returned to undo it),
-optionally rotated about the vertical (world z) and jittered. Ground-truth surfaces are subsampled to
+optionally rotated about the vertical (world z) and jittered; ``point_object_ids`` (-1: background)
+come along. Ground-truth surfaces are subsampled to
 ``num_gt_points``. Grasps are padded per batch with a mask.
 """
 
@@ -91,7 +92,7 @@ class SceneDataset(Dataset):
             raise SceneFileError(f"{path}: the point cloud is empty; cannot sample {self.num_points} points")
         rng = np.random.default_rng(int(torch.randint(0, 2**62, ()).item()))  # follows torch/Lightning seeding
         pick = rng.choice(p, self.num_points, replace=p < self.num_points)
-        pts, nrm = scene.points[pick], scene.normals[pick]
+        pts, nrm, ids = scene.points[pick], scene.normals[pick], scene.point_object_ids[pick]
         gt = scene.gt_points
         gt = gt[rng.choice(len(gt), self.num_gt_points, replace=len(gt) < self.num_gt_points)] if len(gt) else np.zeros((0, 3), np.float32)
         center = pts.mean(0)
@@ -109,6 +110,7 @@ class SceneDataset(Dataset):
         return {
             "points": torch.from_numpy(pts),
             "normals": torch.from_numpy(turn(nrm)),
+            "point_object_ids": torch.from_numpy(ids.astype(np.int64)),
             "gt_points": torch.from_numpy(place(gt)),
             "grasp_contacts": torch.from_numpy(place(scene.grasp_contacts)),
             "grasp_baselines": torch.from_numpy(turn(scene.grasp_baselines)),
@@ -122,7 +124,7 @@ class SceneDataset(Dataset):
 
 def collate_scenes(items: list[dict[str, Tensor]]) -> dict[str, Tensor]:
     """Stack fixed-size fields; pad the ragged grasp arrays to the batch's largest G with ``grasp_mask``."""
-    out = {k: torch.stack([it[k] for it in items]) for k in ("points", "normals", "gt_points", "center", "rotation", "scene_index")}
+    out = {k: torch.stack([it[k] for it in items]) for k in ("points", "normals", "point_object_ids", "gt_points", "center", "rotation", "scene_index")}
     g = max(len(it["grasp_widths"]) for it in items)
     b = len(items)
     out["grasp_mask"] = torch.zeros(b, g, dtype=torch.bool)

@@ -43,9 +43,10 @@ class _EvalMetrics(torch.nn.Module):
         m = targets.matched
         self.score_ap.update(out.score.flatten(), m.flatten().long())
         if m.any():
-            cos = (out.baseline * targets.baseline).sum(-1)[m]
+            direction = out.direction
+            cos = (direction * targets.baseline).sum(-1)[m]
             self.one_minus_cos.update(1 - cos)
-            err = angular_error_deg(out.baseline[m], targets.baseline[m])
+            err = angular_error_deg(direction[m], targets.baseline[m])
             self.angle_deg.update(err)
             self.width_mae.update((out.width - targets.width).abs()[m])
             for k in self.kinds:
@@ -114,6 +115,7 @@ class VmfContactModule(L.LightningModule):
         self.eval_metrics = torch.nn.ModuleDict({s: _EvalMetrics(with_flow, fractions) for s in ("val", "test", "ood")})
         self.final_metrics: dict[str, dict[str, float]] = {}
         self.run_config: dict | None = None  # the composed Hydra config, stored in checkpoints
+        self.start_step = 0  # the step training (re)started from
         self.save_hyperparameters(ignore=["model", "objective"])
 
     # ------------------------------------------------------------------------------------ forward
@@ -149,6 +151,9 @@ class VmfContactModule(L.LightningModule):
         for k, v in parts.items():
             self.log(f"train/{k}", v, batch_size=bs)
         return loss
+
+    def on_train_start(self) -> None:
+        self.start_step = int(self.global_step)
 
     def on_train_batch_end(self, outputs: Any, batch: Any, batch_idx: int) -> None:
         if self.model.flow is not None:

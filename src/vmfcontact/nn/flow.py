@@ -3,9 +3,10 @@
 The paper puts a residual flow on the 240-d contact features. Evaluating a residual flow's log-density is
 the hidden cost of "uncertainty in one forward pass": normflows' eval-mode estimator sums at least 21
 power-series terms (design.md section 5, 12 s for 2000 x 240 features on 2 threads). We therefore follow
-NatPN: the features are linearly projected to a small latent (``latent_dim``, default 16) and
-batch-normalised without affine parameters (so the projection cannot shrink the latent to inflate the
-density), and the flow models that latent. In training the log-det is normflows' unbiased stochastic
+NatPN and model a small latent (``latent_dim``, default 16): the features are projected by a matrix with
+orthonormal rows (a learned 16-d subspace; orthonormality stops the projection from collapsing the
+latent onto a line, where every input, out-of-distribution ones included, would get the same high
+density) and batch-normalised without affine parameters. In training the log-det is normflows' unbiased stochastic
 estimator (Neumann-series gradients); in eval mode it is computed **exactly and deterministically**
 (the latent Jacobian, ``latent_dim`` vector-Jacobian products, then ``slogdet``), so evidence is
 reproducible and cheap. ``benchmarks/flow.py`` measures both against the full-dimensional flow.
@@ -22,6 +23,7 @@ import math
 import normflows as nf
 import torch
 from torch import Tensor, nn
+from torch.nn.utils.parametrizations import orthogonal
 
 __all__ = ["DensityFlow", "straight_through_clamp", "BUDGETS"]
 
@@ -55,6 +57,13 @@ class DensityFlow(nn.Module):
         lipschitz_const: Lipschitz bound of each block's MLP (< 1 keeps it invertible).
         budget: certainty budget ``log N_H``, one of :data:`BUDGETS`.
         log_evidence_range: clamp of ``log m`` (straight-through).
+        detach_input: the flow sees detached features, so neither its density loss nor the evidence reshapes
+            the encoder (the encoder is trained by the prediction losses; the flow models what it produces).
+        evidence_gradient: let the Bayesian loss's gradient reach the flow through the evidence (NatPN).
+            Off by default: the flow is then a pure density estimator trained by its KL term. With it on,
+            the Bayesian gradient outweighs the KL term (weight 1e-4) on the flow's parameters and the flow
+            stops modelling the density: on real scenes its evidence ranked OOD objects *above* training
+            objects, while the KL-trained flow ranks them below (tests/test_train.py).
     """
 
     def __init__(
@@ -67,13 +76,19 @@ class DensityFlow(nn.Module):
         lipschitz_const: float = 0.97,
         budget: str = "normal",
         log_evidence_range: tuple[float, float] = (-30.0, 30.0),
+        detach_input: bool = True,
+        evidence_gradient: bool = False,
     ) -> None:
         super().__init__()
         if budget not in BUDGETS:
             raise ValueError(f"budget must be one of {sorted(BUDGETS)}, got {budget!r}")
         self.in_dim = in_dim
         self.latent_dim = latent_dim or in_dim
-        self.proj = nn.Linear(in_dim, self.latent_dim) if latent_dim else nn.Identity()
+        self.detach_input = bool(detach_input)
+        self.evidence_gradient = bool(evidence_gradient)
+        if latent_dim and latent_dim > in_dim:
+            raise ValueError(f"latent_dim ({latent_dim}) must not exceed in_dim ({in_dim})")
+        self.proj = orthogonal(nn.Linear(in_dim, self.latent_dim, bias=False)) if latent_dim else nn.Identity()
         self.norm = nn.BatchNorm1d(self.latent_dim, affine=False)
         d, h = self.latent_dim, hidden_dim
         flows: list[nf.flows.Flow] = []
@@ -94,6 +109,8 @@ class DensityFlow(nn.Module):
 
     def latent(self, features: Tensor) -> Tensor:
         """Projected, normalised latent ``(M, H)`` of features ``(M, C)``."""
+        if self.detach_input:
+            features = features.detach()
         return self.norm(self.proj(features))
 
     def log_prob(self, features: Tensor) -> Tensor:
@@ -107,8 +124,12 @@ class DensityFlow(nn.Module):
         return lp.reshape(shape)
 
     def log_evidence(self, features: Tensor) -> Tensor:
-        """``log m = clamp(log N_H + log f(u))``, ``(...)`` for features ``(..., C)``."""
-        return straight_through_clamp(self.log_budget + self.log_prob(features), *self.log_evidence_range)
+        """``log m = clamp(log N_H + log f(u))``, ``(...)`` for features ``(..., C)``.
+
+        Detached unless ``evidence_gradient`` (the flow is then trained by :meth:`loss` alone).
+        """
+        log_m = straight_through_clamp(self.log_budget + self.log_prob(features), *self.log_evidence_range)
+        return log_m if self.evidence_gradient else log_m.detach()
 
     def loss(self, features: Tensor) -> Tensor:
         """Forward KL to the data, up to a constant: ``-mean log f(u)``."""

@@ -50,6 +50,15 @@ class GraspOutput:
     patches: Tensor | None = None
 
     @property
+    def direction(self) -> Tensor:
+        """The predicted baseline ``(B, N', 3)``: the posterior mean where there is a posterior, else mu_c.
+
+        With little evidence the posterior stays near the prior and the Bayesian loss moves mu_c only to
+        rotate the posterior, so mu_c alone is not the Bayesian model's estimate.
+        """
+        return self.baseline if self.posterior_direction is None else self.posterior_direction
+
+    @property
     def score(self) -> Tensor:
         """Grasp score in [0, 1], ``(B, N')``."""
         return torch.sigmoid(self.score_logit)

@@ -1,0 +1,260 @@
+"""Generate simulated training data (Hydra CLI; config ``conf/generate.yaml``).
+
+    python -m vmfcontact.generate out_dir=DIR num_scenes=N objects=SET seed=S workers=W
+    python -m vmfcontact.generate validate=DIR
+
+Scene i of a dataset depends only on (seed, i), whatever the number of workers. A rerun resumes: scenes
+whose files are all present and valid are skipped, a corrupt file is reported and its scene regenerated.
+``DIR/dataset.json`` records the configuration the files were made with.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .data.scene import SceneFileError, load_scene, save_scene, scene_filename
+
+CONF_DIR = str(Path(__file__).resolve().parents[2] / "conf")
+
+_TOP_KEYS = {
+    "objects",
+    "out_dir",
+    "num_scenes",
+    "start_index",
+    "seed",
+    "workers",
+    "validate",
+    "compress",
+    "progress",
+    "sim",
+}
+
+# --- worker side -------------------------------------------------------------------------------------
+
+_STATE: dict[str, Any] = {}
+
+
+def _init_worker(objects_cfg: dict, sim_cfg: dict, out_dir: str, seed: int, compress: bool) -> None:
+    import logging
+
+    from .sim.objects import load_object_set
+    from .sim.pipeline import GenConfig
+
+    logging.getLogger("vmfcontact.sim.objects").setLevel(logging.ERROR)  # the parent already warned
+    import open3d  # noqa: F401  - imported once here (~1 s) rather than inside the first scene's timing
+
+    _STATE.update(
+        objects=load_object_set(objects_cfg),
+        cfg=GenConfig.from_dict(sim_cfg),
+        out_dir=Path(out_dir),
+        seed=seed,
+        compress=compress,
+    )
+
+
+def _make_scene(index: int) -> dict[str, Any]:
+    """Generate and save one scene; returns its statistics."""
+    from .sim.pipeline import generate_scene
+
+    t0 = time.perf_counter()
+    timings: dict[str, float] = {}
+    views = generate_scene(_STATE["objects"], _STATE["cfg"], _STATE["seed"], index, timings)
+    t1 = time.perf_counter()
+    for v, data in enumerate(views):
+        save_scene(_STATE["out_dir"] / scene_filename(index, v), data, compress=_STATE["compress"])
+    timings["writing"] = time.perf_counter() - t1
+    return {
+        "index": index,
+        "views": len(views),
+        "points": int(np.mean([len(d.points) for d in views])),
+        "grasps": len(views[0].grasp_widths),
+        "objects": len(views[0].object_poses),
+        "seconds": time.perf_counter() - t0,
+        "timings": timings,
+    }
+
+
+# --- parent side ------------------------------------------------------------------------------------
+
+
+def scene_status(out_dir: Path, index: int, num_views: int, seed: int | None = None) -> tuple[str, str]:
+    """``("ok" | "missing" | "corrupt", reason)`` for the files of one scene."""
+    for v in range(num_views):
+        path = out_dir / scene_filename(index, v)
+        if not path.exists():
+            return "missing", str(path)
+        try:
+            d = load_scene(path)
+        except SceneFileError as e:
+            return "corrupt", str(e)
+        if d.meta.get("scene_index") != index or (seed is not None and d.meta.get("seed") != seed):
+            return (
+                "corrupt",
+                f"{path}: metadata says seed {d.meta.get('seed')}, scene {d.meta.get('scene_index')}",
+            )
+    return "ok", ""
+
+
+def validate_dir(directory: str | os.PathLike) -> int:
+    """Check every scene file in a directory (and completeness against ``dataset.json``); prints a report,
+    returns the number of problems."""
+    directory = Path(directory)
+    files = sorted(directory.glob("scene_*.npz"))
+    bad, grasps, points = [], [], []
+    for f in files:
+        try:
+            d = load_scene(f)
+            grasps.append(len(d.grasp_widths))
+            points.append(len(d.points))
+        except SceneFileError as e:
+            bad.append(str(e))
+    missing: list[str] = []
+    manifest = directory / "dataset.json"
+    if manifest.exists():
+        m = json.loads(manifest.read_text())
+        for i in range(m["start_index"], m["start_index"] + m["num_scenes"]):
+            for v in range(m["sim"]["num_views"]):
+                if not (directory / scene_filename(i, v)).exists():
+                    missing.append(scene_filename(i, v))
+    for b in bad:
+        print(f"INVALID {b}")
+    if missing:
+        print(
+            f"MISSING {len(missing)} file(s): {', '.join(missing[:10])}{' ...' if len(missing) > 10 else ''}"
+        )
+    print(
+        f"validated {len(files)} file(s) in {directory}: {len(files) - len(bad)} valid, {len(bad)} invalid, "
+        f"{len(missing)} missing; mean points {np.mean(points) if points else 0:.0f}, "
+        f"mean grasps {np.mean(grasps) if grasps else 0:.0f}"
+    )
+    return len(bad) + len(missing)
+
+
+def run(cfg: dict[str, Any]) -> dict[str, Any]:
+    """Generate (or resume) a dataset from a resolved config dict; returns the summary."""
+    from .sim.objects import load_object_set
+    from .sim.pipeline import GenConfig
+
+    unknown = set(cfg) - _TOP_KEYS
+    if unknown:
+        raise ValueError(f"unknown option(s) {sorted(unknown)}; allowed: {sorted(_TOP_KEYS)}")
+    sim = GenConfig.from_dict(cfg["sim"])  # fails early, with a clear message, on unknown options
+    objects = load_object_set(cfg["objects"])
+    out_dir = Path(cfg["out_dir"])
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for stale in out_dir.glob(".scene_*.tmp-*"):  # left by a killed run
+        stale.unlink()
+    seed, start, n = int(cfg["seed"]), int(cfg["start_index"]), int(cfg["num_scenes"])
+    manifest = {
+        "seed": seed,
+        "start_index": start,
+        "num_scenes": n,
+        "objects": cfg["objects"],
+        "sim": sim.to_dict(),
+        "rejected_meshes": objects.rejected,
+    }
+    mpath = out_dir / "dataset.json"
+    if mpath.exists():
+        old = json.loads(mpath.read_text())
+        if old.get("seed") != seed or old.get("sim") != json.loads(json.dumps(sim.to_dict())):
+            print(
+                f"warning: {mpath} was written with a different seed or sim config; existing files with "
+                "another seed are regenerated",
+                file=sys.stderr,
+            )
+    tmp = mpath.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(manifest, indent=1))
+    os.replace(tmp, mpath)
+
+    todo, skipped, corrupt = [], 0, []
+    for i in range(start, start + n):
+        status, reason = scene_status(out_dir, i, sim.num_views, seed)
+        if status == "ok":
+            skipped += 1
+        else:
+            if status == "corrupt":
+                corrupt.append(reason)
+                print(f"corrupt, regenerating: {reason}", file=sys.stderr)
+            todo.append(i)
+
+    from tqdm import tqdm
+
+    t0 = time.perf_counter()
+    stats: list[dict[str, Any]] = []
+    workers = max(1, int(cfg["workers"]))
+    initargs = (cfg["objects"], cfg["sim"], str(out_dir), seed, bool(cfg["compress"]))
+    bar = tqdm(total=len(todo), desc="scenes", unit="scene", disable=not cfg["progress"] or not todo)
+    if workers == 1 or len(todo) <= 1:
+        _init_worker(*initargs)
+        for i in todo:
+            stats.append(_make_scene(i))
+            bar.update()
+    else:
+        # one thread per worker (open3d's OpenMP, BLAS, llvmpipe for EGL would each take every core);
+        # spawned workers read the environment at start
+        saved = dict(os.environ)
+        for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "LP_NUM_THREADS"):
+            os.environ.setdefault(var, "1")
+        try:
+            with mp.get_context("spawn").Pool(workers, initializer=_init_worker, initargs=initargs) as pool:
+                for s in pool.imap_unordered(_make_scene, todo):
+                    stats.append(s)
+                    bar.update()
+        finally:
+            os.environ.clear()
+            os.environ.update(saved)
+    bar.close()
+    wall = time.perf_counter() - t0
+    stage = {
+        k: float(sum(s["timings"].get(k, 0.0) for s in stats))
+        for k in ("physics", "rendering", "labelling", "writing")
+    }
+    summary = {
+        "out_dir": str(out_dir),
+        "generated": len(stats),
+        "skipped_valid": skipped,
+        "regenerated_corrupt": len(corrupt),
+        "views": sum(s["views"] for s in stats),
+        "mean_objects": float(np.mean([s["objects"] for s in stats])) if stats else 0.0,
+        "mean_points": float(np.mean([s["points"] for s in stats])) if stats else 0.0,
+        "mean_grasps_per_scene": float(np.mean([s["grasps"] for s in stats])) if stats else 0.0,
+        "seconds": wall,
+        "scenes_per_minute": 60 * len(stats) / wall if stats and wall > 0 else 0.0,
+        "stage_seconds": stage,
+        "workers": workers,
+    }
+    print(
+        f"done: {summary['generated']} scene(s) generated ({summary['regenerated_corrupt']} were corrupt), "
+        f"{skipped} already valid; {summary['views']} view(s); "
+        f"per scene: {summary['mean_objects']:.1f} objects, "
+        f"{summary['mean_points']:.0f} points, {summary['mean_grasps_per_scene']:.0f} grasps; "
+        f"{wall:.1f} s ({summary['scenes_per_minute']:.1f} scenes/min, {workers} worker(s)); stage seconds "
+        + ", ".join(f"{k} {v:.1f}" for k, v in stage.items())
+    )
+    return summary
+
+
+def main() -> None:
+    """Hydra entry point."""
+    import hydra
+    from omegaconf import DictConfig, OmegaConf
+
+    @hydra.main(config_path=CONF_DIR, config_name="generate", version_base="1.3")
+    def _main(cfg: DictConfig) -> None:
+        if cfg.get("validate"):
+            sys.exit(1 if validate_dir(cfg.validate) else 0)
+        run(OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True))
+
+    _main()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,153 @@
+"""Shared pieces of the point encoders: the output record, the base class and channels-last blocks.
+
+All tensors are channels-last: points ``(B, N, 3)`` in metres, features ``(B, N, C)``, grouped features
+``(B, M, k, C)``. Shared MLPs are ``Linear -> BatchNorm -> ReLU`` applied to the flattened leading dims
+(the same as PointNet++'s 1x1 convolutions with batch norm).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from vmfcontact.ops import three_nn_interpolate
+from vmfcontact.ops._checks import check_points
+
+__all__ = [
+    "EncoderOutput",
+    "PointEncoder",
+    "LinearBNAct",
+    "SharedMLP",
+    "FeaturePropagation",
+    "scale_width",
+]
+
+
+@dataclass
+class EncoderOutput:
+    """What every encoder returns.
+
+    xyz: ``(B, N', 3)`` contact-candidate positions (metres), equal to ``gather_points(input, index)``;
+    features: ``(B, N', C)``; index: ``(B, N')`` int64 into the input points;
+    coarse_xyz / coarse_features: ``(B, M, 3)`` / ``(B, M, Cc)``, the coarsest level (for cross-attention).
+    """
+
+    xyz: Tensor
+    features: Tensor
+    index: Tensor
+    coarse_xyz: Tensor
+    coarse_features: Tensor
+
+
+def scale_width(c: int, multiplier: float) -> int:
+    """Scale a channel count by ``multiplier`` (at least 4 channels)."""
+    return max(4, int(round(c * multiplier)))
+
+
+class LinearBNAct(nn.Module):
+    """``Linear -> BatchNorm1d -> ReLU`` on the last dim of ``(..., C_in)`` -> ``(..., C_out)``."""
+
+    def __init__(self, c_in: int, c_out: int, norm: bool = True, act: bool = True) -> None:
+        super().__init__()
+        self.linear = nn.Linear(c_in, c_out, bias=not norm)
+        self.norm = nn.BatchNorm1d(c_out) if norm else None
+        self.act = nn.ReLU(inplace=True) if act else None
+
+    def forward(self, x: Tensor) -> Tensor:
+        shape = x.shape
+        y = self.linear(x.reshape(-1, shape[-1]))
+        if self.norm is not None:
+            y = self.norm(y)
+        if self.act is not None:
+            y = self.act(y)
+        return y.reshape(*shape[:-1], y.shape[-1])
+
+
+class SharedMLP(nn.Sequential):
+    """A stack of :class:`LinearBNAct` over ``channels = [c_in, c_1, ..., c_out]``."""
+
+    def __init__(self, channels: Sequence[int], last_act: bool = True, norm: bool = True) -> None:
+        if len(channels) < 2:
+            raise ValueError(f"channels must list at least an input and an output size, got {channels}")
+        layers = [
+            LinearBNAct(channels[i], channels[i + 1], norm=norm, act=last_act or i < len(channels) - 2)
+            for i in range(len(channels) - 1)
+        ]
+        super().__init__(*layers)
+
+
+class FeaturePropagation(nn.Module):
+    """PointNet++ feature propagation: interpolate coarse features (3-NN, inverse distance) onto the finer
+    level, concatenate the finer level's own features, apply a shared MLP.
+
+    forward(xyz ``(B, N, 3)``, features ``(B, N, C1)``, coarse_xyz ``(B, M, 3)``, coarse_features
+    ``(B, M, C2)``) -> ``(B, N, mlp[-1])``. With ``M == 1`` the single coarse feature is broadcast.
+    """
+
+    def __init__(self, c_fine: int, c_coarse: int, mlp: Sequence[int]) -> None:
+        super().__init__()
+        self.mlp = SharedMLP([c_fine + c_coarse, *mlp])
+
+    def forward(
+        self, xyz: Tensor, features: Tensor | None, coarse_xyz: Tensor, coarse_features: Tensor
+    ) -> Tensor:
+        m = coarse_xyz.shape[1]
+        if m == 1:
+            up = coarse_features.expand(-1, xyz.shape[1], -1)
+        else:
+            up = three_nn_interpolate(xyz, coarse_xyz, coarse_features, k=min(3, m))
+        x = up if features is None else torch.cat([features, up], dim=-1)
+        return self.mlp(x)
+
+
+class PointEncoder(nn.Module):
+    """Base class: validates the input, runs :meth:`encode`, projects to ``out_dim``, applies the optional
+    geometric self-attention, and returns an :class:`EncoderOutput`.
+
+    Subclasses implement ``encode(xyz) -> (xyz', features, index, coarse_xyz, coarse_features)`` with
+    ``xyz' == gather_points(xyz, index)`` of ``num_contacts`` points, and set ``self.backbone_dim`` and
+    ``self.coarse_dim`` before calling :meth:`_build_head`.
+    """
+
+    def __init__(self, num_contacts: int, out_dim: int) -> None:
+        super().__init__()
+        if isinstance(num_contacts, bool) or not isinstance(num_contacts, int) or num_contacts < 1:
+            raise ValueError(f"num_contacts must be a positive integer, got {num_contacts!r}")
+        if isinstance(out_dim, bool) or not isinstance(out_dim, int) or out_dim < 1:
+            raise ValueError(f"out_dim must be a positive integer, got {out_dim!r}")
+        self.num_contacts = num_contacts
+        self.out_dim = out_dim
+
+    def _build_head(
+        self, backbone_dim: int, coarse_dim: int, attention: bool, attention_args: dict[str, Any] | None
+    ) -> None:
+        """Projection ``backbone_dim -> out_dim`` and, if ``attention``, the geometric self-attention
+        (:class:`~vmfcontact.nn.attention.GeometricSelfAttention`, built with ``attention_args``)."""
+        from vmfcontact.nn.attention import GeometricSelfAttention
+
+        self.proj = nn.Linear(backbone_dim, self.out_dim)
+        self.attention = (
+            GeometricSelfAttention(dim=self.out_dim, coarse_dim=coarse_dim, **dict(attention_args or {}))
+            if attention
+            else None
+        )
+
+    def encode(self, xyz: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:  # pragma: no cover
+        raise NotImplementedError
+
+    def forward(self, xyz: Tensor) -> EncoderOutput:
+        """``xyz (B, N, 3)`` in metres, ``N >= num_contacts`` -> :class:`EncoderOutput`."""
+        check_points(xyz, "xyz")
+        if xyz.shape[1] < self.num_contacts:
+            raise ValueError(
+                f"xyz has N = {xyz.shape[1]} points, fewer than num_contacts = {self.num_contacts}"
+            )
+        pts, feats, index, cxyz, cfeats = self.encode(xyz)
+        feats = self.proj(feats)
+        if self.attention is not None:
+            feats = self.attention(pts, feats, cxyz, cfeats)
+        return EncoderOutput(xyz=pts, features=feats, index=index, coarse_xyz=cxyz, coarse_features=cfeats)

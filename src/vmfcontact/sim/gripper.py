@@ -1,0 +1,169 @@
+"""A free-floating Franka hand (pybullet_data ``franka_panda`` meshes) for collision checks and grasp trials.
+
+Hand frame: z = approach, y = finger opening direction (left finger moves along +y), x = y cross z; the
+finger joints sit at z = 0.0584 and each finger's inner face is at |y| = q (joint position), so the
+opening is 2q, at most 0.08 m. The finger-pad centre line is ``GRIPPER_DEPTH`` = 0.1034 m along z.
+
+A contact grasp ``(c, b, a, w)`` (contact, unit baseline towards the other contact, unit approach, width)
+places the hand at ``t = c + (w/2) b - GRIPPER_DEPTH a`` with rotation columns ``[b x a, b, a]``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pybullet as p
+from scipy.spatial.transform import Rotation
+
+MAX_WIDTH = 0.08
+GRIPPER_DEPTH = 0.1034
+FINGER_Z = 0.0584
+
+
+def _mesh_dir() -> Path:
+    import pybullet_data
+
+    return Path(pybullet_data.getDataPath()) / "franka_panda" / "meshes" / "collision"
+
+
+def hand_pose(
+    contact: np.ndarray, baseline: np.ndarray, approach: np.ndarray, width: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Hand rotation ``(3,3)`` and position ``(3,)`` m for one contact grasp (approach re-orthogonalised)."""
+    b = baseline / np.linalg.norm(baseline)
+    a = approach - np.dot(approach, b) * b
+    a /= np.linalg.norm(a)
+    R = np.stack([np.cross(b, a), b, a], 1)
+    t = contact + 0.5 * width * b - GRIPPER_DEPTH * a
+    return R, t
+
+
+class FrankaHand:
+    """The hand as a pybullet multibody (base = hand, two prismatic finger links) in a given client."""
+
+    def __init__(self, cid: int, dynamic: bool = False) -> None:
+        self.cid = cid
+        d = _mesh_dir()
+        hand = p.createCollisionShape(p.GEOM_MESH, fileName=str(d / "hand.obj"), physicsClientId=cid)
+        finger = p.createCollisionShape(p.GEOM_MESH, fileName=str(d / "finger.obj"), physicsClientId=cid)
+        finger_r = p.createCollisionShape(
+            p.GEOM_MESH,
+            fileName=str(d / "finger.obj"),
+            collisionFrameOrientation=p.getQuaternionFromEuler([0, 0, np.pi]),
+            physicsClientId=cid,
+        )
+        self.body = p.createMultiBody(
+            baseMass=0.81 if dynamic else 0.0,
+            baseCollisionShapeIndex=hand,
+            basePosition=[0, 0, 10],
+            linkMasses=[0.1, 0.1],
+            linkCollisionShapeIndices=[finger, finger_r],
+            linkVisualShapeIndices=[-1, -1],
+            linkPositions=[[0, 0, FINGER_Z], [0, 0, FINGER_Z]],
+            linkOrientations=[[0, 0, 0, 1]] * 2,
+            linkInertialFramePositions=[[0, 0.01, 0.02], [0, -0.01, 0.02]],
+            linkInertialFrameOrientations=[[0, 0, 0, 1]] * 2,
+            linkParentIndices=[0, 0],
+            linkJointTypes=[p.JOINT_PRISMATIC, p.JOINT_PRISMATIC],
+            linkJointAxis=[[0, 1, 0], [0, -1, 0]],
+            physicsClientId=cid,
+        )
+        for j in (-1, 0, 1):
+            p.changeDynamics(self.body, j, lateralFriction=1.0, spinningFriction=0.1, physicsClientId=cid)
+        for j in (0, 1):
+            p.changeDynamics(self.body, j, jointLowerLimit=0.0, jointUpperLimit=0.04, physicsClientId=cid)
+        self.constraint: int | None = None
+
+    def set_pose(self, R: np.ndarray, t: np.ndarray, width: float) -> None:
+        """Teleport the hand to rotation R, position t (m) with the fingers opened to ``width`` m."""
+        q = Rotation.from_matrix(R).as_quat()
+        p.resetBasePositionAndOrientation(self.body, t.tolist(), q.tolist(), physicsClientId=self.cid)
+        for j in (0, 1):
+            p.resetJointState(self.body, j, min(width, MAX_WIDTH) / 2, physicsClientId=self.cid)
+
+    def collides(self, others: list[int], margin: float = 0.0) -> bool:
+        """True if the hand penetrates (or comes within ``margin`` m of) any body in ``others``."""
+        return any(
+            pt[8] < margin
+            for o in others
+            for pt in p.getClosestPoints(self.body, o, margin, physicsClientId=self.cid)
+        )
+
+    def overlapping(self, candidates: set[int]) -> list[int]:
+        """The bodies in ``candidates`` whose AABB overlaps the hand's (a cheap broad phase)."""
+        lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+        for j in (-1, 0, 1):
+            a, b = p.getAABB(self.body, j, physicsClientId=self.cid)
+            lo, hi = np.minimum(lo, a), np.maximum(hi, b)
+        hits = p.getOverlappingObjects(lo.tolist(), hi.tolist(), physicsClientId=self.cid) or []
+        return sorted({h[0] for h in hits if h[0] in candidates})
+
+    # --- grasp trials (dynamic hand) -------------------------------------------------------------
+
+    def hold(self, R: np.ndarray, t: np.ndarray) -> None:
+        """Pin the (dynamic) hand at a pose with a fixed constraint; later calls move the target."""
+        q = Rotation.from_matrix(R).as_quat().tolist()
+        if self.constraint is None:
+            self.constraint = p.createConstraint(
+                self.body,
+                -1,
+                -1,
+                -1,
+                p.JOINT_FIXED,
+                [0, 0, 0],
+                [0, 0, 0],
+                t.tolist(),
+                childFrameOrientation=q,
+                physicsClientId=self.cid,
+            )
+        p.changeConstraint(self.constraint, t.tolist(), q, maxForce=300, physicsClientId=self.cid)
+
+    def drive_fingers(self, width: float, force: float = 40.0) -> None:
+        """Position-control both fingers towards an opening of ``width`` m."""
+        for j in (0, 1):
+            p.setJointMotorControl2(
+                self.body,
+                j,
+                p.POSITION_CONTROL,
+                targetPosition=width / 2,
+                force=force,
+                maxVelocity=0.1,
+                physicsClientId=self.cid,
+            )
+
+    def width(self) -> float:
+        """Current opening in metres."""
+        return sum(p.getJointState(self.body, j, physicsClientId=self.cid)[0] for j in (0, 1))
+
+
+def execute_grasp(
+    cid: int,
+    hand: FrankaHand,
+    target: int,
+    contact: np.ndarray,
+    baseline: np.ndarray,
+    approach: np.ndarray,
+    width: float,
+    pregrasp_width: float,
+    lift: float = 0.1,
+) -> bool:
+    """Trial one grasp with a dynamic hand: open at the pre-grasp width at the grasp pose, close, lift by
+    ``lift`` m. Success: the target rose by at least half the lift and touches both fingers."""
+    R, t = hand_pose(contact, baseline, approach, width)
+    hand.set_pose(R, t, pregrasp_width)
+    hand.hold(R, t)
+    hand.drive_fingers(pregrasp_width)
+    z0 = p.getBasePositionAndOrientation(target, physicsClientId=cid)[0][2]
+    hand.drive_fingers(0.0)
+    for _ in range(120):
+        p.stepSimulation(physicsClientId=cid)
+    steps = 120
+    for i in range(1, steps + 1):
+        hand.hold(R, t + np.array([0, 0, lift * i / steps]))
+        p.stepSimulation(physicsClientId=cid)
+    for _ in range(60):
+        p.stepSimulation(physicsClientId=cid)
+    z1 = p.getBasePositionAndOrientation(target, physicsClientId=cid)[0][2]
+    touching = {pt[3] for pt in p.getContactPoints(hand.body, target, physicsClientId=cid)}
+    return bool(z1 - z0 > 0.5 * lift and {0, 1} <= touching)

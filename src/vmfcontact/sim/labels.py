@@ -1,0 +1,161 @@
+"""Antipodal grasp labels (the MetaGraspNet sampler) with a Franka-hand collision check in the scene.
+
+Per object: uniform surface samples; a ray through each, tilted up to ``max_tilt`` off the inward
+normal; the contacts are where the ray first enters and last leaves the object (where two closing
+fingers would touch it), found by exact ray casts against the object's convex pieces (the geometry
+pybullet collides with). A pair is kept when its width is in (``min_width``, ``max_width``] and both
+surface normals lie within the friction cone (half-angle ``friction_angle``) of the baseline. Each pair
+gets ``num_approaches`` approach directions at rotations about the baseline spanning 0-180 degrees
+(from above: the frame is chosen so that every approach points down or sideways), and every one is
+checked for collisions of the hand, opened to the pre-grasp width, against the whole scene (pybullet
+``getClosestPoints`` after an AABB broad phase). Both contacts of a collision-free grasp are stored,
+the second with the baseline flipped.
+
+Scores: the friction-cone margin ``(min(cos1, cos2) - cos(friction_angle)) / (1 - cos(friction_angle))``
+in [0, 1] (1: both normals along the baseline, 0: on the cone's edge).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .gripper import MAX_WIDTH, FrankaHand, hand_pose
+from .mesh import ray_cast, sample_surface
+from .scene import SimScene
+
+
+@dataclass
+class LabelConfig:
+    """Grasp sampler options (lengths in metres, angles in radians)."""
+
+    pairs_per_object: int = 16  # antipodal pairs kept per object (before the collision check)
+    candidates_per_object: int = 256  # surface samples tried per object
+    num_approaches: int = 12  # rotations about the baseline over 0-180 deg
+    max_tilt: float = float(np.pi / 16)
+    friction_angle: float = float(np.pi / 8)  # friction cone half-angle (mu ~ 0.4)
+    min_width: float = 0.002
+    max_width: float = MAX_WIDTH
+    pregrasp_clearance: float = 0.02  # pre-grasp opening = min(width + clearance, max_width)
+    gt_points: int = 20000  # ground-truth surface samples per scene (area-weighted over objects)
+
+
+@dataclass
+class Grasps:
+    """Grasp arrays in the world frame: ``contacts, baselines, approaches (G,3)``, ``widths, scores (G,)``,
+    ``object_ids (G,)`` (index into the scene's objects)."""
+
+    contacts: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    baselines: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    approaches: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    widths: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    scores: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    object_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+    def __len__(self) -> int:
+        return len(self.widths)
+
+    @staticmethod
+    def stack(rows: list[tuple]) -> Grasps:
+        """Build from rows ``(contact, baseline, approach, width, score, object_id)``."""
+        if not rows:
+            return Grasps()
+        c, b, a, w, s, o = zip(*rows)
+        return Grasps(
+            np.array(c), np.array(b), np.array(a), np.array(w), np.array(s), np.array(o, dtype=np.int64)
+        )
+
+
+def approach_frame(b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors ``e1, e2`` perpendicular to the unit baseline ``b (3,)``, defined for every b:
+    e1 horizontal, e2 = b x e1 chosen with e2_z <= 0 so that rotations over 0-180 deg point down."""
+    e1 = np.cross(b, [0.0, 0.0, 1.0])
+    if np.linalg.norm(e1) < 1e-6:  # vertical baseline
+        e1 = np.cross(b, [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(b, e1)
+    if e2[2] > 0:
+        e2 = -e2
+    return e1, e2
+
+
+def antipodal_pairs(
+    scene: SimScene, k: int, cfg: LabelConfig, rng: np.random.Generator
+) -> dict[str, np.ndarray]:
+    """Antipodal contact pairs on object k, world frame: ``c1, c2, b (n,3)`` (b from c1 to c2),
+    ``w, score (n,)``; at most ``cfg.pairs_per_object`` pairs."""
+    mesh = scene.mesh(k)
+    pts, nrm = sample_surface(mesh, cfg.candidates_per_object, rng)
+    m = len(pts)
+    # Direction into the object: -n tilted by up to max_tilt, uniform over the cone's solid angle.
+    cos_t = 1 - rng.random(m) * (1 - np.cos(cfg.max_tilt))
+    sin_t = np.sqrt(1 - cos_t**2)
+    phi = rng.uniform(0, 2 * np.pi, m)
+    d0 = -nrm
+    e1 = np.cross(d0, np.where(np.abs(d0[:, [2]]) < 0.9, [[0, 0, 1.0]], [[1.0, 0, 0]]))
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(d0, e1)
+    d = cos_t[:, None] * d0 + sin_t[:, None] * (np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2)
+    reach = float(np.linalg.norm(mesh.extent)) + 0.01
+    o = pts - reach * d
+    hit = ray_cast(mesh, o, d)
+    w = hit["t_out"] - hit["t_in"]
+    cos1 = -np.einsum("ij,ij->i", hit["n_in"], d)
+    cos2 = np.einsum("ij,ij->i", hit["n_out"], d)
+    cone = np.cos(cfg.friction_angle)
+    ok = hit["hit"] & (w > cfg.min_width) & (w <= cfg.max_width) & (cos1 >= cone) & (cos2 >= cone)
+    idx = np.flatnonzero(ok)[: cfg.pairs_per_object]
+    R, t = scene.pose(k)
+    c1 = (o[idx] + hit["t_in"][idx, None] * d[idx]) @ R.T + t
+    c2 = (o[idx] + hit["t_out"][idx, None] * d[idx]) @ R.T + t
+    score = (np.minimum(cos1[idx], cos2[idx]) - cone) / (1 - cone)
+    return {"c1": c1, "c2": c2, "b": d[idx] @ R.T, "w": w[idx], "score": np.clip(score, 0, 1)}
+
+
+def label_grasps(
+    scene: SimScene, cfg: LabelConfig, rng: np.random.Generator, hand: FrankaHand | None = None
+) -> tuple[Grasps, Grasps]:
+    """Sample and collision-check grasps on every object of a settled scene.
+
+    Returns ``(accepted, rejected)``: accepted holds both contacts of every collision-free grasp (the
+    second with the baseline flipped); rejected holds the first contact of every colliding one.
+    """
+    hand = hand or FrankaHand(scene.client)
+    everything = set(scene.bodies) | set(scene.statics)
+    acc, rej = [], []
+    for k in range(len(scene.bodies)):
+        pairs = antipodal_pairs(scene, k, cfg, rng)
+        for c1, c2, b, w, s in zip(pairs["c1"], pairs["c2"], pairs["b"], pairs["w"], pairs["score"]):
+            e1, e2 = approach_frame(b)
+            pre = min(w + cfg.pregrasp_clearance, cfg.max_width)
+            for th in (np.arange(cfg.num_approaches) + rng.random()) * np.pi / cfg.num_approaches:
+                a = np.cos(th) * e1 + np.sin(th) * e2
+                R, t = hand_pose(c1, b, a, w)
+                hand.set_pose(R, t, pre)
+                if hand.collides(hand.overlapping(everything)):
+                    rej.append((c1, b, a, w, s, k))
+                else:
+                    acc.append((c1, b, a, w, s, k))
+                    acc.append((c2, -b, a, w, s, k))
+    hand.set_pose(np.eye(3), np.array([0.0, 0.0, 10.0]), MAX_WIDTH)  # park it out of the way
+    return Grasps.stack(acc), Grasps.stack(rej)
+
+
+def ground_truth_points(
+    scene: SimScene, n: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Uniform surface samples of all objects at their poses: points ``(Q,3)`` m, outward normals
+    ``(Q,3)``, object ids ``(Q,)``; per-object counts are proportional to surface area."""
+    if not scene.bodies:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
+    areas = np.array([scene.mesh(k).area() for k in range(len(scene.bodies))])
+    counts = rng.multinomial(n, areas / areas.sum())
+    P, N, ids = [], [], []
+    for k, c in enumerate(counts):
+        pts, nrm = sample_surface(scene.mesh(k), int(c), rng)
+        R, t = scene.pose(k)
+        P.append(pts @ R.T + t)
+        N.append(nrm @ R.T)
+        ids.append(np.full(len(pts), k, dtype=np.int64))
+    return np.concatenate(P), np.concatenate(N), np.concatenate(ids)

@@ -1,0 +1,154 @@
+"""Encoders: built from their config files (tiny overrides), one interface, shapes, gradients, determinism."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import pytest
+import torch
+from hydra.utils import instantiate
+from omegaconf import OmegaConf
+
+from vmfcontact.nn.encoders import EncoderOutput, PointNet2Encoder, PointNeXtEncoder, SPoTrEncoder
+from vmfcontact.ops import gather_points
+
+CONF = Path(__file__).resolve().parents[1] / "conf" / "encoder"
+TINY_ATTENTION = {"num_layers": 1, "num_heads": 2}
+TINY = {
+    "pointnet2": {
+        "num_contacts": 256,
+        "out_dim": 24,
+        "npoints": [64, 16],
+        "nsamples": [[8, 16, 16], [16, 16, 16], [16, 16, 16]],
+        "width_multiplier": 0.125,
+        "attention_args": TINY_ATTENTION,
+    },
+    "pointnext": {
+        "num_contacts": 256,
+        "out_dim": 24,
+        "width": 8,
+        "nsample": 16,
+        "attention_args": TINY_ATTENTION,
+    },
+    "pointnext_s": {
+        "num_contacts": 256,
+        "out_dim": 24,
+        "variant": "s",
+        "width": 8,
+        "nsample": 16,
+        "attention_args": TINY_ATTENTION,
+    },
+    "spotr": {
+        "num_contacts": 256,
+        "out_dim": 24,
+        "width": 8,
+        "blocks": [2, 2, 2, 2],
+        "nsample": 16,
+        "attention_args": TINY_ATTENTION,
+    },
+}
+CLASSES = {"pointnet2": PointNet2Encoder, "pointnext": PointNeXtEncoder, "spotr": SPoTrEncoder}
+
+
+def build(name: str, **extra):
+    cfg = OmegaConf.load(CONF / f"{name.split('_')[0]}.yaml")
+    cfg = OmegaConf.merge(cfg, TINY[name], extra)
+    torch.manual_seed(0)
+    return instantiate(cfg)
+
+
+def _scene(generator: torch.Generator, b: int = 2, n: int = 2048) -> torch.Tensor:
+    """A tabletop-like cloud in metres: a 0.6 m plane plus two boxes."""
+    plane = torch.rand(b, n // 2, 3, generator=generator) * torch.tensor([0.6, 0.6, 0.0])
+    box = torch.rand(b, n - n // 2, 3, generator=generator) * torch.tensor([0.08, 0.1, 0.12])
+    box[:, : box.shape[1] // 2] += torch.tensor([0.1, 0.2, 0.0])
+    box[:, box.shape[1] // 2 :] += torch.tensor([0.4, 0.3, 0.0])
+    return torch.cat([plane, box], dim=1)
+
+
+@pytest.mark.parametrize("name", ["pointnet2", "pointnext", "spotr"])
+def test_config_file_alone_builds_paper_scale(name):
+    enc = instantiate(OmegaConf.load(CONF / f"{name}.yaml"))
+    assert isinstance(enc, CLASSES[name])
+    assert enc.num_contacts == 2000 and enc.out_dim == 240
+    assert enc.attention is not None
+
+
+@pytest.mark.parametrize("name", list(TINY))
+def test_encoder_interface_shapes_and_gather(generator, name):
+    enc = build(name)
+    xyz = _scene(generator)
+    t0 = time.perf_counter()
+    out = enc(xyz)
+    elapsed = time.perf_counter() - t0
+    assert isinstance(out, EncoderOutput)
+    assert out.xyz.shape == (2, 256, 3) and out.features.shape == (2, 256, 24)
+    assert out.index.shape == (2, 256) and out.index.dtype == torch.long
+    assert out.coarse_xyz.dim() == 3 and out.coarse_xyz.shape[-1] == 3
+    assert out.coarse_features.shape[:2] == out.coarse_xyz.shape[:2]
+    assert torch.equal(out.xyz, gather_points(xyz, out.index))
+    for b in range(2):
+        assert len(set(out.index[b].tolist())) == 256  # FPS picks distinct points
+    for t in (out.features, out.coarse_features, out.coarse_xyz):
+        assert torch.isfinite(t).all()
+    assert elapsed < 30.0, f"forward on N=2048 took {elapsed:.1f} s"
+
+
+@pytest.mark.parametrize("name", list(TINY))
+def test_encoder_gradients_reach_every_parameter(generator, name):
+    enc = build(name).train()
+    out = enc(_scene(generator))
+    weights = torch.randn(out.features.shape, generator=generator)
+    (out.features * weights).sum().backward()
+    missing = [n for n, p in enc.named_parameters() if p.grad is None or not torch.isfinite(p.grad).all()]
+    zero = [n for n, p in enc.named_parameters() if p.grad is not None and not p.grad.abs().sum() > 0]
+    assert not missing, missing
+    assert not zero, zero
+
+
+@pytest.mark.parametrize("name", list(TINY))
+def test_encoder_eval_is_deterministic_and_batch_of_one(generator, name):
+    enc = build(name)
+    xyz = _scene(generator)
+    enc.train()
+    enc(xyz)  # move batch-norm statistics off their initial values
+    enc.eval()
+    with torch.no_grad():
+        a, b = enc(xyz), enc(xyz)
+        single = enc(xyz[1:2])
+    assert torch.equal(a.features, b.features) and torch.equal(a.index, b.index)
+    assert torch.equal(single.index[0], a.index[1])
+    assert torch.allclose(single.features[0], a.features[1], atol=1e-5)  # eval: samples independent
+
+
+@pytest.mark.parametrize("name", ["pointnet2", "pointnext", "spotr"])
+def test_encoder_without_attention(generator, name):
+    enc = build(name, attention=False)
+    assert enc.attention is None
+    out = enc(_scene(generator, b=1))
+    assert out.features.shape == (1, 256, 24)
+
+
+@pytest.mark.parametrize("name", ["pointnet2", "pointnext", "spotr"])
+def test_encoder_bad_input(generator, name):
+    enc = build(name)
+    with pytest.raises(ValueError, match="num_contacts"):
+        enc(_scene(generator, b=1, n=200))
+    with pytest.raises(ValueError, match="xyz"):
+        enc(_scene(generator, b=1).transpose(1, 2))
+    bad = _scene(generator, b=1)
+    bad[0, 5, 1] = float("nan")
+    with pytest.raises(ValueError, match="xyz"):
+        enc(bad)
+
+
+def test_encoder_bad_configuration():
+    with pytest.raises(ValueError, match="npoints"):
+        PointNet2Encoder(num_contacts=100, npoints=[512, 128])
+    with pytest.raises(ValueError, match="variant"):
+        PointNeXtEncoder(variant="xl")
+    with pytest.raises(ValueError, match="blocks"):
+        SPoTrEncoder(blocks=[1, 1], strides=[4, 2, 2])
+    with pytest.raises(ValueError, match="num_contacts"):
+        SPoTrEncoder(num_contacts=0)

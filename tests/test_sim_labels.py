@@ -1,0 +1,173 @@
+"""Grasp labels: geometry of every stored grasp, physical lift trials with the Franka hand, and an
+independent (pure numpy) check that rejected grasps really collide."""
+
+from pathlib import Path
+
+import numpy as np
+import pybullet as p
+import pytest
+from omegaconf import OmegaConf
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from vmfcontact.sim.gripper import FINGER_Z, FrankaHand, _mesh_dir, execute_grasp, hand_pose
+from vmfcontact.sim.labels import LabelConfig, label_grasps
+from vmfcontact.sim.mesh import load_mesh, sample_surface, signed_distance
+from vmfcontact.sim.objects import load_object_set
+from vmfcontact.sim.pipeline import GenConfig, generate_scene, rebuild_scene
+from vmfcontact.sim.scene import SceneConfig, build_scene
+
+CONF = Path(__file__).resolve().parents[1] / "conf" / "objects"
+
+
+def small_config() -> GenConfig:
+    cfg = GenConfig()
+    cfg.camera.width, cfg.camera.height, cfg.camera.fx, cfg.camera.fy = 160, 120, 135.0, 135.0
+    cfg.camera.renderer = "tiny"
+    cfg.scene.min_objects, cfg.scene.max_objects = 3, 4
+    cfg.labels.pairs_per_object = 8
+    cfg.labels.gt_points = 20000
+    return cfg
+
+
+@pytest.fixture(scope="module", params=["everyday", "blobs"])
+def objects(request):
+    return load_object_set(OmegaConf.to_container(OmegaConf.load(CONF / f"{request.param}.yaml")))
+
+
+@pytest.fixture(scope="module")
+def scenes(objects):
+    return [generate_scene(objects, small_config(), seed=3, index=i)[0] for i in range(2)]
+
+
+def _local(data, k, x):
+    """World points x (N,3) into object k's frame."""
+    pose = data.object_poses[k].astype(np.float64)
+    R = Rotation.from_quat(pose[3:]).as_matrix()
+    return (np.asarray(x, np.float64) - pose[:3]) @ R
+
+
+def test_stored_grasps_are_geometrically_sound(objects, scenes):
+    for d in scenes:
+        assert len(d.grasp_widths) > 0
+        b, a, w = d.grasp_baselines, d.grasp_approaches, d.grasp_widths
+        assert np.allclose(np.linalg.norm(b, axis=1), 1, atol=1e-5)
+        assert np.allclose(np.linalg.norm(a, axis=1), 1, atol=1e-5)
+        assert np.abs(np.einsum("ij,ij->i", a, b)).max() < 1e-5
+        assert ((w > 0) & (w <= 0.08)).all()
+        assert ((d.grasp_scores >= 0) & (d.grasp_scores <= 1)).all()
+        other = d.grasp_contacts + w[:, None] * b
+        tree = cKDTree(d.gt_points)
+        for c in (d.grasp_contacts, other):
+            for k in np.unique(d.grasp_object_ids):
+                sel = d.grasp_object_ids == k
+                mesh = objects.meshes[d.meta["object_set_indices"][k]]
+                # exactly on the object's surface (float32 storage)...
+                assert np.abs(signed_distance(mesh, _local(d, k, c[sel]))).max() < 1e-4
+            # ...and within 3 mm of the stored ground-truth surface samples
+            dist, _ = tree.query(c)
+            assert np.quantile(dist, 0.99) < 3e-3 and dist.max() < 5e-3, dist.max()
+        # both contacts of a pair are stored: each contact's partner is in the set, baseline flipped
+        t2 = cKDTree(d.grasp_contacts)
+        dist, j = t2.query(other)
+        assert dist.max() < 1e-5 and np.allclose(d.grasp_baselines[j], -b, atol=1e-5)
+        # approaches come from above or the side (0-180 degrees about the baseline)
+        assert (a[:, 2] < 1e-5).all()
+
+
+def test_stored_grasps_lift_objects_with_the_franka_hand(objects, scenes):
+    rng = np.random.default_rng(0)
+    results, controls = [], []
+    for d in scenes:
+        G = len(d.grasp_widths)
+        for g in rng.choice(G, min(8, G), replace=False):
+            w = float(d.grasp_widths[g])
+            for shift, out in ((0.0, results), (-0.07, controls)):
+                cid, bodies = rebuild_scene(d, objects)
+                try:
+                    hand = FrankaHand(cid, dynamic=True)
+                    c = d.grasp_contacts[g].astype(float) + shift * d.grasp_approaches[g]
+                    out.append(
+                        execute_grasp(
+                            cid,
+                            hand,
+                            bodies[d.grasp_object_ids[g]],
+                            c,
+                            d.grasp_baselines[g].astype(float),
+                            d.grasp_approaches[g].astype(float),
+                            w,
+                            min(w + 0.02, 0.08),
+                        )
+                    )
+                finally:
+                    p.disconnect(cid)
+    rate = float(np.mean(results))
+    print(
+        f"\nlift success rate ({objects.name}): {rate:.2f} of {len(results)}; "
+        f"control (hand 7 cm short): {np.mean(controls):.2f}"
+    )
+    assert rate >= 0.8
+    assert np.mean(controls) <= 0.2  # the trial can fail: a hand that closes on air lifts nothing
+
+
+def _hand_meshes() -> list:
+    """Hand and finger collision hulls as numpy meshes (loaded independently of pybullet)."""
+    d = _mesh_dir()
+    return [load_mesh(d / "hand.obj"), load_mesh(d / "finger.obj")]
+
+
+def _independent_collision(scene, hand_meshes, R, t, width, rng, tol=2e-3) -> float:
+    """Deepest mutual penetration (m, positive = penetrating) between the hand and the scene, from surface
+    samples and exact convex-piece distances (no pybullet)."""
+    hand, finger = hand_meshes
+    q = width / 2
+    flip = np.diag([-1.0, -1.0, 1.0])  # right finger: rotated by pi about z
+    parts = [
+        (hand, np.eye(3), np.zeros(3)),
+        (finger, np.eye(3), np.array([0, q, FINGER_Z])),
+        (finger, flip, np.array([0, -q, FINGER_Z])),
+    ]
+    depth = 0.0
+    for mesh, Rl, tl in parts:
+        off = np.asarray(mesh.offset)  # load_mesh centres meshes; the hand's frame is the file's
+        pts, _ = sample_surface(mesh, 1500, rng)
+        world = ((pts + off) @ Rl.T + tl) @ R.T + t
+        depth = max(depth, -world[:, 2].min())  # below the floor top
+        for k in range(len(scene.bodies)):
+            Ro, to = scene.pose(k)
+            depth = max(depth, -signed_distance(scene.mesh(k), (world - to) @ Ro).min())
+            # and the object's surface inside the hand part
+            opts, _ = sample_surface(scene.mesh(k), 1500, rng)
+            in_hand = ((opts @ Ro.T + to - t) @ R - tl) @ Rl - off
+            depth = max(depth, -signed_distance(mesh, in_hand).min())
+    return depth
+
+
+def test_rejected_grasps_collide_and_accepted_ones_do_not():
+    objs = load_object_set(OmegaConf.to_container(OmegaConf.load(CONF / "everyday.yaml")))
+    rng = np.random.default_rng(1)
+    scene = build_scene(objs, SceneConfig(min_objects=4, max_objects=4), rng)
+    try:
+        acc, rej = label_grasps(scene, LabelConfig(pairs_per_object=6), rng)
+        assert len(rej) > 0 and len(acc) > 0
+        hand_meshes = _hand_meshes()
+
+        def depths(g, idx):
+            out = []
+            for i in idx:
+                w = g.widths[i]
+                R, t = hand_pose(g.contacts[i], g.baselines[i], g.approaches[i], w)
+                out.append(_independent_collision(scene, hand_meshes, R, t, min(w + 0.02, 0.08), rng))
+            return np.array(out)
+
+        d_rej = depths(rej, rng.choice(len(rej), min(25, len(rej)), replace=False))
+        d_acc = depths(acc, rng.choice(len(acc), min(25, len(acc)), replace=False))
+    finally:
+        scene.close()
+    # pybullet pads hulls by a ~1 mm margin, so a rejected grasp may be within 1-2 mm without touching
+    print(
+        f"\nrejected colliding by the numpy check: {np.mean(d_rej > -2e-3):.2f}; accepted penetrating "
+        f"> 2 mm: {np.mean(d_acc > 2e-3):.2f}"
+    )
+    assert np.mean(d_rej > -2e-3) >= 0.9
+    assert np.mean(d_acc > 2e-3) <= 0.05

@@ -1,0 +1,46 @@
+"""Matching and patch targets against brute force."""
+
+import torch
+
+from vmfcontact.data.targets import match_grasps, surface_patches
+
+
+def test_matching_is_nearest_within_radius(generator):
+    B, M, G = 2, 40, 15
+    contacts = torch.rand(B, M, 3, generator=generator) * 0.1
+    gt = torch.rand(B, G, 3, generator=generator) * 0.1
+    base = torch.nn.functional.normalize(torch.randn(B, G, 3, generator=generator), dim=-1)
+    appr = torch.nn.functional.normalize(torch.randn(B, G, 3, generator=generator), dim=-1)
+    width = torch.rand(B, G, generator=generator) * 0.08
+    mask = torch.rand(B, G, generator=generator) > 0.3
+    t = match_grasps(contacts, gt, base, appr, width, mask, radius=0.02)
+    for b in range(B):
+        for m in range(M):
+            d = (gt[b] - contacts[b, m]).norm(dim=-1)
+            d[~mask[b]] = float("inf")
+            j = int(d.argmin())
+            ok = bool(d[j] <= 0.02)
+            assert bool(t.matched[b, m]) == ok
+            if ok:
+                assert int(t.gt_index[b, m]) == j
+                torch.testing.assert_close(t.baseline[b, m], base[b, j])
+                torch.testing.assert_close(t.width[b, m], width[b, j])
+
+
+def test_matching_with_no_ground_truth():
+    t = match_grasps(torch.rand(1, 5, 3), torch.zeros(1, 0, 3), torch.zeros(1, 0, 3), torch.zeros(1, 0, 3),
+                     torch.zeros(1, 0), torch.zeros(1, 0, dtype=torch.bool))  # fmt: skip
+    assert not t.matched.any() and t.baseline.shape == (1, 5, 3)
+
+
+def test_surface_patches(generator):
+    gt = torch.rand(1, 300, 3, generator=generator) * 0.1
+    c = torch.rand(1, 7, 3, generator=generator) * 0.1
+    pts, mask = surface_patches(c, gt, k=10, radius=0.03)
+    assert pts.shape == (1, 7, 10, 3) and mask.shape == (1, 7, 10)
+    for m in range(7):
+        d = (gt[0] - c[0, m]).norm(dim=-1)
+        want = set(torch.nonzero(d < 0.03).flatten().tolist())
+        got_d = (pts[0, m] - c[0, m]).norm(dim=-1)
+        assert (got_d[mask[0, m]] <= 0.03 + 1e-6).all()
+        assert int(mask[0, m].sum()) == min(10, len(want))

@@ -1,0 +1,175 @@
+"""Training end to end on real generated scenes: every ablation cell, the CLI, resume, bad batches, learning."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import open_dict
+
+from vmfcontact.train import build_model, run
+
+ROOT = Path(__file__).resolve().parents[1]
+FAST = ["max_steps=4", "pretrain_steps=2", "trainer.check_val_every_n_epoch=100", "logger=none"]
+
+
+def compose_cfg(overrides, out_dir):
+    """The config ``python train.py <overrides>`` would run, with its run directory set to out_dir."""
+    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("train", overrides=overrides, return_hydra_config=True)
+    with open_dict(cfg):
+        cfg.hydra.runtime.output_dir = str(out_dir)
+    HydraConfig.instance().set_config(cfg)
+    with open_dict(cfg):
+        del cfg["hydra"]
+    return cfg
+
+
+def data_overrides(smoke_data):
+    return [f"data.data_dir={smoke_data['id']}", f"data.ood_dir={smoke_data['ood']}", "data.generate=null"]
+
+
+ABLATION = [(e, l, r) for e in ("pointnet2", "pointnext", "spotr") for l in ("cosine", "nll", "bayes") for r in (False, True)]
+
+
+@pytest.mark.parametrize("encoder,loss,recon", ABLATION)
+def test_every_ablation_cell_trains_and_writes_metrics(encoder, loss, recon, smoke_data, tmp_path):
+    cfg = compose_cfg(
+        ["experiment=smoke", f"encoder={encoder}", f"loss={loss}", f"recon={str(recon).lower()}", *FAST,
+         *data_overrides(smoke_data)], tmp_path)  # fmt: skip
+    result = run(cfg)
+    saved = json.loads((tmp_path / "metrics.json").read_text())
+    assert saved["config"] == {**result["config"]} and saved["config"]["encoder"] == encoder
+    assert saved["config"]["loss"] == loss and saved["config"]["recon"] is recon
+    assert saved["global_step"] == 4
+    for split in ("val", "test", "ood"):
+        assert split in saved
+        keys = set(saved[split])
+        assert {"one_minus_cos", "angle_deg", "ausc_al", "ause_al", "score_ap", "width_mae"} <= keys
+        # epistemic and total uncertainty exist only where a flow gives evidence (the Bayesian loss)
+        assert ({"ausc_ep", "ause_ep", "ausc_total", "ause_total", "log_evidence"} <= keys) == (loss == "bayes")
+    v = saved["test"]["one_minus_cos"]
+    assert v is None or 0.0 <= v <= 2.0
+    ckpt = torch.load(tmp_path / "checkpoints" / "last.ckpt", weights_only=False)
+    assert ckpt["global_step"] == 4 and ckpt["vmfcontact_config"]["recon"] is recon
+    model, _ = build_model(cfg)
+    assert (model.flow is not None) == (loss == "bayes") and (model.folding is not None) == recon
+
+
+def test_cli_runs_the_smoke_experiment(smoke_data, tmp_path):
+    env = {**os.environ, "WANDB_MODE": "offline", "WANDB_SILENT": "true"}
+    cmd = [sys.executable, "train.py", "experiment=smoke", "encoder=pointnext", "loss=bayes", "recon=true",
+           "max_steps=4", "pretrain_steps=2", *data_overrides(smoke_data), f"hydra.run.dir={tmp_path}"]  # fmt: skip
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    saved = json.loads((tmp_path / "metrics.json").read_text())
+    assert saved["global_step"] == 4 and math.isfinite(saved["val"]["log_evidence"])
+    assert list((tmp_path / "wandb").glob("offline-run-*")), "the default logger is wandb, offline"
+    assert list((tmp_path / "plots").glob("sparsification_step*.png"))
+    # a bad key is named
+    bad = subprocess.run([sys.executable, "train.py", "experiment=smoke", "loss.weigths.width=3"], cwd=ROOT,
+                         env=env, capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert bad.returncode != 0 and "weigths" in bad.stderr
+
+
+def test_resume_continues_from_the_saved_step(smoke_data, tmp_path):
+    base = ["experiment=smoke", "encoder=pointnet2", "loss=nll", *data_overrides(smoke_data), "logger=none",
+            "trainer.check_val_every_n_epoch=100", "pretrain_steps=2"]  # fmt: skip
+    first = run(compose_cfg([*base, "max_steps=4"], tmp_path))
+    assert first["global_step"] == 4 and first["start_step"] == 0
+    second = run(compose_cfg([*base, "max_steps=8", "ckpt_path=last"], tmp_path))
+    assert second["start_step"] == 4 and second["global_step"] == 8
+
+
+def test_nan_batches_are_caught_with_a_clear_message(smoke_data, tmp_path):
+    from vmfcontact.data.datamodule import SceneDataset, collate_scenes, scene_files
+    from vmfcontact.lit import VmfContactModule
+
+    cfg = compose_cfg(["experiment=smoke", "encoder=pointnext", "loss=bayes", *data_overrides(smoke_data)], tmp_path)
+    model, objective = build_model(cfg)
+    module = VmfContactModule(model, objective)
+    ds = SceneDataset(scene_files(smoke_data["id"])[:2], num_points=2048, num_gt_points=1024)
+    batch = collate_scenes([ds[0], ds[1]])
+    bad = {**batch, "points": batch["points"].clone()}
+    bad["points"][0, 5, 1] = float("nan")
+    with pytest.raises(ValueError, match="xyz"):
+        module.training_step(bad, 0)
+    with torch.no_grad():
+        model.heads.width[-1].bias.fill_(float("nan"))  # a head that has diverged
+    with pytest.raises(FloatingPointError, match="non-finite training loss.*width"):
+        module.training_step(batch, 0)
+
+
+def _fixed_batches(smoke_data):
+    from vmfcontact.data.datamodule import SceneDataset, collate_scenes, scene_files
+
+    torch.manual_seed(0)  # the point subsets
+    train = collate_scenes([SceneDataset(scene_files(smoke_data["id"])[:2], 2048, 2048)[i] for i in range(2)])
+    ood = collate_scenes([SceneDataset(scene_files(smoke_data["ood"]), 2048, 2048)[i] for i in range(2)])
+    return train, ood
+
+
+def _fit(overrides, batch, steps, tmp_path):
+    """A module trained on one fixed batch for ``steps`` steps (plain loop, same steps as the Trainer's)."""
+    from vmfcontact.lit import VmfContactModule
+
+    torch.manual_seed(0)
+    cfg = compose_cfg(["experiment=smoke", "encoder=pointnext", "optim.lr=3e-3", *overrides], tmp_path)
+    model, objective = build_model(cfg)
+    module = VmfContactModule(model, objective, lr=cfg.optim.lr, flow_lr=cfg.optim.flow_lr, scheduler="none")
+    opt = module.configure_optimizers()
+    for step in range(steps):
+        loss = _train_step(module, batch, step)[0]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        if model.flow is not None:
+            model.flow.update_lipschitz(5)
+    return module.eval()
+
+
+def _evaluate(module, batch):
+    with torch.no_grad():
+        _, _, out, t = module._step(batch)
+    err = float((1 - (out.direction * t.baseline).sum(-1))[t.matched].mean())
+    return err, out
+
+
+def test_learning_drives_the_error_down(smoke_data, tmp_path):
+    """On 2 fixed scenes, 100 steps take 1 - cos (eval mode) from ~1 (random) to below 0.3."""
+    batch, _ = _fixed_batches(smoke_data)
+    before, _ = _evaluate(_fit(["loss=cosine"], batch, 0, tmp_path), batch)
+    after, _ = _evaluate(_fit(["loss=cosine"], batch, 100, tmp_path), batch)
+    print(f"1 - cos: {before:.3f} before, {after:.3f} after 100 steps")
+    assert before > 0.6 and after < 0.3, (before, after)
+
+
+def test_bayesian_evidence_is_higher_on_training_scenes_than_ood(smoke_data, tmp_path):
+    """40 NLL pre-training steps, then 200 Bayesian steps (flow lr 1e-2): mean log-evidence on the objects
+    of the training scenes exceeds that on the objects of out-of-distribution scenes by > 1 nat."""
+    batch, ood = _fixed_batches(smoke_data)
+    module = _fit(["loss=bayes", "pretrain_steps=40", "optim.flow_lr=1e-2"], batch, 240, tmp_path)
+
+    def object_evidence(b):
+        out = _evaluate(module, b)[1]
+        on_object = torch.gather(b["point_object_ids"], 1, out.index) >= 0
+        return float(out.log_evidence[on_object].mean())
+
+    ev_id, ev_ood = object_evidence(batch), object_evidence(ood)
+    print(f"log-evidence on objects: training scenes {ev_id:.2f}, OOD scenes {ev_ood:.2f}")
+    assert ev_id > ev_ood + 1.0, (ev_id, ev_ood)
+
+
+def _train_step(module, batch, step):
+    """One training step at an explicit global step (outside a Trainer)."""
+    model, objective = module.model, module.objective
+    use_flow = objective.flow_active(step)
+    out = model(batch["points"], batch["normals"], use_flow=use_flow, use_folding=False)
+    flow_loss = model.flow.loss(out.features.detach()) if use_flow else None
+    return (*objective(out, batch, step, flow_loss),) + (out,)
