@@ -6,9 +6,11 @@ PY := .venv/bin/python
 setup:
 	bash scripts/setup.sh
 
-## demo: set up, then run the main job on a small CPU default
+## demo: set up, then run the main job on a small CPU default: generate a small dataset, train a small
+## PointNeXt + Bayesian + reconstruction model, evaluate it (in-distribution and OOD), print the metrics
 demo: setup
 	$(PY) -m vmfcontact.selfcheck
+	$(PY) train.py experiment=demo
 
 ## test: set up, then run the whole test suite
 test: setup

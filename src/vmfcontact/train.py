@@ -115,5 +115,28 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     }
     _atomic_json(out_dir / "metrics.json", result)
     OmegaConf.save(cfg, out_dir / "config.yaml")
-    print(f"[vmfcontact] wrote {out_dir / 'metrics.json'}")
+    print(summary(result, out_dir))
     return result
+
+
+def summary(result: dict[str, Any], out_dir: Path) -> str:
+    """A printed table of the final metrics and where the run's files are."""
+    keys = ["one_minus_cos", "angle_deg", "ausc_al", "ause_al", "ausc_ep", "ause_ep", "ausc_total", "ause_total",
+            "score_ap", "width_mae", "log_evidence"]  # fmt: skip
+    splits = [s for s in ("val", "test", "ood") if s in result]
+    lines = [f"\n[vmfcontact] {result['config']['encoder']} loss={result['config']['loss']} "
+             f"recon={result['config']['recon']}: {result['global_step']} steps in {result['seconds']} s", ""]  # fmt: skip
+    lines.append("| metric | " + " | ".join(splits) + " |")
+    lines.append("|---|" + "---|" * len(splits))
+    for k in keys:
+        if any(k in result[s] for s in splits):
+            cells = [("/" if result[s].get(k) is None else f"{result[s][k]:.4g}") for s in splits]
+            lines.append(f"| {k} | " + " | ".join(cells) + " |")
+    lines += ["", f"metrics:    {out_dir / 'metrics.json'}", f"plots:      {out_dir / 'plots'}",
+              f"checkpoint: {result['checkpoint']}"]  # fmt: skip
+    wandb_dirs = sorted((out_dir / "wandb").glob("offline-run-*")) if (out_dir / "wandb").is_dir() else []
+    if wandb_dirs:
+        lines.append(f"dashboard:  offline wandb run {wandb_dirs[-1]} (upload: wandb sync {wandb_dirs[-1]})")
+    elif (out_dir / "wandb").is_dir():
+        lines.append("dashboard:  online wandb run (see the link printed above)")
+    return "\n".join(lines)
