@@ -24,8 +24,11 @@ def test_cosine_loss_range_and_weights(generator):
     torch.testing.assert_close(losses.cosine_loss(a, -a), torch.tensor(2.0, dtype=torch.float64))
     w = (torch.rand(2, 50, generator=generator) > 0.5).double()
     torch.testing.assert_close(losses.cosine_loss(a, b, weight=w), per[w.bool()].mean())
-    # every weight zero: mean is 0, not NaN
-    assert float(losses.cosine_loss(a, b, weight=torch.zeros(2, 50))) == 0.0
+    # every weight zero (nothing matched): 0 with a zero, finite gradient even under a large loss weight
+    a32 = a.float().requires_grad_()
+    zero = losses.cosine_loss(a32, b.float(), weight=torch.zeros(2, 50))
+    (10.0 * zero).backward()
+    assert float(zero) == 0.0 and torch.isfinite(a32.grad).all() and float(a32.grad.abs().max()) == 0.0
 
 
 def test_nll_matches_scipy(generator):

@@ -39,7 +39,11 @@ def _reduce(loss: Tensor, weight: Tensor | None, reduction: str) -> Tensor:
     if reduction == "mean":
         if weight is None:
             return loss.mean()
-        return loss.sum() / weight.sum().clamp_min(torch.finfo(loss.dtype).tiny)
+        # no weight at all (e.g. no contact matched in the batch): 0 with zero gradient. A tiny clamp of the
+        # denominator instead would scale the gradient by ~1e38, overflow, and turn 0 * inf into NaN.
+        den = weight.sum()
+        empty = den <= 0
+        return torch.where(empty, loss.sum() * 0.0, loss.sum() / torch.where(empty, torch.ones_like(den), den))
     raise ValueError(f"reduction must be 'mean', 'sum' or 'none', got {reduction!r}")
 
 

@@ -152,6 +152,15 @@ class VmfContactModule(L.LightningModule):
             self.log(f"train/{k}", v, batch_size=bs)
         return loss
 
+    def on_before_optimizer_step(self, optimizer: torch.optim.Optimizer) -> None:
+        """Refuse to apply non-finite gradients (clipping would spread them into every weight)."""
+        bad = [n for n, p in self.named_parameters() if p.grad is not None and not torch.isfinite(p.grad).all()]
+        if bad:
+            raise FloatingPointError(
+                f"non-finite gradients at step {self.global_step} in {len(bad)} parameter(s), e.g. {bad[:3]}; "
+                "the update was not applied. Lower the learning rate (optim.lr / optim.flow_lr) or check the inputs."
+            )
+
     def on_train_start(self) -> None:
         self.start_step = int(self.global_step)
 
