@@ -41,7 +41,8 @@ def _cfg(encoder: str, batch: int):
 def _batch(scene: str | None, n: int, b: int, device: str) -> dict[str, torch.Tensor]:
     from vmfcontact.data.datamodule import SceneDataset, collate_scenes
 
-    files = [scene] if scene else sorted(glob.glob(str(ROOT / "data/cache/*/scene_*.npz")))[:1]
+    found = sorted(glob.glob(str(ROOT / "data/cache/*everyday*/scene_*.npz"))) or sorted(glob.glob(str(ROOT / "data/cache/*/scene_*.npz")))
+    files = [scene] if scene else found[:1]
     if files:
         ds = SceneDataset(files, num_points=n, num_gt_points=8192)
         batch = collate_scenes([ds[0] for _ in range(b)])

@@ -7,8 +7,8 @@ defaults:
   - override /scale: tiny
 
 recon: true
-max_steps: 300
-pretrain_steps: 100
+max_steps: 1500
+pretrain_steps: 500
 run_test: true
 
 model:
