@@ -26,7 +26,7 @@ UNCERTAINTIES = {
 }
 
 
-class _EvalMetrics(torch.nn.Module):
+class EvalMetrics(torch.nn.Module):
     """Metrics of one evaluation set (val, test, ood)."""
 
     def __init__(self, with_flow: bool, fractions: list[float] | None) -> None:
@@ -112,7 +112,7 @@ class VmfContactModule(L.LightningModule):
         self.lipschitz_iterations = lipschitz_iterations
         self.plot_dir, self.num_logged_clouds = plot_dir, num_logged_clouds
         with_flow = model.flow is not None
-        self.eval_metrics = torch.nn.ModuleDict({s: _EvalMetrics(with_flow, fractions) for s in ("val", "test", "ood")})
+        self.eval_metrics = torch.nn.ModuleDict({s: EvalMetrics(with_flow, fractions) for s in ("val", "test", "ood")})
         self.final_metrics: dict[str, dict[str, float]] = {}
         self.run_config: dict | None = None  # the composed Hydra config, stored in checkpoints
         self.start_step = 0  # the step training (re)started from

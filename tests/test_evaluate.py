@@ -1,0 +1,94 @@
+"""vmfcontact.evaluate on tiny models trained in-process on real generated scenes."""
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from test_train import FAST, ROOT, compose_cfg, data_overrides
+from vmfcontact.evaluate import METRIC_KEYS, evaluate, load_checkpoint, ood_detection
+from vmfcontact.train import run
+
+
+def _train(loss, recon, smoke_data, out_dir):
+    cfg = compose_cfg(["experiment=smoke", "encoder=pointnet2", f"loss={loss}", f"recon={recon}", *FAST, "run_test=false",
+                       *data_overrides(smoke_data)], out_dir)  # fmt: skip
+    run(cfg)
+    return out_dir
+
+
+@pytest.fixture(scope="module")
+def runs(smoke_data, tmp_path_factory):
+    return {
+        "bayes": _train("bayes", "true", smoke_data, tmp_path_factory.mktemp("bayes_run")),
+        "cosine": _train("cosine", "false", smoke_data, tmp_path_factory.mktemp("cosine_run")),
+    }
+
+
+def test_bayes_model_has_every_field(runs, smoke_data):
+    res = evaluate(run_dir=runs["bayes"])
+    saved = json.loads((runs["bayes"] / "eval.json").read_text())
+    assert saved == json.loads(json.dumps(res))
+    assert saved["config"]["loss"] == "bayes" and saved["config"]["recon"] is True
+    assert saved["config"]["encoder"] == "pointnet2" and saved["config"]["global_step"] == 4
+    assert saved["test"]["num_scenes"] == 2 and saved["ood"]["num_scenes"] == 2  # 8 scenes x 0.25; 2 OOD scenes
+    for split in ("test", "ood"):
+        assert set(METRIC_KEYS) <= set(saved[split])
+        assert math.isfinite(saved[split]["log_evidence"])
+        # errors, score AP and sparsification need matched contacts; the smoke OOD scenes (blobs) have no grasps
+        has_matches = saved[split]["num_matched"] > 0
+        assert has_matches or split == "ood"
+        for k in ("one_minus_cos", "score_ap", "ausc_al", "ause_al", "ausc_ep", "ause_ep", "ausc_total", "ause_total"):
+            assert (saved[split][k] is not None) == has_matches, (split, k)
+        if has_matches:
+            assert 0.0 <= saved[split]["one_minus_cos"] <= 2.0 and 0.0 <= saved[split]["angle_deg"] <= 180.0
+            assert saved[split]["ausc_al"] >= saved[split]["ause_al"] >= -1e-9  # AUSE = AUSC - oracle area >= 0 ... <= AUSC
+    for kind, n_id in (("per_scene", 2), ("per_contact", None)):
+        d = saved["ood_detection"][kind]
+        assert 0.0 <= d["auroc"] <= 1.0 and 0.0 <= d["aupr"] <= 1.0, kind
+        if n_id is not None:
+            assert d["num_id"] == n_id and d["num_ood"] == 2
+    # per contact only contacts on object points count: fewer than all 2 scenes x N' candidates
+    assert 0 < saved["ood_detection"]["per_contact"]["num_id"] <= 2 * 2000
+    assert (runs["bayes"] / saved["plots"]["test"]).stat().st_size > 1000  # a real PNG
+    assert "ood" not in saved["plots"]  # no matched contacts, no curve
+    # deterministic: the same numbers again
+    again = evaluate(run_dir=runs["bayes"], out=runs["bayes"] / "again.json")
+    assert again["test"] == res["test"] and again["ood_detection"] == res["ood_detection"]
+
+
+def test_cosine_model_has_null_epistemic_fields(runs):
+    res = evaluate(ckpt=runs["cosine"] / "checkpoints" / "last.ckpt", batch_size=1)
+    assert (runs["cosine"] / "eval.json").is_file()
+    for split in ("test", "ood"):
+        for k in ("ausc_ep", "ause_ep", "ausc_total", "ause_total", "log_evidence"):
+            assert res[split][k] is None, (split, k)
+    assert res["test"]["ausc_al"] is not None and res["test"]["score_ap"] is not None  # aleatoric ranking exists without a flow
+    for kind in ("per_scene", "per_contact"):
+        assert res["ood_detection"][kind]["auroc"] is None and res["ood_detection"][kind]["aupr"] is None
+
+
+def test_ood_detection_scores():
+    perfect = ood_detection(torch.tensor([0.1, 0.2, 0.3]), torch.tensor([0.5, 0.9]))
+    assert perfect["auroc"] == pytest.approx(1.0) and perfect["aupr"] == pytest.approx(1.0)
+    reversed_ = ood_detection(torch.tensor([0.5, 0.9]), torch.tensor([0.1, 0.2, 0.3]))
+    assert reversed_["auroc"] == pytest.approx(0.0)
+    assert ood_detection(torch.tensor([0.1]), torch.zeros(0))["auroc"] is None
+
+
+def test_bad_inputs_name_the_path(runs, tmp_path):
+    missing = tmp_path / "nope" / "last.ckpt"
+    with pytest.raises(FileNotFoundError, match=str(missing)):
+        evaluate(ckpt=missing)
+    corrupt = tmp_path / "corrupt.ckpt"
+    corrupt.write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match=str(corrupt)):
+        load_checkpoint(corrupt)
+    with pytest.raises(FileNotFoundError, match="no_such_scenes"):
+        evaluate(run_dir=runs["cosine"], data_dir=tmp_path / "no_such_scenes", out=tmp_path / "e.json")
+    proc = subprocess.run([sys.executable, "-m", "vmfcontact.evaluate", f"ckpt={missing}"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert proc.returncode != 0 and str(missing) in proc.stderr and "Traceback" not in proc.stderr
