@@ -178,24 +178,36 @@ class PointNeXtEncoder(PointEncoder):
         self.decoder = PointNeXtDecoder(channels[1:], layers=decoder_layers)
         self._build_head(channels[1], channels[-1], attention, attention_args)
 
-    def _npoints(self) -> list[int]:
-        n = [self.num_contacts]
-        for s in self.strides:
-            n.append(max(1, n[-1] // s))
-        return n
-
     def encode(self, xyz: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
-        f = self.stem(xyz)
-        p = xyz
-        pts, feats, index = [], [], None
-        for stage, npoint in zip(self.stages, self._npoints()):
-            p, f, sub = stage[0](p, f, npoint)
-            index = sub if index is None else index
-            if len(stage) > 1:  # the blocks of a stage share radius and nsample: one ball query
-                nbr = ball_query(p, p, stage[1].radius, stage[1].nsample)
-                for block in stage[1:]:
-                    f = block(p, f, nbr)
-            pts.append(p)
-            feats.append(f)
-        out = self.decoder(pts, feats)
-        return pts[0], out, index, pts[-1], feats[-1]
+        pts, feats, index = run_stages(self.stages, xyz, self.stem(xyz), stage_sizes(self.num_contacts, self.strides))
+        return pts[0], self.decoder(pts, feats), index, pts[-1], feats[-1]
+
+
+def stage_sizes(num_contacts: int, strides: Sequence[int]) -> list[int]:
+    """Points per stage: ``num_contacts`` at the contact level, then divided by each stride (at least 1)."""
+    n = [num_contacts]
+    for s in strides:
+        n.append(max(1, n[-1] // s))
+    return n
+
+
+def run_stages(
+    stages: nn.ModuleList, xyz: Tensor, features: Tensor, sizes: Sequence[int]
+) -> tuple[list[Tensor], list[Tensor], Tensor]:
+    """Run ``[set abstraction, block, block, ...]`` stages (PointNeXt, SPoTr) from the input cloud down.
+
+    xyz ``(B, N, 3)``, features ``(B, N, C)``; ``sizes[i]`` points at stage i. Returns the positions and
+    features of every stage and the input indices ``(B, sizes[0])`` of the first (contact) level.
+    """
+    p, f = xyz, features
+    pts, feats, index = [], [], None
+    for stage, npoint in zip(stages, sizes):
+        p, f, sub = stage[0](p, f, npoint)
+        index = sub if index is None else index
+        if len(stage) > 1:  # the blocks of a stage share radius and nsample: one ball query
+            nbr = ball_query(p, p, stage[1].radius, stage[1].nsample)
+            for block in stage[1:]:
+                f = block(p, f, nbr)
+        pts.append(p)
+        feats.append(f)
+    return pts, feats, index

@@ -33,7 +33,7 @@ import torch
 from torch import Tensor, nn
 
 from vmfcontact.nn.encoders.base import LinearBNAct, PointEncoder, SharedMLP
-from vmfcontact.nn.encoders.pointnext import PointNeXtDecoder
+from vmfcontact.nn.encoders.pointnext import PointNeXtDecoder, run_stages, stage_sizes
 from vmfcontact.ops import ball_query, farthest_point_sample, gather_points
 
 __all__ = ["SPoTrSetAbstraction", "LPAMLP", "SPoTrEncoder"]
@@ -181,19 +181,5 @@ class SPoTrEncoder(PointEncoder):
         self._build_head(channels[1], channels[-1], attention, attention_args)
 
     def encode(self, xyz: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
-        f = self.stem(xyz)
-        p = xyz
-        n = self.num_contacts
-        pts, feats, index = [], [], None
-        for i, stage in enumerate(self.stages):
-            if i > 0:
-                n = max(1, n // self.strides[i - 1])
-            p, f, sub = stage[0](p, f, n)
-            index = sub if index is None else index
-            if len(stage) > 1:  # the blocks of a stage share radius and nsample: one ball query
-                nbr = ball_query(p, p, stage[1].radius, stage[1].nsample)
-                for block in stage[1:]:
-                    f = block(p, f, nbr)
-            pts.append(p)
-            feats.append(f)
+        pts, feats, index = run_stages(self.stages, xyz, self.stem(xyz), stage_sizes(self.num_contacts, self.strides))
         return pts[0], self.decoder(pts, feats), index, pts[-1], feats[-1]
