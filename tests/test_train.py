@@ -171,5 +171,5 @@ def _train_step(module, batch, step):
     model, objective = module.model, module.objective
     use_flow = objective.flow_active(step)
     out = model(batch["points"], batch["normals"], use_flow=use_flow, use_folding=False)
-    flow_loss = model.flow.loss(out.features.detach()) if use_flow else None
+    flow_loss = -out.log_density.mean() if use_flow else None
     return (*objective(out, batch, step, flow_loss),) + (out,)

@@ -127,9 +127,7 @@ class VmfContactModule(L.LightningModule):
         use_flow = self.model.flow is not None and (not self.training or self.objective.flow_active(step))
         use_rec = self.model.folding is not None and self.objective.reconstruction_active(step)
         out = self.model(batch["points"], batch["normals"], use_flow=use_flow, use_folding=use_rec)
-        flow_loss = None
-        if use_flow and self.training:
-            flow_loss = self.model.flow.loss(out.features.detach())
+        flow_loss = -out.log_density.mean() if use_flow and self.training else None
         loss, parts, targets = self.objective(out, batch, step, flow_loss)
         return loss, parts, out, targets
 

@@ -128,7 +128,11 @@ class DensityFlow(nn.Module):
 
         Detached unless ``evidence_gradient`` (the flow is then trained by :meth:`loss` alone).
         """
-        log_m = straight_through_clamp(self.log_budget + self.log_prob(features), *self.log_evidence_range)
+        return self.evidence_from_log_prob(self.log_prob(features))
+
+    def evidence_from_log_prob(self, log_prob: Tensor) -> Tensor:
+        """``log m`` from an already computed :meth:`log_prob` (one flow pass serves evidence and loss)."""
+        log_m = straight_through_clamp(self.log_budget + log_prob, *self.log_evidence_range)
         return log_m if self.evidence_gradient else log_m.detach()
 
     def loss(self, features: Tensor) -> Tensor:

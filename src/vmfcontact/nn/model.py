@@ -29,6 +29,7 @@ class GraspOutput:
     Likelihood (aleatoric): baseline ``(B, N', 3)`` unit mean mu_c; kappa ``(B, N')`` its concentration.
     Evidence and posterior (None without a flow): log_evidence ``(B, N')`` log m_c; prior_direction
       ``(B, N', 3)`` = -normal at the contact; posterior_direction ``(B, N', 3)``; posterior_kappa ``(B, N')``.
+      log_density ``(B, N')`` the flow's log-density of each contact's latent (its KL loss is ``-mean``).
     Scores: approach_scores ``(B, N', T)``; score_logit ``(B, N')`` (grasp success, pre-sigmoid).
     features ``(B, N', C)`` the contact features the heads saw.
     """
@@ -45,6 +46,7 @@ class GraspOutput:
     features: Tensor
     prior_direction: Tensor
     log_evidence: Tensor | None = None
+    log_density: Tensor | None = None
     posterior_direction: Tensor | None = None
     posterior_kappa: Tensor | None = None
     patches: Tensor | None = None
@@ -125,7 +127,8 @@ class VmfContact(nn.Module):
             prior_direction=prior_dir,
         )
         if self.flow is not None and use_flow:
-            out.log_evidence = self.flow.log_evidence(feats)
+            out.log_density = self.flow.log_prob(feats)
+            out.log_evidence = self.flow.evidence_from_log_prob(out.log_density)
             k0 = torch.full_like(out.log_evidence, self.prior_concentration)
             out.posterior_direction, out.posterior_kappa = vmf.posterior_update(
                 prior_dir, k0, h.mean, out.log_evidence.exp(), exact=self.exact_posterior
