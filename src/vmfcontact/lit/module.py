@@ -59,7 +59,8 @@ class EvalMetrics(torch.nn.Module):
         curves: dict[str, dict[str, Tensor]] = {}
         for name, metric in (("one_minus_cos", self.one_minus_cos), ("angle_deg", self.angle_deg), ("width_mae", self.width_mae)):
             vals[name] = float(metric.compute()) if metric.update_count else math.nan
-        vals["score_ap"] = float(self.score_ap.compute()) if self.score_ap.update_count else math.nan
+        # AP is undefined without a positive (matched) contact; one_minus_cos is updated exactly when there is one
+        vals["score_ap"] = float(self.score_ap.compute()) if self.one_minus_cos.update_count else math.nan
         if self.log_evidence is not None:
             vals["log_evidence"] = float(self.log_evidence.compute())
         for k in self.kinds:
