@@ -73,6 +73,25 @@ def table(title: str, header: list[str], rows: list[list[str]]) -> None:
         print("  ".join(c.ljust(w) for c, w in zip(r, widths)))
 
 
+def round_robin(fns: dict[str, Callable[[], object]], repeats: int, sync: bool) -> tuple[dict, dict]:
+    """Outputs (from a warm-up call) and best-of-``repeats`` seconds of each function, timed round-robin so
+    that a fluctuating machine load hits all alike; functions slower than 1 s are timed once."""
+    outs = {k: fn() for k, fn in fns.items()}
+    times = dict.fromkeys(fns, float("inf"))
+    for r in range(repeats):
+        for k, fn in fns.items():
+            if r >= 1 and times[k] > 1.0:
+                continue
+            if sync:
+                torch.cuda.synchronize()
+            t0 = time.perf_counter()
+            fn()
+            if sync:
+                torch.cuda.synchronize()
+            times[k] = min(times[k], time.perf_counter() - t0)
+    return outs, times
+
+
 def bench_fps(b: int, n: int, m: int, device: str, repeats: int) -> None:
     xyz = scene(b, n).to(device)
     sync = device == "cuda"
@@ -109,20 +128,9 @@ def bench_fps(b: int, n: int, m: int, device: str, repeats: int) -> None:
                 "o3d",
             )
         )
-    # round-robin over the variants, best of `repeats`: a fluctuating machine load hits all alike
-    outs = [fn() for _, fn, _ in variants]  # warm-up, and the outputs to compare
-    times = [float("inf")] * len(variants)
-    for r in range(repeats):
-        for i, (_, fn, _) in enumerate(variants):
-            if r >= 1 and times[i] > 1.0:  # slow variants (the CGN loop under load): one timed run is enough
-                continue
-            if sync:
-                torch.cuda.synchronize()
-            t0 = time.perf_counter()
-            fn()
-            if sync:
-                torch.cuda.synchronize()
-            times[i] = min(times[i], time.perf_counter() - t0)
+    outs_by_name, times_by_name = round_robin({name: fn for name, fn, _ in variants}, repeats, sync)
+    outs = [outs_by_name[name] for name, _, _ in variants]
+    times = [times_by_name[name] for name, _, _ in variants]
     results = []
     for (name, _, kind), t, out in zip(variants, times, outs):
         if kind == "idx":
@@ -204,19 +212,7 @@ def bench_queries(
     if not with_reference:
         fns = {k: v for k, v in fns.items() if "reference" not in k}
     sync = device == "cuda"
-    outs = {k: fn() for k, fn in fns.items()}  # warm-up and results
-    times = dict.fromkeys(fns, float("inf"))
-    for r in range(repeats):  # round-robin, best of repeats
-        for k, fn in fns.items():
-            if r >= 1 and times[k] > 1.0:
-                continue
-            if sync:
-                torch.cuda.synchronize()
-            t0 = time.perf_counter()
-            fn()
-            if sync:
-                torch.cuda.synchronize()
-            times[k] = min(times[k], time.perf_counter() - t0)
+    outs, times = round_robin(fns, repeats, sync)
     ref_ball = outs["ball_query (auto)"]
     ref_knn = outs["knn"][1].sort(-1).values
     rows = []

@@ -106,8 +106,6 @@ def evaluate_split(
                 scene_ev.append(sel.mean().reshape(1))
     vals, curves = metrics.compute()
     res: dict[str, float | None] = {k: _finite_or_none(vals.get(k)) for k in METRIC_KEYS}
-    if num_matched == 0:
-        res["score_ap"] = None  # no positive contact: average precision is undefined
     res["num_scenes"], res["num_matched"] = num_scenes, num_matched
     cat = lambda xs: torch.cat(xs) if xs else torch.zeros(0)  # noqa: E731
     return res, curves, cat(contact_ev), cat(scene_ev)

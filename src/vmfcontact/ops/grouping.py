@@ -93,6 +93,13 @@ def _check_radius(radius: float) -> float:
     return r
 
 
+def _point_sq_dist(p: Tensor, c: Tensor) -> Tensor:
+    """Squared distances ``(N,)`` from points p ``(N, 3)`` to one centre c ``(3,)``, summed in the same order
+    as :func:`square_distance` so that references and fast versions agree bit for bit."""
+    dx, dy, dz = p[:, 0] - c[0], p[:, 1] - c[1], p[:, 2] - c[2]
+    return (dx * dx + dy * dy) + dz * dz
+
+
 def ball_query_reference(xyz: Tensor, centers: Tensor, radius: float, k: int) -> Tensor:
     """Reference ball query (a loop over centres); see :func:`ball_query` for the semantics."""
     k = _check_query(xyz, centers, k)
@@ -102,10 +109,7 @@ def ball_query_reference(xyz: Tensor, centers: Tensor, radius: float, k: int) ->
     for b in range(bsz):
         p = xyz[b]
         for j in range(m):
-            c = centers[b, j]
-            dx, dy, dz = p[:, 0] - c[0], p[:, 1] - c[1], p[:, 2] - c[2]
-            d = dx * dx + dy * dy
-            d = d + dz * dz
+            d = _point_sq_dist(p, centers[b, j])
             inside = torch.nonzero(d < r2).flatten()[:k]
             if inside.numel() == 0:
                 inside = torch.argmin(d).reshape(1)
@@ -230,10 +234,7 @@ def knn_reference(xyz: Tensor, centers: Tensor, k: int) -> tuple[Tensor, Tensor]
     for b in range(bsz):
         p = xyz[b]
         for j in range(m):
-            c = centers[b, j]
-            dx, dy, dz = p[:, 0] - c[0], p[:, 1] - c[1], p[:, 2] - c[2]
-            d = dx * dx + dy * dy
-            d = d + dz * dz
+            d = _point_sq_dist(p, centers[b, j])
             order = torch.sort(d, stable=True).indices[:k]
             idx[b, j] = order
             dist[b, j] = d[order]
