@@ -34,3 +34,17 @@ def smoke_data(tmp_path_factory):
         "id": ensure_dataset(root / "everyday", 8, "everyday", 0, SMOKE_SIM),
         "ood": ensure_dataset(root / "blobs", 2, "blobs", 1, SMOKE_SIM),
     }
+
+
+@pytest.fixture(scope="session")
+def smoke_ckpt(smoke_data, tmp_path_factory):
+    """A checkpoint of the smoke preset (PointNeXt, Bayesian loss, reconstruction, 30 steps) trained on ``smoke_data``."""
+    from test_train import compose_cfg, data_overrides
+
+    from vmfcontact.train import run
+
+    out = tmp_path_factory.mktemp("smoke_run")
+    cfg = compose_cfg(["experiment=smoke", "encoder=pointnext", "loss=bayes", "recon=true", "logger=none", "run_test=false",
+                       "trainer.check_val_every_n_epoch=100", *data_overrides(smoke_data)], out)  # fmt: skip
+    run(cfg)
+    return out / "checkpoints" / "last.ckpt"

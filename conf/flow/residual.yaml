@@ -1,11 +1,17 @@
 # normflows residual flow on a trainable 20-component GMM base, over a NatPN-style projected latent.
+# Eval-mode log-det: exact (latent_dim VJPs + slogdet; deterministic). Training: normflows' unbiased estimator.
 _target_: vmfcontact.nn.flow.DensityFlow
+family: residual           # residual | coupling | autoregressive | radial (one option file each)
+estimator: exact           # exact | truncated (see residual_truncated.yaml)
 in_dim: ${encoder.out_dim}
-latent_dim: 16             # null: the flow models the full features (paper; slow in eval mode)
+latent_dim: 16             # null: the flow models the full features (paper; use estimator=truncated there)
 num_blocks: 4
 hidden_dim: 64
 n_modes: 20
 lipschitz_const: 0.97
+eval_terms: 4              # used by estimator=truncated only
+eval_probes: 1
+probe_seed: 0
 budget: normal             # log N_H: constant | half_dim | dim | normal
 log_evidence_range: [-30.0, 30.0]
 detach_input: true         # the flow models the features; it does not reshape the encoder

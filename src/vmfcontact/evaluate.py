@@ -72,7 +72,10 @@ def load_checkpoint(path: str | Path) -> tuple[VmfContact, GraspObjective, dict[
     try:
         model.load_state_dict(state, strict=True)
     except RuntimeError as e:
-        raise ValueError(f"checkpoint {path}: weights do not match its config: {e}") from e
+        lines = [ln.strip() for ln in str(e).splitlines()[1:] if ln.strip()] or [str(e)]
+        more = f" ... ({len(lines) - 3} more)" if len(lines) > 3 else ""
+        raise ValueError(f"checkpoint {path}: weights do not match its config (a checkpoint of another config?): "
+                         + "; ".join(lines[:3]) + more) from e
     model.eval()
     return model, objective, cfg, int(ckpt.get("global_step", -1))
 

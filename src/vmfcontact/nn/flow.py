@@ -1,15 +1,30 @@
-"""Feature density -> evidence: a normflows residual flow on a trainable Gaussian-mixture base.
+"""Feature density -> evidence: a normflows flow on a trainable Gaussian-mixture base, with a chosen estimator.
 
-The paper puts a residual flow on the 240-d contact features. Evaluating a residual flow's log-density is
-the hidden cost of "uncertainty in one forward pass": normflows' eval-mode estimator sums at least 21
-power-series terms (design.md section 5, 12 s for 2000 x 240 features on 2 threads). We therefore follow
-NatPN and model a small latent (``latent_dim``, default 16): the features are projected by a matrix with
-orthonormal rows (a learned 16-d subspace; orthonormality stops the projection from collapsing the
-latent onto a line, where every input, out-of-distribution ones included, would get the same high
-density) and batch-normalised without affine parameters. In training the log-det is normflows' unbiased stochastic
-estimator (Neumann-series gradients); in eval mode it is computed **exactly and deterministically**
-(the latent Jacobian, ``latent_dim`` vector-Jacobian products, then ``slogdet``), so evidence is
-reproducible and cheap. ``benchmarks/flow.py`` measures both against the full-dimensional flow.
+Evaluating a flow's log-density is the hidden cost of "uncertainty in one forward pass". normflows' residual
+flow, in eval mode, sums at least 21 power-series terms of its log-det with a fresh random probe on every
+call (design.md section 5): seconds per cloud at the paper's 240-d features, and two calls disagree. This
+module therefore makes the estimator an explicit, configured choice (``conf/flow/<option>.yaml``):
+
+* ``family="residual"`` (normflows ``Residual(LipschitzMLP)`` blocks, each followed by an ``AffineConstFlow``).
+  Training always uses normflows' unbiased stochastic log-det (Neumann-series gradients). Evaluation uses
+  ``estimator``:
+
+  - ``"exact"``: the block Jacobian from ``H`` vector-Jacobian products (VJPs), then ``slogdet``. Exact and
+    deterministic; cheap on a small latent, ``H`` VJPs per block at full dimension.
+  - ``"truncated"``: ``log det(I + J) ~ sum_{k<=K} (-1)^{k+1} tr(J^k) / k`` with ``K = eval_terms`` and each
+    trace from fixed probe vectors ``v_p`` (seeded Rademacher, the same for every point and every call, so a
+    point's evidence depends on that point alone); ``eval_probes`` of them cost ``K`` VJPs each. With
+    ``eval_probes=None`` (or >= H) the probes are the basis vectors and the traces are exact.
+
+* ``family="coupling"`` (RealNVP: normflows ``MaskedAffineFlow`` with alternating masks and tanh-bounded log-scales),
+  ``"autoregressive"`` (MAF: ``MaskedAffineAutoregressive`` + ``Permute``, evaluated in MADE's one-pass
+  direction), ``"radial"`` (``Radial``). Their log-det is exact and closed-form, the same in training and eval.
+
+Every family models ``latent_dim`` features: the contact features are projected by a matrix with orthonormal
+rows (NatPN; a learned subspace; orthonormality stops the projection collapsing the latent onto a line,
+where every input, out-of-distribution ones included, would get the same high density), then
+batch-normalised without affine parameters. ``latent_dim=None`` models the features themselves (the paper).
+All families evaluate deterministically in eval mode. ``benchmarks/evidence.py`` measures cost and quality.
 
 Evidence: ``log m = clamp(log N_H + log f(u))`` with a clamp that keeps the gradient (straight-through),
 and NatPN's budgets for ``log N_H``: ``constant`` (0), ``half_dim`` (H/2), ``dim`` (H), ``normal``
@@ -19,13 +34,22 @@ and NatPN's budgets for ``log N_H``: ``constant`` (0), ``half_dim`` (H/2), ``dim
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import normflows as nf
 import torch
 from torch import Tensor, nn
 from torch.nn.utils.parametrizations import orthogonal
 
-__all__ = ["DensityFlow", "straight_through_clamp", "BUDGETS"]
+__all__ = [
+    "DensityFlow",
+    "straight_through_clamp",
+    "residual_log_det_exact",
+    "residual_log_det_series",
+    "BUDGETS",
+    "FAMILIES",
+    "ESTIMATORS",
+]
 
 BUDGETS = {
     "constant": lambda h: 0.0,
@@ -33,6 +57,8 @@ BUDGETS = {
     "dim": lambda h: float(h),
     "normal": lambda h: 0.5 * math.log(4 * math.pi) * h,
 }
+ESTIMATORS = ("exact", "truncated")  # eval-mode log-det of the residual family
+COUPLING_LOG_SCALE_BOUND = 3.0  # |log-scale| per coupling layer (tanh-bounded: finite densities far from the data)
 
 
 def straight_through_clamp(x: Tensor, lo: float, hi: float) -> Tensor:
@@ -44,17 +70,82 @@ def straight_through_clamp(x: Tensor, lo: float, hi: float) -> Tensor:
     return x.detach().clamp(lo, hi) + (x - x.detach())
 
 
+# ----------------------------------------------------------------------------------------------- families
+# Each builder returns the flow layers of ``nf.NormalizingFlow`` (base -> data order) for a d-dim latent.
+# normflows' ``log_prob`` runs them backwards through ``inverse``: the density direction.
+
+
+def _residual_layers(d: int, hidden: int, num_blocks: int, lipschitz_const: float) -> list[nf.flows.Flow]:
+    layers: list[nf.flows.Flow] = []
+    for _ in range(num_blocks):
+        net = nf.nets.LipschitzMLP([d, hidden, hidden, d], init_zeros=True, lipschitz_const=lipschitz_const)
+        block = nf.flows.Residual(net, reduce_memory=True)
+        # the power-series distribution's parameters are read with .item(): constants, not weights
+        block.iresblock.geom_p.requires_grad_(False)
+        block.iresblock.lamb.requires_grad_(False)
+        # a trainable affine starting at the identity: the latent is already batch-normalised, and
+        # ActNorm's data-dependent init would fire on whatever batch comes first (even in eval mode)
+        layers += [block, nf.flows.AffineConstFlow((d,))]
+    return layers
+
+
+def _coupling_layers(d: int, hidden: int, num_blocks: int, lipschitz_const: float) -> list[nf.flows.Flow]:
+    bound = COUPLING_LOG_SCALE_BOUND
+    mask = (torch.arange(d) % 2).float()
+    layers: list[nf.flows.Flow] = []
+    for i in range(num_blocks):
+        m = mask if i % 2 == 0 else 1 - mask  # alternate which half is transformed
+        # log-scale net: bound * tanh(a / bound), the identity near 0
+        s = nf.nets.MLP([d, hidden, hidden, d], init_zeros=True, output_fn="tanh", score_scale=1 / bound, output_scale=bound)
+        t = nf.nets.MLP([d, hidden, hidden, d], init_zeros=True)
+        layers.append(nf.flows.MaskedAffineFlow(m, t, s))
+    return layers
+
+
+def _autoregressive_layers(d: int, hidden: int, num_blocks: int, lipschitz_const: float) -> list[nf.flows.Flow]:
+    layers: list[nf.flows.Flow] = []
+    for i in range(num_blocks):
+        # normflows' MAF is one MADE pass in ``forward`` and d passes in ``inverse``; ``Reverse`` puts the
+        # one-pass direction on the density side (sampling, which we never do, becomes the slow one)
+        layers.append(nf.flows.Reverse(nf.flows.MaskedAffineAutoregressive(d, hidden, num_blocks=2)))
+        if i < num_blocks - 1:
+            layers.append(nf.flows.Permute(d, mode="swap"))  # vary the autoregressive order
+    return layers
+
+
+def _radial_layers(d: int, hidden: int, num_blocks: int, lipschitz_const: float) -> list[nf.flows.Flow]:
+    # normflows' Radial only has the map and its log-det in ``forward``; ``Reverse`` makes that the density side
+    return [nf.flows.Reverse(nf.flows.Radial((d,))) for _ in range(num_blocks)]
+
+
+FAMILIES: dict[str, Callable[[int, int, int, float], list[nf.flows.Flow]]] = {
+    "residual": _residual_layers,
+    "coupling": _coupling_layers,
+    "autoregressive": _autoregressive_layers,
+    "radial": _radial_layers,
+}
+
+
+def _probe_vectors(d: int, num: int | None, seed: int) -> Tensor:
+    """Fixed trace probes ``(P, d)`` with ``sum_p v_p v_p^T = I`` exactly (basis) or in expectation (Rademacher / sqrt(P))."""
+    if num is None or num >= d:
+        return torch.eye(d)
+    g = torch.Generator().manual_seed(seed)
+    signs = torch.randint(0, 2, (num, d), generator=g).float() * 2 - 1
+    return signs / math.sqrt(num)
+
+
 class DensityFlow(nn.Module):
     """Density of contact features and the evidence it implies.
 
     Args:
         in_dim: feature size C of the contact features ``(..., C)``.
         latent_dim: size H of the projected latent the flow models; ``None`` models the features
-            themselves (the paper's setting; slow to evaluate, see the module docstring).
-        num_blocks: residual blocks (each followed by an elementwise affine).
-        hidden_dim: width of each block's Lipschitz MLP (two hidden layers).
+            themselves (the paper's setting; use ``estimator="truncated"`` there, see the module docstring).
+        num_blocks: flow layers (residual: blocks, each followed by an elementwise affine).
+        hidden_dim: width of each layer's networks (two hidden layers; unused by ``radial``).
         n_modes: components of the trainable Gaussian-mixture base (20 in the paper).
-        lipschitz_const: Lipschitz bound of each block's MLP (< 1 keeps it invertible).
+        lipschitz_const: Lipschitz bound of each residual block's MLP (< 1 keeps it invertible).
         budget: certainty budget ``log N_H``, one of :data:`BUDGETS`.
         log_evidence_range: clamp of ``log m`` (straight-through).
         detach_input: the flow sees detached features, so neither its density loss nor the evidence reshapes
@@ -64,6 +155,11 @@ class DensityFlow(nn.Module):
             the Bayesian gradient outweighs the KL term (weight 1e-4) on the flow's parameters and the flow
             stops modelling the density: on real scenes its evidence ranked OOD objects *above* training
             objects, while the KL-trained flow ranks them below (tests/test_train.py).
+        family: the flow layers, one of :data:`FAMILIES`.
+        estimator: the residual family's eval-mode log-det, one of :data:`ESTIMATORS` (other families: ``"exact"``).
+        eval_terms: power-series terms K of ``estimator="truncated"``.
+        eval_probes: fixed probe vectors of ``estimator="truncated"``; ``None``: exact traces (H probes).
+        probe_seed: seed of those probes (they are rebuilt from it, not stored in checkpoints).
     """
 
     def __init__(
@@ -78,31 +174,38 @@ class DensityFlow(nn.Module):
         log_evidence_range: tuple[float, float] = (-30.0, 30.0),
         detach_input: bool = True,
         evidence_gradient: bool = False,
+        family: str = "residual",
+        estimator: str = "exact",
+        eval_terms: int = 4,
+        eval_probes: int | None = 1,
+        probe_seed: int = 0,
     ) -> None:
         super().__init__()
         if budget not in BUDGETS:
             raise ValueError(f"budget must be one of {sorted(BUDGETS)}, got {budget!r}")
+        if family not in FAMILIES:
+            raise ValueError(f"family must be one of {sorted(FAMILIES)}, got {family!r}")
+        if estimator not in ESTIMATORS:
+            raise ValueError(f"estimator must be one of {list(ESTIMATORS)}, got {estimator!r}")
+        if family != "residual" and estimator != "exact":
+            raise ValueError(f"estimator={estimator!r} applies to family='residual' only ({family!r} has an exact log-det)")
+        if int(eval_terms) < 1 or (eval_probes is not None and int(eval_probes) < 1):
+            raise ValueError(f"eval_terms and eval_probes must be >= 1 (eval_probes may be None), got {eval_terms}, {eval_probes}")
+        if latent_dim and latent_dim > in_dim:
+            raise ValueError(f"latent_dim ({latent_dim}) must not exceed in_dim ({in_dim})")
         self.in_dim = in_dim
         self.latent_dim = latent_dim or in_dim
         self.detach_input = bool(detach_input)
         self.evidence_gradient = bool(evidence_gradient)
-        if latent_dim and latent_dim > in_dim:
-            raise ValueError(f"latent_dim ({latent_dim}) must not exceed in_dim ({in_dim})")
+        self.family, self.estimator, self.eval_terms = family, estimator, int(eval_terms)
         self.proj = orthogonal(nn.Linear(in_dim, self.latent_dim, bias=False)) if latent_dim else nn.Identity()
         self.norm = nn.BatchNorm1d(self.latent_dim, affine=False)
-        d, h = self.latent_dim, hidden_dim
-        flows: list[nf.flows.Flow] = []
-        for _ in range(num_blocks):
-            net = nf.nets.LipschitzMLP([d, h, h, d], init_zeros=True, lipschitz_const=lipschitz_const)
-            block = nf.flows.Residual(net, reduce_memory=True)
-            # the power-series distribution's parameters are read with .item(): constants, not weights
-            block.iresblock.geom_p.requires_grad_(False)
-            block.iresblock.lamb.requires_grad_(False)
-            # a trainable affine starting at the identity: the latent is already batch-normalised, and
-            # ActNorm's data-dependent init would fire on whatever batch comes first (even in eval mode)
-            flows += [block, nf.flows.AffineConstFlow((d,))]
+        d = self.latent_dim
+        layers = FAMILIES[family](d, hidden_dim, num_blocks, lipschitz_const)
         base = nf.distributions.GaussianMixture(n_modes, d, trainable=True)
-        self.flow = nf.NormalizingFlow(base, flows).float()  # normflows' GMM parameters are float64
+        self.flow = nf.NormalizingFlow(base, layers).float()  # normflows' GMM parameters are float64
+        # not persistent: rebuilt from probe_seed, so checkpoints of every estimator share their keys
+        self.register_buffer("probes", _probe_vectors(d, eval_probes, probe_seed), persistent=False)
         self.budget = budget
         self.log_budget = BUDGETS[budget](d)
         self.log_evidence_range = (float(log_evidence_range[0]), float(log_evidence_range[1]))
@@ -116,12 +219,38 @@ class DensityFlow(nn.Module):
     def log_prob(self, features: Tensor) -> Tensor:
         """Log-density of the latent of each feature. features ``(..., C)`` -> ``(...)`` (nats).
 
-        Training mode: normflows' stochastic estimator. Eval mode: exact log-det (deterministic).
+        Training mode: normflows' own ``log_prob`` (residual: its unbiased stochastic estimator). Eval mode:
+        :meth:`latent_log_prob` with the configured estimator (deterministic).
         """
         shape = features.shape[:-1]
         u = self.latent(features.reshape(-1, features.shape[-1]))
-        lp = self.flow.log_prob(u) if self.training else self._exact_log_prob(u)
+        lp = self.flow.log_prob(u) if self.training else self.latent_log_prob(u)
         return lp.reshape(shape)
+
+    def latent_log_prob(self, u: Tensor, estimator: str | None = None) -> Tensor:
+        """Deterministic log-density of latents ``u (M, H)`` -> ``(M,)``; ``estimator`` overrides the configured one.
+
+        Non-residual families use normflows' closed-form log-det (``estimator`` must then be ``"exact"``).
+        """
+        estimator = self.estimator if estimator is None else estimator
+        if estimator not in ESTIMATORS or (self.family != "residual" and estimator != "exact"):
+            raise ValueError(f"estimator {estimator!r} is not available for family {self.family!r}")
+        if self.family != "residual":
+            return self.flow.log_prob(u)
+        log_q = torch.zeros(len(u), dtype=u.dtype, device=u.device)
+        z = u
+        with torch.enable_grad():  # the log-dets need vector-Jacobian products, also under no_grad
+            for layer in reversed(self.flow.flows):
+                if isinstance(layer, nf.flows.Residual) and layer.reverse:
+                    net = layer.iresblock.nnet
+                    if estimator == "exact":
+                        z, log_det = residual_log_det_exact(net, z)
+                    else:
+                        z, log_det = residual_log_det_series(net, z, self.probes, self.eval_terms)
+                else:
+                    z, log_det = layer.inverse(z)
+                log_q = log_q + log_det
+        return log_q + self.flow.q0.log_prob(z)
 
     def log_evidence(self, features: Tensor) -> Tensor:
         """``log m = clamp(log N_H + log f(u))``, ``(...)`` for features ``(..., C)``.
@@ -140,32 +269,51 @@ class DensityFlow(nn.Module):
         return -self.log_prob(features).mean()
 
     def update_lipschitz(self, n_iterations: int = 5) -> None:
-        """Re-project every Lipschitz layer (call after each optimiser step)."""
-        nf.utils.update_lipschitz(self.flow, n_iterations)
-
-    def _exact_log_prob(self, u: Tensor) -> Tensor:
-        log_q = torch.zeros(len(u), dtype=u.dtype, device=u.device)
-        z = u
-        with torch.enable_grad():
-            for flow in reversed(self.flow.flows):
-                if isinstance(flow, nf.flows.Residual) and flow.reverse:
-                    z, log_det = _residual_exact(flow.iresblock.nnet, z)
-                else:
-                    z, log_det = flow.inverse(z)
-                log_q = log_q + log_det
-        return log_q + self.flow.q0.log_prob(z)
+        """Re-project every Lipschitz layer (call after each optimiser step; a no-op without residual blocks)."""
+        if self.family == "residual":
+            nf.utils.update_lipschitz(self.flow, n_iterations)
 
 
-def _residual_exact(net: nn.Module, x: Tensor) -> tuple[Tensor, Tensor]:
-    """``y = x + g(x)`` and ``log |det(I + dg/dx)|`` exactly, for x ``(M, d)`` (d VJPs, then slogdet)."""
+def _vjp_input(x: Tensor) -> tuple[Tensor, bool]:
+    """The input to differentiate at, and whether the caller needs a graph through the result."""
     needs_graph = torch.is_grad_enabled() and x.requires_grad
-    xi = x if needs_graph else x.detach().requires_grad_(True)
+    return (x if needs_graph else x.detach().requires_grad_(True)), needs_graph
+
+
+def residual_log_det_exact(net: nn.Module, x: Tensor) -> tuple[Tensor, Tensor]:
+    """``y = x + g(x)`` ``(M, d)`` and ``log |det(I + dg/dx)|`` ``(M,)`` exactly, for x ``(M, d)`` (d VJPs, then slogdet).
+
+    Call with autograd enabled. The results carry a graph only when x does.
+    """
+    xi, needs_graph = _vjp_input(x)
     g = net(xi)
     d = x.shape[1]
     rows = [torch.autograd.grad(g[:, i].sum(), xi, retain_graph=True, create_graph=needs_graph)[0] for i in range(d)]
     jac = torch.stack(rows, dim=1)  # (M, d, d): jac[m, i, j] = dg_i / dx_j
     eye = torch.eye(d, dtype=x.dtype, device=x.device)
     log_det = torch.linalg.slogdet(eye + jac).logabsdet
+    y = x + g
+    if not needs_graph:
+        y, log_det = y.detach(), log_det.detach()
+    return y, log_det
+
+
+def residual_log_det_series(net: nn.Module, x: Tensor, probes: Tensor, n_terms: int) -> tuple[Tensor, Tensor]:
+    """``y = x + g(x)`` ``(M, d)`` and the truncated series ``sum_{k=1..K} (-1)^{k+1} tr(J^k) / k`` ``(M,)``.
+
+    J = dg/dx at each point; ``tr(J^k) ~ sum_p v_p^T J^k v_p`` with probes ``(P, d)`` shared by all points
+    (exact for the basis vectors). Costs one forward and ``P * n_terms`` VJPs; deterministic given the probes.
+    The series converges to ``log det(I + J)`` because ``||J|| <= Lip(g) < 1``. Call with autograd enabled.
+    """
+    xi, needs_graph = _vjp_input(x)
+    g = net(xi)
+    log_det = torch.zeros(len(x), dtype=x.dtype, device=x.device)
+    for v in probes.to(x.dtype):
+        v = v.expand_as(xi)
+        w = v
+        for k in range(1, n_terms + 1):
+            w = torch.autograd.grad(g, xi, w, retain_graph=True, create_graph=needs_graph)[0]  # v^T J^k
+            log_det = log_det + (-1) ** (k + 1) / k * (w * v).sum(-1)
     y = x + g
     if not needs_graph:
         y, log_det = y.detach(), log_det.detach()

@@ -189,16 +189,3 @@ def back_project(depth: np.ndarray, K: np.ndarray, pose: np.ndarray) -> np.ndarr
     y = (v.reshape(-1) - K[1, 2]) / K[1, 1] * z
     cam = np.stack([x, y, z], 1)
     return cam @ pose[:3, :3].T + pose[:3, 3]
-
-
-def estimate_normals(points: np.ndarray, eye: np.ndarray, knn: int = 30) -> np.ndarray:
-    """Unit normals ``(N,3)`` of a cloud ``(N,3)`` by local PCA over ``knn`` neighbours (open3d),
-    flipped to point towards the camera centre ``eye (3,)``."""
-    import open3d as o3d
-
-    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
-    pc.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(knn))
-    n = np.asarray(pc.normals)
-    flip = np.einsum("ij,ij->i", n, eye[None] - points) < 0
-    n[flip] *= -1
-    return n

@@ -39,10 +39,18 @@ def hand_pose(
     return R, t
 
 
+def hand_pose_from_grasp_pose(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Hand rotation ``(3,3)`` and position ``(3,)`` of a Contact-GraspNet gripper pose ``(4,4)`` (columns
+    ``[b, a x b, a]``, ``vmfcontact.geometry.contact_grasp_to_pose``): same origin, axes ``[b x a, b, a]``."""
+    R = np.asarray(pose, dtype=np.float64)[:3, :3]
+    return np.stack([-R[:, 1], R[:, 0], R[:, 2]], 1), np.asarray(pose, dtype=np.float64)[:3, 3].copy()
+
+
 class FrankaHand:
     """The hand as a pybullet multibody (base = hand, two prismatic finger links) in a given client."""
 
-    def __init__(self, cid: int, dynamic: bool = False) -> None:
+    def __init__(self, cid: int, dynamic: bool = False, visual: bool = False) -> None:
+        """``visual``: give the hand visual shapes (its collision meshes, grey) so that renders show it."""
         self.cid = cid
         d = _mesh_dir()
         hand = p.createCollisionShape(p.GEOM_MESH, fileName=str(d / "hand.obj"), physicsClientId=cid)
@@ -53,13 +61,20 @@ class FrankaHand:
             collisionFrameOrientation=p.getQuaternionFromEuler([0, 0, np.pi]),
             physicsClientId=cid,
         )
+        vis = [-1, -1, -1]
+        if visual:
+            grey = [0.55, 0.55, 0.6, 1.0]
+            vis = [p.createVisualShape(p.GEOM_MESH, fileName=str(d / name), rgbaColor=grey, physicsClientId=cid,
+                                       visualFrameOrientation=p.getQuaternionFromEuler([0, 0, yaw]))
+                   for name, yaw in (("hand.obj", 0), ("finger.obj", 0), ("finger.obj", np.pi))]  # fmt: skip
         self.body = p.createMultiBody(
             baseMass=0.81 if dynamic else 0.0,
             baseCollisionShapeIndex=hand,
+            baseVisualShapeIndex=vis[0],
             basePosition=[0, 0, 10],
             linkMasses=[0.1, 0.1],
             linkCollisionShapeIndices=[finger, finger_r],
-            linkVisualShapeIndices=[-1, -1],
+            linkVisualShapeIndices=vis[1:],
             linkPositions=[[0, 0, FINGER_Z], [0, 0, FINGER_Z]],
             linkOrientations=[[0, 0, 0, 1]] * 2,
             linkInertialFramePositions=[[0, 0.01, 0.02], [0, -0.01, 0.02]],
@@ -81,6 +96,13 @@ class FrankaHand:
         p.resetBasePositionAndOrientation(self.body, t.tolist(), q.tolist(), physicsClientId=self.cid)
         for j in (0, 1):
             p.resetJointState(self.body, j, min(width, MAX_WIDTH) / 2, physicsClientId=self.cid)
+
+    def remove(self) -> None:
+        """Delete the hand (and its holding constraint) from the client."""
+        if self.constraint is not None:
+            p.removeConstraint(self.constraint, physicsClientId=self.cid)
+            self.constraint = None
+        p.removeBody(self.body, physicsClientId=self.cid)
 
     def collides(self, others: list[int], margin: float = 0.0) -> bool:
         """True if the hand penetrates (or comes within ``margin`` m of) any body in ``others``."""
@@ -137,6 +159,41 @@ class FrankaHand:
         return sum(p.getJointState(self.body, j, physicsClientId=self.cid)[0] for j in (0, 1))
 
 
+def grasp_and_lift(
+    cid: int,
+    hand: FrankaHand,
+    R: np.ndarray,
+    t: np.ndarray,
+    pregrasp_width: float,
+    candidates: list[int],
+    lift: float = 0.1,
+) -> int | None:
+    """Open to ``pregrasp_width`` m at the hand pose (R, t), close, lift by ``lift`` m (dynamic hand).
+
+    Returns the body among ``candidates`` that rose by at least half the lift while touching both fingers
+    (the one held), or None.
+    """
+    hand.set_pose(R, t, pregrasp_width)
+    hand.hold(R, t)
+    hand.drive_fingers(pregrasp_width)
+    z0 = {b: p.getBasePositionAndOrientation(b, physicsClientId=cid)[0][2] for b in candidates}
+    hand.drive_fingers(0.0)
+    for _ in range(120):
+        p.stepSimulation(physicsClientId=cid)
+    steps = 120
+    for i in range(1, steps + 1):
+        hand.hold(R, t + np.array([0, 0, lift * i / steps]))
+        p.stepSimulation(physicsClientId=cid)
+    for _ in range(60):
+        p.stepSimulation(physicsClientId=cid)
+    for b in candidates:
+        z1 = p.getBasePositionAndOrientation(b, physicsClientId=cid)[0][2]
+        touching = {pt[3] for pt in p.getContactPoints(hand.body, b, physicsClientId=cid)}
+        if z1 - z0[b] > 0.5 * lift and {0, 1} <= touching:
+            return b
+    return None
+
+
 def execute_grasp(
     cid: int,
     hand: FrankaHand,
@@ -148,22 +205,6 @@ def execute_grasp(
     pregrasp_width: float,
     lift: float = 0.1,
 ) -> bool:
-    """Trial one grasp with a dynamic hand: open at the pre-grasp width at the grasp pose, close, lift by
-    ``lift`` m. Success: the target rose by at least half the lift and touches both fingers."""
+    """Trial one grasp of ``target`` with a dynamic hand (:func:`grasp_and_lift`): True when it is held."""
     R, t = hand_pose(contact, baseline, approach, width)
-    hand.set_pose(R, t, pregrasp_width)
-    hand.hold(R, t)
-    hand.drive_fingers(pregrasp_width)
-    z0 = p.getBasePositionAndOrientation(target, physicsClientId=cid)[0][2]
-    hand.drive_fingers(0.0)
-    for _ in range(120):
-        p.stepSimulation(physicsClientId=cid)
-    steps = 120
-    for i in range(1, steps + 1):
-        hand.hold(R, t + np.array([0, 0, lift * i / steps]))
-        p.stepSimulation(physicsClientId=cid)
-    for _ in range(60):
-        p.stepSimulation(physicsClientId=cid)
-    z1 = p.getBasePositionAndOrientation(target, physicsClientId=cid)[0][2]
-    touching = {pt[3] for pt in p.getContactPoints(hand.body, target, physicsClientId=cid)}
-    return bool(z1 - z0 > 0.5 * lift and {0, 1} <= touching)
+    return grasp_and_lift(cid, hand, R, t, pregrasp_width, [target], lift) == target

@@ -16,7 +16,8 @@ import pybullet as p
 
 from .. import __version__
 from ..data.scene import SceneData
-from .camera import CameraConfig, back_project, dex_noise, estimate_normals, intrinsics, render, sample_pose
+from ..geometry.normals import estimate_normals
+from .camera import CameraConfig, back_project, dex_noise, intrinsics, render, sample_pose
 from .labels import LabelConfig, ground_truth_points, label_grasps
 from .objects import ObjectSet
 from .scene import SceneConfig, SimScene, build_scene

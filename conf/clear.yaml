@@ -1,0 +1,36 @@
+# Simulated bin clearing (VGN protocol):
+#   python -m vmfcontact.clear ckpt=PATH objects=everyday scene=pile rounds=10 sort=score seed=0 out=clear.json
+#   python -m vmfcontact.clear policy=oracle objects=blobs      # scripted baselines: oracle | random
+defaults:
+  - objects: everyday         # conf/objects/<name>.yaml: the objects dropped in the bin
+  - sim: default              # conf/sim/default.yaml: camera (one noisy view per attempt), scene physics
+  - override hydra/job_logging: stdout
+  - _self_
+
+ckpt: null                    # a checkpoint written by train.py (policy=model)
+policy: model                 # model | oracle (ground-truth grasps of the live scene) | random
+scene: pile                   # pile | packed
+rounds: 10
+objects_per_round: 5
+sort: score                   # model grasps ranked by score | uncertainty (total: posterior concentration)
+top_k: 10                     # the grasp is drawn at random among the top_k best (paper)
+min_score: 0.5                # model grasps below this score are not proposed
+seed: 0                       # round r depends only on (seed, r)
+device: cpu
+out: clear.json               # JSON with the rates, every round and every attempt
+frames: null                  # e.g. round0.gif or round0.png: pictures of round `frames_round`'s attempts
+frames_round: 0
+progress: true
+protocol:                     # vmfcontact.sim.clearing.ClearingConfig
+  max_consecutive_failures: 2
+  lift: 0.1                   # m
+  approach_clearance: 0.05    # m: the hand comes in along the approach from this far back
+  pregrasp_clearance: 0.02    # m: opening before closing = min(width + this, 0.08)
+  max_attempts: 50
+
+hydra:
+  run:
+    dir: .
+  output_subdir: null
+  job:
+    chdir: false

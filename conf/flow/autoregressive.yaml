@@ -1,0 +1,13 @@
+# Masked autoregressive flow (normflows MaskedAffineAutoregressive, MAF; one MADE pass per layer in the density
+# direction, halves swapped between layers) on the projected latent, trainable GMM base. Exact log-det.
+_target_: vmfcontact.nn.flow.DensityFlow
+family: autoregressive
+in_dim: ${encoder.out_dim}
+latent_dim: 16
+num_blocks: 4              # MAF layers
+hidden_dim: 64             # MADE width
+n_modes: 20
+budget: normal
+log_evidence_range: [-30.0, 30.0]
+detach_input: true
+evidence_gradient: false

@@ -1,0 +1,13 @@
+# RealNVP affine coupling layers (normflows MaskedAffineFlow, alternating masks, tanh-bounded log-scales) on the
+# projected latent, trainable GMM base. Exact closed-form log-det, the same in training and eval.
+_target_: vmfcontact.nn.flow.DensityFlow
+family: coupling
+in_dim: ${encoder.out_dim}
+latent_dim: 16
+num_blocks: 4              # coupling layers
+hidden_dim: 64             # width of each layer's scale and shift MLPs
+n_modes: 20
+budget: normal
+log_evidence_range: [-30.0, 30.0]
+detach_input: true
+evidence_gradient: false

@@ -1,0 +1,12 @@
+# Radial flows (normflows Radial) on the projected latent, trainable GMM base: no neural network, exact log-det.
+_target_: vmfcontact.nn.flow.DensityFlow
+family: radial
+in_dim: ${encoder.out_dim}
+latent_dim: 16
+num_blocks: 8              # radial layers
+hidden_dim: 0              # unused (radial layers have no network); kept so experiment presets can set it
+n_modes: 20
+budget: normal
+log_evidence_range: [-30.0, 30.0]
+detach_input: true
+evidence_gradient: false

@@ -1,0 +1,108 @@
+"""Simulated bin clearing with a trained model or a scripted baseline (Hydra CLI; ``conf/clear.yaml``).
+
+    python -m vmfcontact.clear ckpt=PATH objects=everyday scene=pile rounds=10 objects_per_round=5 \
+        sort=score|uncertainty seed=0 out=clear.json [frames=round0.gif]
+    python -m vmfcontact.clear policy=oracle objects=blobs rounds=10      # or policy=random
+
+Prints the rates and writes them, with every round and attempt, to ``out`` (atomically). The protocol is
+in :mod:`vmfcontact.sim.clearing`.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from vmfcontact.generate import CONF_DIR
+
+__all__ = ["run", "main", "POLICIES"]
+
+POLICIES = ("model", "oracle", "random")
+
+
+def make_policy(cfg: dict[str, Any]):
+    """The grasp policy a clear config describes."""
+    from vmfcontact.sim.clearing import ModelPolicy, OraclePolicy, RandomPolicy
+    from vmfcontact.sim.pipeline import GenConfig
+
+    name = cfg["policy"]
+    if name not in POLICIES:
+        raise ValueError(f"policy must be one of {POLICIES}, got {name!r}")
+    if name == "oracle":
+        return OraclePolicy(cfg["top_k"], GenConfig.from_dict(cfg["sim"]).labels)
+    if name == "random":
+        return RandomPolicy()
+    if not cfg.get("ckpt"):
+        raise ValueError("policy=model needs ckpt=PATH (a checkpoint written by train.py)")
+    from vmfcontact.predict import GraspPredictor
+
+    predictor = GraspPredictor.from_checkpoint(cfg["ckpt"], device=cfg.get("device", "cpu"))
+    return ModelPolicy(predictor, cfg["sort"], cfg["top_k"], cfg["min_score"])
+
+
+def run(cfg: dict[str, Any]) -> dict[str, Any]:
+    """Run the rounds a (resolved) clear config describes; returns the result written to ``cfg["out"]``."""
+    from vmfcontact.sim.clearing import ClearingConfig, run_clearing, save_frames
+    from vmfcontact.sim.objects import load_object_set
+    from vmfcontact.sim.pipeline import GenConfig
+
+    if cfg["scene"] not in ("pile", "packed"):
+        raise ValueError(f"scene must be 'pile' or 'packed', got {cfg['scene']!r}")
+    if int(cfg["rounds"]) < 1:
+        raise ValueError(f"rounds must be >= 1, got {cfg['rounds']}")
+    sim = GenConfig.from_dict({**cfg["sim"], "scene": {**cfg["sim"]["scene"], "layout": cfg["scene"]}})
+    protocol = ClearingConfig(objects_per_round=int(cfg["objects_per_round"]), sim=sim, **cfg["protocol"])
+    policy = make_policy(cfg)
+    objects = load_object_set(cfg["objects"])
+    record = int(cfg["frames_round"]) if cfg.get("frames") else None
+    print(f"[vmfcontact.clear] {policy.name} on {objects.name} ({cfg['scene']}): {cfg['rounds']} rounds x "
+          f"{cfg['objects_per_round']} objects, seed {cfg['seed']}", flush=True)  # fmt: skip
+    res = run_clearing(policy, objects, protocol, int(cfg["rounds"]), int(cfg["seed"]), record, bool(cfg.get("progress", True)))
+    frames = res.pop("frames", None)
+    res["ckpt"] = cfg.get("ckpt") if cfg["policy"] == "model" else None
+    res["sort"] = cfg["sort"] if cfg["policy"] == "model" else None
+    if cfg.get("frames") and frames:
+        res["frames"] = save_frames(frames, cfg["frames"])
+    if cfg.get("out"):
+        out = Path(cfg["out"])
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_name(out.name + ".tmp")
+        tmp.write_text(json.dumps(res, indent=2))
+        tmp.replace(out)
+    print(table([res]))
+    return res
+
+
+def _pct(v: float | None) -> str:
+    return "/" if v is None else f"{100 * v:.1f}"
+
+
+def table(results: list[dict[str, Any]]) -> str:
+    """A markdown table of clearing results (one row each)."""
+    lines = ["| policy | objects | layout | rounds | attempts | success rate % | clearing rate % | held / dropped / collision |",
+             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for r in results:
+        o = r["outcomes"]
+        lines.append(f"| {r['policy']} | {r['objects']} | {r['layout']} | {r['rounds']} | {r['attempts']} | "
+                     f"{_pct(r['success_rate'])} | {_pct(r['clearing_rate'])} | {o['held']} / {o['dropped']} / {o['collision']} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def main() -> None:
+    """Hydra entry point."""
+    import hydra
+    from omegaconf import DictConfig, OmegaConf
+
+    @hydra.main(config_path=CONF_DIR, config_name="clear", version_base="1.3")
+    def _main(cfg: DictConfig) -> None:
+        try:
+            run(OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True))
+        except (FileNotFoundError, ValueError) as e:
+            raise SystemExit(f"[vmfcontact.clear] error: {e}") from e
+
+    _main()
+
+
+if __name__ == "__main__":
+    main()

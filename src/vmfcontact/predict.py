@@ -1,0 +1,404 @@
+"""Grasp inference: a trained checkpoint + a point cloud -> ranked 6-DoF grasps with their uncertainty.
+
+    python -m vmfcontact.predict ckpt=PATH input=cloud.ply [out=grasps.npz] [render=grasps.png] [top=20]
+        [min_score=0.5] [sort=score|uncertainty] [device=cpu] [seed=0] [viewpoint=x,y,z]
+
+Python::
+
+    predictor = GraspPredictor.from_checkpoint("outputs/.../checkpoints/last.ckpt")
+    grasps = predictor.predict(points)                    # (N, 3) metres; normals estimated when not given
+    best = grasps.threshold(min_score=0.5).ranked("uncertainty")
+    chosen = best.select(k=10, generator=np.random.default_rng(0))   # random among the 10 best (paper)
+    chosen.poses[0]                                        # (4, 4) gripper-to-world, Contact-GraspNet frame
+
+Frame. The model was trained on clouds in a z-up world frame (the table's; approach bins are built from
+world +z), so give points in such a frame; a cloud in camera coordinates can be passed with its
+``camera_pose`` (camera to world, 4x4) and the grasps come back in the world frame. Normals must point
+towards the camera; when they are not given they are estimated with open3d and oriented towards the
+``viewpoint`` (the camera centre: ``camera_pose``'s translation, else the input frame's origin).
+
+Inputs of any size are resampled to the checkpoint's N points (without replacement when there are more,
+with replacement when there are fewer, seeded: the same cloud gives the same grasps).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from vmfcontact.geometry import contact_grasp_to_pose
+from vmfcontact.geometry.normals import estimate_normals
+
+__all__ = ["Grasps", "GraspPredictor", "load_cloud", "match_to_ground_truth", "main", "CLOUD_EXTENSIONS"]
+
+CLOUD_EXTENSIONS = (".ply", ".pcd", ".npy", ".npz")
+RANKINGS = ("score", "uncertainty")
+
+
+@dataclass
+class Grasps:
+    """G contact grasps (numpy, world frame, metres), one per contact candidate unless filtered.
+
+    poses ``(G, 4, 4)`` gripper to world (rotation columns ``[b, a x b, a]``, origin ``FRANKA_DEPTH`` behind
+    the baseline); contacts, baselines, approaches ``(G, 3)``; widths ``(G,)`` m; scores ``(G,)`` in [0, 1];
+    kappa ``(G,)`` likelihood concentration (aleatoric: low = uncertain); log_evidence ``(G,)`` log m
+    (epistemic: low = unfamiliar) and posterior_kappa ``(G,)`` k' (total) — NaN for models without a flow;
+    point_index ``(G,)`` the index of each contact in the input cloud.
+    """
+
+    poses: np.ndarray
+    contacts: np.ndarray
+    baselines: np.ndarray
+    approaches: np.ndarray
+    widths: np.ndarray
+    scores: np.ndarray
+    kappa: np.ndarray
+    log_evidence: np.ndarray
+    posterior_kappa: np.ndarray
+    point_index: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.scores)
+
+    @staticmethod
+    def from_arrays(
+        contacts: np.ndarray, baselines: np.ndarray, approaches: np.ndarray, widths: np.ndarray,
+        scores: np.ndarray | None = None,
+    ) -> Grasps:  # fmt: skip
+        """Grasps from contact-grasp arrays ``(G, 3)`` x 3 and widths ``(G,)`` (e.g. ground truth or a scripted
+        policy); scores default to 1, the uncertainty fields are NaN, point_index is -1."""
+        t = lambda x: torch.as_tensor(np.asarray(x, dtype=np.float64).copy())  # noqa: E731
+        c, b, a, w = t(contacts).reshape(-1, 3), t(baselines).reshape(-1, 3), t(approaches).reshape(-1, 3), t(widths).reshape(-1)
+        poses = contact_grasp_to_pose(c, b, a, w)
+        g = len(w)
+        nan = np.full(g, np.nan)
+        return Grasps(poses=poses.numpy(), contacts=c.numpy(), baselines=torch.nn.functional.normalize(b, dim=-1).numpy(),
+                      approaches=poses[:, :3, 2].numpy(), widths=w.numpy(),
+                      scores=np.ones(g) if scores is None else np.asarray(scores, dtype=np.float64).reshape(g),
+                      kappa=nan.copy(), log_evidence=nan.copy(), posterior_kappa=nan.copy(),
+                      point_index=np.full(g, -1, dtype=np.int64))  # fmt: skip
+
+    def __getitem__(self, idx: Any) -> Grasps:
+        """The grasps at ``idx`` (an index array, a boolean mask or a slice), as a new ``Grasps``."""
+        if isinstance(idx, (int, np.integer)):
+            idx = [int(idx)]
+        return Grasps(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
+
+    @property
+    def certainty(self) -> np.ndarray:
+        """Total certainty ``(G,)``: the posterior concentration k' where there is a flow, else kappa."""
+        return np.where(np.isfinite(self.posterior_kappa), self.posterior_kappa, self.kappa)
+
+    @property
+    def evidence(self) -> np.ndarray:
+        """Evidence m ``(G,)`` (NaN without a flow)."""
+        return np.exp(self.log_evidence)
+
+    def order(self, by: str = "score") -> np.ndarray:
+        """Indices best first: by ``score`` (descending) or by ``uncertainty`` (lowest total uncertainty,
+        i.e. highest :attr:`certainty`, first). Ties keep the input order."""
+        if by not in RANKINGS:
+            raise ValueError(f"unknown ranking {by!r}; use one of {RANKINGS}")
+        key = self.scores if by == "score" else self.certainty
+        return np.argsort(-key, kind="stable")
+
+    def ranked(self, by: str = "score") -> Grasps:
+        """These grasps sorted best first (see :meth:`order`)."""
+        return self[self.order(by)]
+
+    def threshold(
+        self, min_score: float | None = None, min_certainty: float | None = None, min_log_evidence: float | None = None
+    ) -> Grasps:
+        """The grasps with score >= ``min_score``, certainty >= ``min_certainty`` and log m >= ``min_log_evidence``
+        (each test skipped when None; a NaN evidence fails its test)."""
+        keep = np.ones(len(self), dtype=bool)
+        if min_score is not None:
+            keep &= self.scores >= min_score
+        if min_certainty is not None:
+            keep &= self.certainty >= min_certainty
+        if min_log_evidence is not None:
+            keep &= self.log_evidence >= min_log_evidence
+        return self[keep]
+
+    def select(self, k: int = 10, by: str = "score", generator: np.random.Generator | int | None = None) -> Grasps:
+        """One grasp drawn uniformly among the ``k`` best by ``by`` (the paper's rule against stagnation).
+
+        Returns a ``Grasps`` of length 1 (length 0 when there is none). ``generator``: a NumPy generator or seed.
+        """
+        if k < 1:
+            raise ValueError(f"k must be >= 1, got {k}")
+        if len(self) == 0:
+            return self[np.zeros(0, dtype=np.int64)]
+        rng = generator if isinstance(generator, np.random.Generator) else np.random.default_rng(generator)
+        best = self.order(by)[:k]
+        return self[best[int(rng.integers(len(best)))]]
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write every field to an ``.npz`` file atomically; :meth:`load` reads it back."""
+        path = Path(path)
+        if path.suffix != ".npz":
+            raise ValueError(f"grasps are saved as .npz, got {path}")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp.npz")
+        np.savez(tmp, **{f.name: getattr(self, f.name) for f in fields(self)})
+        tmp.replace(path)
+        return path
+
+    @staticmethod
+    def load(path: str | os.PathLike) -> Grasps:
+        """Read a file written by :meth:`save`."""
+        with np.load(path) as z:
+            missing = {f.name for f in fields(Grasps)} - set(z.files)
+            if missing:
+                raise ValueError(f"{path} is not a grasps file: missing {sorted(missing)}")
+            return Grasps(**{f.name: z[f.name] for f in fields(Grasps)})
+
+
+def _as_cloud(x: Any, name: str) -> np.ndarray:
+    a = np.asarray(x.detach().cpu() if isinstance(x, torch.Tensor) else x)
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise ValueError(f"{name} must be an (N, 3) array, got shape {a.shape}")
+    if not np.issubdtype(a.dtype, np.number):
+        raise ValueError(f"{name} must be numeric, got dtype {a.dtype}")
+    bad = ~np.isfinite(a).all(1)
+    if bad.any():
+        raise ValueError(f"{name} has {int(bad.sum())} non-finite (NaN/inf) row(s), e.g. row {int(np.flatnonzero(bad)[0])}; "
+                         "drop them first (invalid depth pixels)")  # fmt: skip
+    return a.astype(np.float64)
+
+
+class GraspPredictor:
+    """A trained vMF-Contact model behind a numpy interface: ``predict(points (N, 3)) -> Grasps``.
+
+    Args:
+        model: a ``VmfContact`` (put in eval mode here). num_points: the N the model was trained with.
+        device: torch device. normal_knn: neighbours for normal estimation. min_points: smallest cloud accepted.
+    """
+
+    def __init__(
+        self, model: torch.nn.Module, num_points: int, device: str | torch.device = "cpu", normal_knn: int = 30,
+        min_points: int = 64,
+    ) -> None:  # fmt: skip
+        self.device = torch.device(device)
+        self.model = model.to(self.device).eval()
+        self.num_points, self.normal_knn, self.min_points = int(num_points), int(normal_knn), int(min_points)
+        self.config: dict[str, Any] = {}
+
+    @classmethod
+    def from_checkpoint(cls, path: str | os.PathLike, device: str | torch.device = "cpu", **kwargs: Any) -> GraspPredictor:
+        """Load a checkpoint written by ``train.py``; errors name the file and the problem."""
+        from vmfcontact.evaluate import load_checkpoint
+
+        model, _, cfg, step = load_checkpoint(path)
+        pred = cls(model, num_points=int(cfg["data"]["num_points"]), device=device, **kwargs)
+        pred.config, pred.step = cfg, step
+        return pred
+
+    @property
+    def has_flow(self) -> bool:
+        return getattr(self.model, "flow", None) is not None
+
+    @torch.no_grad()
+    def predict(
+        self,
+        points: Any,
+        normals: Any = None,
+        camera_pose: Any = None,
+        viewpoint: Any = None,
+        seed: int = 0,
+    ) -> Grasps:
+        """Grasps for one cloud.
+
+        points ``(P, 3)`` m; normals ``(P, 3)`` towards the camera, or None (estimated); camera_pose ``(4, 4)``
+        camera to world when the points are in camera coordinates (normals rotate with them); viewpoint
+        ``(3,)`` the camera centre for orienting estimated normals; seed: the resampling to N points.
+        Returns one grasp per contact candidate (N'), in the world frame, in the model's order.
+        """
+        pts = _as_cloud(points, "points")
+        if len(pts) < self.min_points:
+            raise ValueError(f"the cloud has {len(pts)} points; at least {self.min_points} are needed "
+                             f"(the model samples {self.num_points})")  # fmt: skip
+        if normals is not None:
+            nrm = _as_cloud(normals, "normals")
+            if nrm.shape != pts.shape:
+                raise ValueError(f"normals {nrm.shape} and points {pts.shape} differ in shape")
+            length = np.linalg.norm(nrm, axis=1, keepdims=True)
+            if (length < 1e-8).any():
+                raise ValueError(f"normals has {int((length < 1e-8).sum())} zero-length row(s)")
+            nrm = nrm / length
+        if camera_pose is not None:
+            T = np.asarray(camera_pose, dtype=np.float64)
+            if T.shape != (4, 4) or not np.isfinite(T).all():
+                raise ValueError(f"camera_pose must be a finite (4, 4) matrix, got shape {T.shape}")
+            eye = T[:3, 3] if viewpoint is None else np.asarray(viewpoint, dtype=np.float64)
+            pts = pts @ T[:3, :3].T + T[:3, 3]
+            nrm = None if normals is None else nrm @ T[:3, :3].T
+        else:
+            eye = np.zeros(3) if viewpoint is None else np.asarray(viewpoint, dtype=np.float64)
+        if normals is None:
+            nrm = estimate_normals(pts, eye, min(self.normal_knn, len(pts)))
+
+        rng = np.random.default_rng(seed)
+        pick = rng.choice(len(pts), self.num_points, replace=len(pts) < self.num_points)
+        center = pts[pick].mean(0)
+        xyz = torch.as_tensor(pts[pick] - center, dtype=torch.float32, device=self.device)[None]
+        n = torch.as_tensor(nrm[pick], dtype=torch.float32, device=self.device)[None]
+        out = self.model(xyz, n)
+        return self._to_grasps(out, center, pick)
+
+    def _to_grasps(self, out: Any, center: np.ndarray, pick: np.ndarray) -> Grasps:
+        c = torch.as_tensor(center, dtype=out.contacts.dtype, device=out.contacts.device)
+        contacts = out.contacts[0] + c
+        baseline, approach, width = out.direction[0], out.approach[0], out.width[0]
+        poses = contact_grasp_to_pose(contacts, baseline, approach, width)
+        nan = torch.full_like(width, float("nan"))
+        as_np = lambda t: t.detach().cpu().double().numpy()  # noqa: E731
+        return Grasps(
+            poses=as_np(poses),
+            contacts=as_np(contacts),
+            baselines=as_np(torch.nn.functional.normalize(baseline, dim=-1)),
+            approaches=as_np(poses[:, :3, 2]),
+            widths=as_np(width),
+            scores=as_np(out.score[0]),
+            kappa=as_np(out.kappa[0]),
+            log_evidence=as_np(out.log_evidence[0] if out.log_evidence is not None else nan),
+            posterior_kappa=as_np(out.posterior_kappa[0] if out.posterior_kappa is not None else nan),
+            point_index=pick[out.index[0].cpu().numpy()],
+        )
+
+
+def load_cloud(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | None, Any]:
+    """Read a cloud: ``(points (P, 3), normals (P, 3) or None, scene or None)``.
+
+    .ply / .pcd (open3d; normals when the file has them); .npy ``(P, 3)`` or ``(P, 6)`` (xyz, normal);
+    .npz: a vmfcontact scene file (its view, normals and ground-truth grasps) or any archive with a
+    ``points`` array (and optionally ``normals``). Errors name the file and the problem.
+    """
+    path = Path(path)
+    ext = path.suffix.lower()
+    if ext not in CLOUD_EXTENSIONS:
+        raise ValueError(f"{path}: unknown point-cloud extension {ext!r}; supported: {', '.join(CLOUD_EXTENSIONS)}")
+    if not path.is_file():
+        raise FileNotFoundError(f"point-cloud file {path} does not exist")
+    if ext in (".ply", ".pcd"):
+        import open3d as o3d
+
+        pc = o3d.io.read_point_cloud(str(path), format="auto", print_progress=False)
+        pts = np.asarray(pc.points)
+        if len(pts) == 0:
+            raise ValueError(f"{path}: no points read (empty or not a valid {ext} file)")
+        return pts, (np.asarray(pc.normals) if pc.has_normals() else None), None
+    try:
+        if ext == ".npy":
+            a = np.load(path, allow_pickle=False)
+            if a.ndim != 2 or a.shape[1] not in (3, 6):
+                raise ValueError(f"{path}: expected an (N, 3) or (N, 6) array, got shape {a.shape}")
+            return a[:, :3], (a[:, 3:] if a.shape[1] == 6 else None), None
+        with np.load(path, allow_pickle=False) as z:
+            keys = set(z.files)
+            if {"points", "grasp_contacts", "meta"} <= keys:
+                from vmfcontact.data.scene import load_scene
+
+                scene = load_scene(path)
+                return scene.points, scene.normals, scene
+            if "points" not in keys:
+                raise ValueError(f"{path}: an .npz input needs a 'points' array (found {sorted(keys)})")
+            return z["points"], (z["normals"] if "normals" in keys else None), None
+    except ValueError:
+        raise
+    except Exception as e:  # truncated or foreign files raise many different errors
+        raise ValueError(f"{path}: cannot read: {type(e).__name__}: {e}") from e
+
+
+def match_to_ground_truth(grasps: Grasps, gt_contacts: np.ndarray, gt_baselines: np.ndarray, radius: float = 0.02) -> dict[str, Any]:
+    """Nearest ground-truth contact of each grasp: distances (m), baseline angles (degrees), summary.
+
+    Returns ``{"distance": (G,), "angle_deg": (G,), "nearest": (G,), "within_radius": fraction of grasps whose
+    nearest ground-truth contact is closer than ``radius``, "median_distance", "median_angle_deg"}``.
+    """
+    if len(gt_contacts) == 0 or len(grasps) == 0:
+        return {"distance": np.zeros(0), "angle_deg": np.zeros(0), "nearest": np.zeros(0, dtype=np.int64),
+                "within_radius": None, "median_distance": None, "median_angle_deg": None}  # fmt: skip
+    from scipy.spatial import cKDTree
+
+    dist, nearest = cKDTree(gt_contacts).query(grasps.contacts)
+    b = gt_baselines[nearest] / np.linalg.norm(gt_baselines[nearest], axis=1, keepdims=True)
+    cos = np.clip(np.einsum("ij,ij->i", b, grasps.baselines), -1.0, 1.0)
+    angle = np.degrees(np.arccos(cos))
+    return {"distance": dist, "angle_deg": angle, "nearest": nearest, "within_radius": float((dist < radius).mean()),
+            "median_distance": float(np.median(dist)), "median_angle_deg": float(np.median(angle))}  # fmt: skip
+
+
+_ARGS = {"ckpt", "input", "out", "render", "top", "min_score", "sort", "device", "seed", "viewpoint", "camera_pose"}
+
+
+def _parse(argv: list[str]) -> dict[str, str]:
+    args: dict[str, str] = {}
+    for a in argv:
+        key, sep, value = a.partition("=")
+        if not sep or key not in _ARGS:
+            raise SystemExit(f"unknown argument {a!r}; use key=value with keys {sorted(_ARGS)}")
+        args[key] = value
+    for need in ("ckpt", "input"):
+        if need not in args:
+            raise SystemExit(f"missing argument {need}=...; usage: python -m vmfcontact.predict ckpt=PATH input=FILE "
+                             "[out=grasps.npz] [render=grasps.png]")  # fmt: skip
+    return args
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """CLI (see the module docstring). Prints the top grasps; returns a summary dict."""
+    a = _parse(sys.argv[1:] if argv is None else argv)
+    try:
+        sort = a.get("sort", "score")
+        if sort not in RANKINGS:
+            raise ValueError(f"sort must be one of {RANKINGS}, got {sort!r}")
+        top, min_score, seed = int(a.get("top", 20)), float(a.get("min_score", 0.0)), int(a.get("seed", 0))
+        viewpoint = [float(v) for v in a["viewpoint"].split(",")] if "viewpoint" in a else None
+        camera_pose = np.load(a["camera_pose"]) if "camera_pose" in a else None
+        points, normals, scene = load_cloud(a["input"])
+        if scene is not None and camera_pose is None and viewpoint is None:
+            viewpoint = scene.camera_pose[:3, 3]  # a scene file is in world coordinates; its camera is known
+        predictor = GraspPredictor.from_checkpoint(a["ckpt"], device=a.get("device", "cpu"))
+        grasps = predictor.predict(points, normals, camera_pose=camera_pose, viewpoint=viewpoint, seed=seed)
+    except (FileNotFoundError, ValueError) as e:
+        raise SystemExit(f"[vmfcontact.predict] error: {e}") from e
+    shown = grasps.threshold(min_score=min_score).ranked(sort)[:top]
+    print(f"[vmfcontact.predict] {len(points)} points -> {len(grasps)} grasps; {len(shown)} best by {sort} "
+          f"(score >= {min_score}):")  # fmt: skip
+    print("  rank  score  width_mm  kappa  log_m  kappa_post  contact_m")
+    for i in range(min(len(shown), 10)):
+        c = shown.contacts[i]
+        print(f"  {i:4d}  {shown.scores[i]:.3f}  {1000 * shown.widths[i]:8.1f}  {shown.kappa[i]:5.1f}  "
+              f"{shown.log_evidence[i]:5.1f}  {shown.posterior_kappa[i]:10.1f}  ({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f})")  # fmt: skip
+    summary: dict[str, Any] = {"num_points": len(points), "num_grasps": len(grasps), "shown": len(shown)}
+    if "out" in a:
+        summary["out"] = str(grasps.ranked(sort).save(a["out"]))
+        print(f"  all grasps (ranked by {sort}): {summary['out']}")
+    if scene is not None:
+        m = match_to_ground_truth(shown, scene.grasp_contacts, scene.grasp_baselines)
+        summary["match"] = {k: v for k, v in m.items() if not isinstance(v, np.ndarray)}
+        if m["median_distance"] is None:
+            print("  ground truth: the scene has no grasps to compare with")
+        else:
+            print(f"  nearest ground-truth grasp of the {len(shown)} shown: median distance "
+                  f"{1000 * m['median_distance']:.1f} mm, median baseline error {m['median_angle_deg']:.1f} deg, "
+                  f"{100 * m['within_radius']:.0f}% within 2 cm")  # fmt: skip
+    if "render" in a:
+        from vmfcontact.viz import render_grasps
+
+        gt = None if scene is None else (scene.grasp_contacts, scene.grasp_baselines, scene.grasp_approaches, scene.grasp_widths)
+        world = points if camera_pose is None else points @ camera_pose[:3, :3].T + camera_pose[:3, 3]
+        summary["render"] = str(render_grasps(world, shown, a["render"], gt=gt, title=Path(a["input"]).name))
+        print(f"  picture: {summary['render']}")
+    return summary
+
+
+if __name__ == "__main__":
+    main()

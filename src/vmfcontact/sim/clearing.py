@@ -1,0 +1,303 @@
+"""The simulated bin-clearing benchmark (VGN/GIGA protocol) with a free-floating Franka hand.
+
+A round: ``objects_per_round`` objects are dropped in a pile (or placed packed) in a fresh pybullet client;
+then, until the workspace is empty, the policy proposes no grasp, or two attempts in a row fail: one noisy
+single view -> the policy's grasp -> the hand comes in along the approach from ``approach_clearance`` m
+back (any contact on the way in is a failed attempt: "collision"), closes, lifts by ``lift`` m; success when
+an object is lifted and held between both fingers ("held", the object is removed), else "dropped". The
+remaining objects settle; objects that leave the workspace are removed (not counted as cleared).
+
+Rates (pooled over rounds): success rate = successes / attempts; clearing rate = objects cleared / placed.
+
+Reproducible: round r depends only on (seed, r) (``SeedSequence([seed, r])`` streams for the layout, the
+views and the policy), and every round runs in its own fresh client.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING, Any, Protocol
+
+import numpy as np
+import pybullet as p
+
+from .camera import gl_matrices, intrinsics, look_at
+from .gripper import FrankaHand, grasp_and_lift, hand_pose_from_grasp_pose
+from .labels import LabelConfig, label_grasps
+from .objects import ObjectSet
+from .pipeline import GenConfig, observe
+from .scene import SimScene, build_scene, remove_escaped, settle
+
+if TYPE_CHECKING:
+    from vmfcontact.predict import GraspPredictor, Grasps
+
+__all__ = [
+    "ClearingConfig", "Observation", "GraspPolicy", "ModelPolicy", "OraclePolicy", "RandomPolicy",
+    "attempt_grasp", "run_round", "run_clearing", "save_frames",
+]  # fmt: skip
+
+
+@dataclass
+class ClearingConfig:
+    """Protocol options (lengths in metres). ``sim`` holds the scene, camera and label options."""
+
+    objects_per_round: int = 5
+    max_consecutive_failures: int = 2
+    lift: float = 0.1
+    approach_clearance: float = 0.05  # the hand comes in along the approach from this far back
+    pregrasp_clearance: float = 0.02  # opening before closing = min(width + clearance, 0.08)
+    max_attempts: int = 50  # a safety cap per round (the protocol ends rounds long before)
+    sim: GenConfig = field(default_factory=GenConfig)
+
+    def __post_init__(self) -> None:
+        if self.objects_per_round < 1 or self.max_consecutive_failures < 1:
+            raise ValueError("objects_per_round and max_consecutive_failures must be >= 1")
+        self.sim.scene.min_objects = self.sim.scene.max_objects = self.objects_per_round
+
+
+@dataclass
+class Observation:
+    """One view: points, normals ``(P, 3)`` (world, m; normals towards the camera), object ids ``(P,)``
+    (-1 floor; for analysis only), camera_pose ``(4, 4)``, and the live scene (for the oracle only)."""
+
+    points: np.ndarray
+    normals: np.ndarray
+    object_ids: np.ndarray
+    camera_pose: np.ndarray
+    scene: SimScene
+
+
+class GraspPolicy(Protocol):
+    """``propose(observation, rng) -> Grasps`` of length 1, or None when it has no grasp to offer."""
+
+    name: str
+
+    def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None: ...
+
+
+class ModelPolicy:
+    """A trained model: grasps with score >= ``min_score``, ranked by ``sort`` (score | uncertainty), one
+    drawn at random among the ``top_k`` best (the paper's rule)."""
+
+    def __init__(self, predictor: GraspPredictor, sort: str = "score", top_k: int = 10, min_score: float = 0.5) -> None:
+        if sort not in ("score", "uncertainty"):
+            raise ValueError(f"sort must be 'score' or 'uncertainty', got {sort!r}")
+        self.predictor, self.sort, self.top_k, self.min_score = predictor, sort, int(top_k), float(min_score)
+        self.name = f"model[{sort}]"
+
+    def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None:
+        if len(obs.points) < self.predictor.min_points:
+            return None
+        grasps = self.predictor.predict(obs.points, obs.normals, viewpoint=obs.camera_pose[:3, 3],
+                                        seed=int(rng.integers(2**31)))  # fmt: skip
+        pick = grasps.threshold(min_score=self.min_score).select(self.top_k, self.sort, rng)
+        return pick if len(pick) else None
+
+
+class OraclePolicy:
+    """Scripted oracle: ground-truth antipodal grasps of the current scene (full state: every object's mesh
+    and pose), collision-checked against the scene; one drawn among the ``top_k`` by friction-cone margin."""
+
+    name = "oracle"
+
+    def __init__(self, top_k: int = 10, labels: LabelConfig | None = None) -> None:
+        self.top_k, self.labels = int(top_k), labels or LabelConfig()
+
+    def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None:
+        from vmfcontact.predict import Grasps
+
+        hand = FrankaHand(obs.scene.client)
+        try:
+            acc, _ = label_grasps(obs.scene, self.labels, rng, hand)
+        finally:
+            hand.remove()
+        if len(acc) == 0:
+            return None
+        return Grasps.from_arrays(acc.contacts, acc.baselines, acc.approaches, acc.widths, acc.scores).select(self.top_k, "score", rng)
+
+
+class RandomPolicy:
+    """Random grasps: a random observed point as the contact, a uniformly random baseline, a random approach
+    perpendicular to it from above (a_z <= 0), a width uniform in [1, 8] cm."""
+
+    name = "random"
+
+    def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None:
+        from vmfcontact.predict import Grasps
+
+        if len(obs.points) == 0:
+            return None
+        c = obs.points[rng.integers(len(obs.points))]
+        b = rng.normal(size=3)
+        b /= np.linalg.norm(b)
+        a = np.cross(b, rng.normal(size=3))
+        a /= np.linalg.norm(a)
+        a = -a if a[2] > 0 else a
+        return Grasps.from_arrays(c[None], b[None], a[None], np.array([rng.uniform(0.01, 0.08)]))
+
+
+def attempt_grasp(scene: SimScene, grasp: Grasps, cfg: ClearingConfig, record: bool = False) -> tuple[str, int | None, np.ndarray | None]:
+    """Execute ``grasp`` (length 1) in the scene: ``(outcome, object index or None, frame)``.
+
+    outcome: "held" (the object is lifted and held; it is then removed from the scene), "collision" (the
+    hand touches something while coming in; nothing moves), "dropped" (closed and lifted, nothing held).
+    frame: an RGB picture ``(H, W, 3)`` uint8 of the hand after the lift when ``record``.
+    """
+    cid = scene.client
+    R, t = hand_pose_from_grasp_pose(grasp.poses[0])
+    w = float(grasp.widths[0])
+    pre = min(w + cfg.pregrasp_clearance, 0.08)
+    everything = set(scene.bodies) | set(scene.statics)
+    hand = FrankaHand(cid, dynamic=True, visual=record)
+    frame = None
+    try:
+        for back in np.linspace(cfg.approach_clearance, 0.0, 6):  # the way in, checked at 1 cm steps
+            hand.set_pose(R, t - back * R[:, 2], pre)
+            if hand.collides(hand.overlapping(everything)):
+                if record:
+                    frame = _snapshot(scene)
+                return "collision", None, frame
+        held = grasp_and_lift(cid, hand, R, t, pre, list(scene.bodies), cfg.lift)
+        if record:
+            frame = _snapshot(scene)
+    finally:
+        hand.remove()
+    if held is None:
+        return "dropped", None, frame
+    k = scene.bodies.index(held)
+    p.removeBody(held, physicsClientId=cid)
+    scene.bodies.pop(k)
+    return "held", scene.object_index.pop(k), frame
+
+
+def _snapshot(scene: SimScene, width: int = 320, height: int = 240) -> np.ndarray:
+    from .camera import CameraConfig
+
+    cam = CameraConfig(width=width, height=height, fx=width * 0.9, fy=width * 0.9)
+    s = scene.config.workspace
+    pose = look_at(np.array([s / 2, -0.9 * s, 1.3 * s]), np.array([s / 2, s / 2, 0.04]))
+    view, proj = gl_matrices(pose, intrinsics(cam), cam, scene.egl)
+    renderer = p.ER_BULLET_HARDWARE_OPENGL if scene.egl else p.ER_TINY_RENDERER
+    rgba = p.getCameraImage(width, height, view, proj, renderer=renderer, physicsClientId=scene.client)[2]
+    return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[..., :3]
+
+
+def run_round(
+    policy: GraspPolicy, objects: ObjectSet, cfg: ClearingConfig, seed: int, index: int, record: bool = False
+) -> dict[str, Any]:
+    """One clearing round (see the module docstring); returns its record (and ``frames`` when ``record``)."""
+    from .camera import quiet_stdout
+
+    rng_scene, rng_view, rng_policy = (np.random.default_rng(s) for s in np.random.SeedSequence([seed, index]).spawn(3))
+    sim = cfg.sim
+    scene = build_scene(objects, sim.scene, rng_scene, egl=sim.camera.renderer != "tiny")
+    t0 = time.perf_counter()
+    try:
+        K = intrinsics(sim.camera)
+        names = lambda idx: objects.objects[idx].name  # noqa: E731
+        placed = [names(i) for i in scene.object_index]
+        attempts: list[dict[str, Any]] = []
+        frames: list[np.ndarray] = []
+        escaped: list[str] = []
+        failures, end = 0, "cleared"
+        while scene.bodies:
+            if failures >= cfg.max_consecutive_failures:
+                end = "failures"
+                break
+            if len(attempts) >= cfg.max_attempts:
+                end = "max_attempts"
+                break
+            cam_pose, pts, normals, ids = observe(scene, sim, K, rng_view, scene.egl)
+            grasp = policy.propose(Observation(pts, normals, ids, cam_pose, scene), rng_policy)
+            if grasp is None:
+                end = "no_proposal"
+                break
+            outcome, obj, frame = attempt_grasp(scene, grasp, cfg, record)
+            if frame is not None:
+                frames.append(frame)
+            attempts.append({
+                "outcome": outcome, "object": None if obj is None else names(obj),
+                "score": float(grasp.scores[0]), "certainty": _float_or_none(grasp.certainty[0]),
+                "contact": [round(float(v), 5) for v in grasp.contacts[0]], "width": float(grasp.widths[0]),
+            })  # fmt: skip
+            failures = 0 if outcome == "held" else failures + 1
+            settle(scene)
+            escaped += [names(i) for i in remove_escaped(scene)]
+        cleared = sum(a["outcome"] == "held" for a in attempts)
+        rec = {"index": index, "placed": placed, "num_placed": len(placed), "cleared": cleared,
+               "attempts": attempts, "num_attempts": len(attempts), "escaped": escaped, "left": len(scene.bodies),
+               "end": end, "seconds": round(time.perf_counter() - t0, 2)}  # fmt: skip
+        if record:
+            rec["frames"] = frames
+        return rec
+    finally:
+        with quiet_stdout():
+            scene.close()
+
+
+def _float_or_none(v: float) -> float | None:
+    return float(v) if np.isfinite(v) else None
+
+
+def run_clearing(
+    policy: GraspPolicy, objects: ObjectSet, cfg: ClearingConfig, rounds: int, seed: int = 0, record_round: int | None = None,
+    progress: bool = False,
+) -> dict[str, Any]:  # fmt: skip
+    """``rounds`` rounds -> pooled ``success_rate``, ``clearing_rate`` (None when undefined) and every round.
+
+    ``record_round``: also return that round's RGB frames under ``frames``.
+    """
+    t0 = time.perf_counter()
+    recs = []
+    frames: list[np.ndarray] = []
+    for r in range(rounds):
+        rec = run_round(policy, objects, cfg, seed, r, record=r == record_round)
+        frames = rec.pop("frames", frames)
+        recs.append(rec)
+        if progress:
+            print(f"  round {r}: cleared {rec['cleared']}/{rec['num_placed']} in {rec['num_attempts']} attempts "
+                  f"({rec['end']}, {rec['seconds']:.1f} s)", flush=True)  # fmt: skip
+    attempts = sum(r["num_attempts"] for r in recs)
+    successes = sum(r["cleared"] for r in recs)
+    placed = sum(r["num_placed"] for r in recs)
+    outcomes = [a["outcome"] for r in recs for a in r["attempts"]]
+    res = {
+        "policy": policy.name, "objects": objects.name, "layout": cfg.sim.scene.layout, "rounds": rounds, "seed": seed,
+        "attempts": attempts, "successes": successes, "placed": placed, "cleared": successes,
+        "success_rate": successes / attempts if attempts else None,
+        "clearing_rate": successes / placed if placed else None,
+        "outcomes": {k: outcomes.count(k) for k in ("held", "dropped", "collision")},
+        "config": {k: v for k, v in asdict(cfg).items() if k != "sim"}, "sim": cfg.sim.to_dict(),
+        "seconds": round(time.perf_counter() - t0, 1), "round_records": recs,
+    }  # fmt: skip
+    if record_round is not None:
+        res["frames"] = frames
+    return res
+
+
+def save_frames(frames: list[np.ndarray], path: str, duration_ms: int = 700) -> str:
+    """Write RGB frames ``(H, W, 3)`` as an animated ``.gif`` or a side-by-side ``.png`` strip (atomically)."""
+    from pathlib import Path
+
+    from PIL import Image
+
+    out = Path(path)
+    if out.suffix.lower() not in (".gif", ".png"):
+        raise ValueError(f"frames are saved as .gif or .png, got {out}")
+    if not frames:
+        raise ValueError("no frames to save (the recorded round made no attempt)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp" + out.suffix)
+    images = [Image.fromarray(f) for f in frames]
+    if out.suffix.lower() == ".gif":
+        images[0].save(tmp, save_all=True, append_images=images[1:], duration=duration_ms, loop=0)
+    else:
+        strip = Image.new("RGB", (sum(i.width for i in images), max(i.height for i in images)), "white")
+        x = 0
+        for im in images:
+            strip.paste(im, (x, 0))
+            x += im.width
+        strip.save(tmp)
+    tmp.replace(out)
+    return str(out)

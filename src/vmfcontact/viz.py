@@ -1,0 +1,114 @@
+"""Headless pictures of grasps (matplotlib, Agg): the cloud, gripper outlines coloured by score, and spheres
+at the contacts sized by certainty (the paper's Fig. 4: a small sphere = high total uncertainty).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from vmfcontact.predict import Grasps
+
+__all__ = ["gripper_outline", "render_grasps"]
+
+FINGER_BASE = 0.0584  # m along the approach from the hand origin (Franka hand)
+FINGER_TIP = 0.1120  # beyond the contacts, which sit at FRANKA_DEPTH = 0.1034
+
+
+def gripper_outline(pose: np.ndarray, width: float) -> np.ndarray:
+    """Polyline ``(7, 3)`` of a Franka gripper at ``pose (4, 4)`` (Contact-GraspNet frame, x = baseline,
+    z = approach) opened to ``width`` m: stem, cross bar, and the two fingers; NaN rows split the segments."""
+    h = 0.5 * width
+    local = np.array([
+        [0, 0, 0], [0, 0, FINGER_BASE], [np.nan] * 3,
+        [-h, 0, FINGER_TIP], [-h, 0, FINGER_BASE], [h, 0, FINGER_BASE], [h, 0, FINGER_TIP],
+    ])  # fmt: skip
+    return local @ pose[:3, :3].T + pose[:3, 3]
+
+
+def _gt_poses(contacts: np.ndarray, baselines: np.ndarray, approaches: np.ndarray, widths: np.ndarray) -> np.ndarray:
+    import torch
+
+    from vmfcontact.geometry import contact_grasp_to_pose
+
+    t = lambda x: torch.as_tensor(np.asarray(x), dtype=torch.float64)  # noqa: E731
+    return contact_grasp_to_pose(t(contacts), t(baselines), t(approaches), t(widths)).numpy()
+
+
+def render_grasps(
+    points: np.ndarray,
+    grasps: Grasps,
+    path: str | os.PathLike,
+    gt: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
+    max_gt: int = 40,
+    max_points: int = 6000,
+    title: str | None = None,
+    seed: int = 0,
+) -> Path:
+    """Draw ``points (P, 3)`` and ``grasps`` (all of them: filter and rank first) to a PNG; returns its path.
+
+    gt: ground-truth ``(contacts, baselines, approaches, widths)`` drawn in green beside the predictions
+    (a random ``max_gt`` of them). Two views: oblique and top-down. Written atomically.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    from matplotlib import cm, colors
+
+    path = Path(path)
+    if path.suffix.lower() != ".png":
+        raise ValueError(f"pictures are written as .png, got {path}")
+    rng = np.random.default_rng(seed)
+    pts = np.asarray(points, dtype=np.float64)
+    if len(pts) > max_points:
+        pts = pts[rng.choice(len(pts), max_points, replace=False)]
+    cmap, norm = plt.get_cmap("RdYlGn"), colors.Normalize(0.0, 1.0)
+    cert = np.log(np.maximum(grasps.certainty, 1e-6)) if len(grasps) else np.zeros(0)
+    span = cert.max() - cert.min() if len(cert) else 0.0
+    sizes = 15 + 120 * ((cert - cert.min()) / span if span > 0 else np.ones_like(cert))
+    gt_poses = None
+    if gt is not None and len(gt[0]):
+        pick = rng.choice(len(gt[0]), min(max_gt, len(gt[0])), replace=False)
+        gt_poses = (_gt_poses(*(np.asarray(x)[pick] for x in gt)), np.asarray(gt[3])[pick])
+
+    fig = plt.figure(figsize=(12, 6))
+    for v, (elev, azim) in enumerate(((35, -60), (89, -90))):
+        ax = fig.add_subplot(1, 2, v + 1, projection="3d")
+        ax.scatter(*pts.T, s=1.2, c=pts[:, 2], cmap="viridis", alpha=0.6, linewidths=0)
+        if gt_poses is not None:
+            for pose, w in zip(*gt_poses):
+                ax.plot(*gripper_outline(pose, w).T, color="tab:green", lw=0.8, alpha=0.7)
+        for i in range(len(grasps))[::-1]:  # best drawn last (on top)
+            ax.plot(*gripper_outline(grasps.poses[i], grasps.widths[i]).T, color=cmap(norm(grasps.scores[i])), lw=1.6)
+        if len(grasps):
+            ax.scatter(*grasps.contacts.T, s=sizes, c="tab:red", alpha=0.6, depthshade=False)
+        lo, hi = pts.min(0), pts.max(0)
+        mid, half = (lo + hi) / 2, max((hi - lo).max() / 2, 0.05)
+        ax.set_xlim(mid[0] - half, mid[0] + half)
+        ax.set_ylim(mid[1] - half, mid[1] + half)
+        ax.set_zlim(mid[2] - half / 2, mid[2] + 1.5 * half)
+        ax.set_box_aspect((1, 1, 1))
+        ax.view_init(elev=elev, azim=azim)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        if v == 0:
+            ax.set_zlabel("z (m)")
+        else:
+            ax.set_zticks([])
+    fig.colorbar(cm.ScalarMappable(norm=norm, cmap=cmap), ax=fig.axes, shrink=0.6, label="grasp score")
+    caption = f"{len(grasps)} grasps (outline colour = score, red sphere size = total certainty)"
+    if gt_poses is not None:
+        caption += "; green: ground truth"
+    fig.suptitle(f"{title}: {caption}" if title else caption, fontsize=10)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)
+    return path
+

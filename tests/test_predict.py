@@ -1,0 +1,239 @@
+"""Grasp inference: GraspPredictor on a trained smoke checkpoint, Grasps ranking/selection, cloud I/O, the CLI."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from test_train import ROOT
+from vmfcontact.data.scene import load_scene
+from vmfcontact.geometry import pose_to_contact_grasp
+from vmfcontact.geometry.normals import estimate_normals
+from vmfcontact.predict import Grasps, GraspPredictor, load_cloud, main, match_to_ground_truth
+from vmfcontact.viz import FINGER_BASE, FINGER_TIP, gripper_outline
+
+
+@pytest.fixture(scope="module")
+def predictor(smoke_ckpt):
+    return GraspPredictor.from_checkpoint(smoke_ckpt)
+
+
+@pytest.fixture(scope="module")
+def scene(smoke_data):
+    files = sorted(smoke_data["id"].glob("scene_*.npz"))
+    return max((load_scene(f) for f in files), key=lambda s: len(s.grasp_widths))
+
+
+def test_grasps_are_consistent_poses_on_input_points(predictor, scene):
+    g = predictor.predict(scene.points, scene.normals)
+    n_contacts = predictor.config["encoder"]["num_contacts"]
+    assert len(g) == n_contacts and g.poses.shape == (n_contacts, 4, 4)
+    R = g.poses[:, :3, :3]
+    np.testing.assert_allclose(R.transpose(0, 2, 1) @ R, np.broadcast_to(np.eye(3), R.shape), atol=1e-6)
+    np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-6)
+    c, b, a = (x.numpy() for x in pose_to_contact_grasp(torch.from_numpy(g.poses), torch.from_numpy(g.widths)))
+    np.testing.assert_allclose(c, g.contacts, atol=1e-6)
+    np.testing.assert_allclose(b, g.baselines, atol=1e-6)
+    np.testing.assert_allclose(np.einsum("ij,ij->i", a, b), 0.0, atol=1e-6)  # approach perpendicular to baseline
+    # no offset head in this config: every contact is an input point (in the world frame, centre added back)
+    np.testing.assert_allclose(g.contacts, scene.points[g.point_index], atol=1e-6)
+    assert ((g.scores >= 0) & (g.scores <= 1)).all() and (g.kappa > 0).all()
+    assert ((g.widths >= 0) & (g.widths <= 0.08 + 1e-6)).all()
+    assert np.isfinite(g.log_evidence).all() and (g.posterior_kappa > 0).all()
+
+
+def test_same_cloud_same_grasps_and_translation_equivariance(predictor, scene):
+    a = predictor.predict(scene.points, scene.normals, seed=3)
+    b = predictor.predict(scene.points, scene.normals, seed=3)
+    for name in ("contacts", "scores", "kappa", "log_evidence", "posterior_kappa", "poses"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    shift = np.array([0.7, -1.3, 0.25])
+    c = predictor.predict(scene.points + shift, scene.normals, seed=3)  # the model sees the centred cloud
+    np.testing.assert_allclose(c.contacts, a.contacts + shift, atol=1e-5)
+    np.testing.assert_allclose(c.scores, a.scores, atol=1e-5)
+    np.testing.assert_allclose(c.poses[:, :3, 3], a.poses[:, :3, 3] + shift, atol=1e-5)
+
+
+def test_camera_frame_input_with_its_pose_gives_world_grasps(predictor, scene):
+    T = scene.camera_pose.astype(np.float64)
+    cam_pts = (scene.points - T[:3, 3]) @ T[:3, :3]  # world -> camera
+    cam_nrm = scene.normals @ T[:3, :3]
+    world = predictor.predict(scene.points, scene.normals)
+    cam = predictor.predict(cam_pts, cam_nrm, camera_pose=T)
+    np.testing.assert_allclose(cam.contacts, world.contacts, atol=1e-4)
+    np.testing.assert_allclose(cam.scores, world.scores, atol=1e-4)
+
+
+def test_any_size_is_resampled_and_normals_are_estimated_towards_the_viewpoint(predictor, scene):
+    eye = scene.camera_pose[:3, 3]
+    for n in (300, 2 * predictor.num_points):
+        pts = scene.points[np.random.default_rng(0).choice(len(scene.points), n, replace=n > len(scene.points))]
+        g = predictor.predict(pts, viewpoint=eye)
+        assert len(g) == predictor.config["encoder"]["num_contacts"] and g.point_index.max() < n
+        given = predictor.predict(pts, estimate_normals(pts, eye, 30))
+        np.testing.assert_array_equal(g.scores, given.scores)
+
+
+def test_estimated_normals_match_a_sphere_and_face_the_viewpoint():
+    rng = np.random.default_rng(0)
+    d = rng.normal(size=(3000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    pts = 0.05 * d
+    n = estimate_normals(pts, np.array([0.0, 0.0, 1.0]), 20)
+    np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-9)
+    cos = np.abs(np.einsum("ij,ij->i", n, d))
+    assert np.quantile(cos, 0.05) > 0.99  # along the radius
+    assert (np.einsum("ij,ij->i", n, np.array([0.0, 0, 1.0]) - pts) >= 0).all()  # towards the eye
+
+
+def _toy(scores, certainty=None):
+    g = len(scores)
+    rng = np.random.default_rng(1)
+    b = rng.normal(size=(g, 3))
+    a = np.cross(b, rng.normal(size=(g, 3)))
+    out = Grasps.from_arrays(rng.normal(size=(g, 3)), b, a, np.full(g, 0.04), np.asarray(scores, float))
+    if certainty is not None:
+        out.posterior_kappa = np.asarray(certainty, float)
+    return out
+
+
+def test_ranking_threshold_and_select():
+    g = _toy([0.2, 0.9, 0.5, 0.9, 0.1], certainty=[5.0, 1.0, 9.0, 3.0, 7.0])
+    np.testing.assert_array_equal(g.order("score"), [1, 3, 2, 0, 4])  # ties keep input order
+    np.testing.assert_array_equal(g.order("uncertainty"), [2, 4, 0, 3, 1])
+    np.testing.assert_array_equal(g.ranked("uncertainty").certainty, [9, 7, 5, 3, 1])
+    assert len(g.threshold(min_score=0.5)) == 3 and len(g.threshold(min_certainty=5.0)) == 3
+    assert len(g.threshold(min_score=0.5, min_certainty=2.0)) == 2
+    with pytest.raises(ValueError, match="unknown ranking"):
+        g.order("entropy")
+    # select: uniform among the k best, reproducible, k=1 is the best, empty stays empty
+    rng = np.random.default_rng(0)
+    picks = [int(np.flatnonzero(g.scores == g.select(3, "score", rng).scores[0])[0]) for _ in range(300)]
+    counts = np.bincount(picks, minlength=5)
+    assert set(np.flatnonzero(counts)) == {1, 2}  # scores 0.9 (two of them, index 1 first) and 0.5
+    sel = [g.select(3, "uncertainty", rng).certainty[0] for _ in range(300)]
+    assert set(sel) == {9.0, 7.0, 5.0} and min(np.unique(sel, return_counts=True)[1]) > 60
+    assert g.select(1, "uncertainty", 5).certainty[0] == 9.0
+    np.testing.assert_array_equal(g.select(3, "score", 7).contacts, g.select(3, "score", 7).contacts)
+    assert len(g[np.zeros(0, int)].select(10)) == 0
+    with pytest.raises(ValueError, match="k must be"):
+        g.select(0)
+
+
+def test_save_load_round_trip(tmp_path):
+    g = _toy([0.3, 0.6], certainty=[1.0, 2.0])
+    back = Grasps.load(g.save(tmp_path / "g.npz"))
+    for name in g.__dataclass_fields__:
+        np.testing.assert_array_equal(getattr(back, name), getattr(g, name))
+    np.savez(tmp_path / "other.npz", points=np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="not a grasps file"):
+        Grasps.load(tmp_path / "other.npz")
+
+
+def test_match_to_ground_truth_against_brute_force():
+    g = _toy(np.linspace(0, 1, 20))
+    rng = np.random.default_rng(2)
+    gt_c, gt_b = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
+    m = match_to_ground_truth(g, gt_c, gt_b, radius=1.0)
+    d = np.linalg.norm(g.contacts[:, None] - gt_c[None], axis=-1)
+    np.testing.assert_allclose(m["distance"], d.min(1))
+    j = d.argmin(1)
+    cos = np.einsum("ij,ij->i", g.baselines, gt_b[j] / np.linalg.norm(gt_b[j], axis=1, keepdims=True))
+    np.testing.assert_allclose(m["angle_deg"], np.degrees(np.arccos(np.clip(cos, -1, 1))), atol=1e-9)
+    assert m["within_radius"] == pytest.approx((d.min(1) < 1.0).mean())
+    self_match = match_to_ground_truth(g, g.contacts, g.baselines)
+    assert self_match["median_distance"] == 0 and self_match["median_angle_deg"] < 1e-5
+
+
+def test_gripper_outline_puts_the_contacts_on_the_fingers():
+    g = _toy([1.0])
+    pts = gripper_outline(g.poses[0], float(g.widths[0]))
+    tip_l, base_l = pts[3], pts[4]
+    # the contact lies on the first finger segment, at FRANKA_DEPTH between its base and its tip
+    s = (0.1034 - FINGER_BASE) / (FINGER_TIP - FINGER_BASE)
+    np.testing.assert_allclose(base_l + s * (tip_l - base_l), g.contacts[0], atol=1e-9)
+
+
+def test_cloud_files_round_trip(tmp_path, scene):
+    import open3d as o3d
+
+    pts, nrm = scene.points[:500].astype(np.float64), scene.normals[:500].astype(np.float64)
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    pc.normals = o3d.utility.Vector3dVector(nrm)
+    for ext in (".ply", ".pcd"):
+        o3d.io.write_point_cloud(str(tmp_path / f"c{ext}"), pc)
+        p, n, s = load_cloud(tmp_path / f"c{ext}")
+        np.testing.assert_allclose(p, pts, atol=1e-6) and np.testing.assert_allclose(n, nrm, atol=1e-6)
+        assert s is None
+    np.save(tmp_path / "c.npy", np.hstack([pts, nrm]))
+    p, n, _ = load_cloud(tmp_path / "c.npy")
+    np.testing.assert_array_equal(p, pts) and np.testing.assert_array_equal(n, nrm)
+    np.save(tmp_path / "xyz.npy", pts)
+    assert load_cloud(tmp_path / "xyz.npy")[1] is None
+    np.savez(tmp_path / "c.npz", points=pts)
+    np.testing.assert_array_equal(load_cloud(tmp_path / "c.npz")[0], pts)
+
+
+def test_bad_inputs_give_clear_errors(predictor, tmp_path, smoke_ckpt):
+    pts = np.random.default_rng(0).normal(size=(1000, 3)) * 0.05
+    bad = pts.copy()
+    bad[17, 1] = np.nan
+    with pytest.raises(ValueError, match=r"non-finite .*row 17"):
+        predictor.predict(bad)
+    with pytest.raises(ValueError, match="at least 64"):
+        predictor.predict(pts[:10])
+    with pytest.raises(ValueError, match=r"\(N, 3\) array, got shape \(1000, 2\)"):
+        predictor.predict(pts[:, :2])
+    with pytest.raises(ValueError, match="differ in shape"):
+        predictor.predict(pts, pts[:999])
+    with pytest.raises(ValueError, match="zero-length"):
+        predictor.predict(pts, np.zeros_like(pts))
+    with pytest.raises(ValueError, match="camera_pose"):
+        predictor.predict(pts, camera_pose=np.eye(3))
+    (tmp_path / "c.xyz").write_text("0 0 0\n")
+    with pytest.raises(ValueError, match="unknown point-cloud extension '.xyz'"):
+        load_cloud(tmp_path / "c.xyz")
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        load_cloud(tmp_path / "missing.ply")
+    (tmp_path / "empty.ply").write_text("ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header\n")
+    with pytest.raises(ValueError, match="no points"):
+        load_cloud(tmp_path / "empty.ply")
+    (tmp_path / "bad.npz").write_bytes(b"PK\x03\x04 not a zip")
+    with pytest.raises(ValueError, match="cannot read"):
+        load_cloud(tmp_path / "bad.npz")
+    np.save(tmp_path / "wide.npy", np.zeros((5, 4)))
+    with pytest.raises(ValueError, match=r"\(N, 3\) or \(N, 6\)"):
+        load_cloud(tmp_path / "wide.npy")
+    # a checkpoint whose stored config disagrees with its weights (another config's model)
+    ckpt = torch.load(smoke_ckpt, map_location="cpu", weights_only=False)
+    ckpt["vmfcontact_config"]["model"]["heads"]["hidden_dim"] = 48
+    torch.save(ckpt, tmp_path / "other.ckpt")
+    with pytest.raises(ValueError, match="weights do not match its config"):
+        GraspPredictor.from_checkpoint(tmp_path / "other.ckpt")
+    torch.save({"state_dict": {}}, tmp_path / "foreign.ckpt")
+    with pytest.raises(ValueError, match="not written by vmfcontact.train"):
+        GraspPredictor.from_checkpoint(tmp_path / "foreign.ckpt")
+    # the CLI turns them into one-line errors
+    np.save(tmp_path / "nan.npy", bad)
+    for argv, msg in (([f"ckpt={smoke_ckpt}", f"input={tmp_path / 'nan.npy'}"], "non-finite"),
+                      ([f"ckpt={smoke_ckpt}", f"input={tmp_path / 'c.xyz'}"], "unknown point-cloud extension"),
+                      ([f"ckpt={tmp_path / 'other.ckpt'}", f"input={tmp_path / 'nan.npy'}"], "weights do not match"),
+                      ([f"ckpt={smoke_ckpt}", "input=x.ply", "colour=red"], "unknown argument 'colour=red'"),
+                      ([f"ckpt={smoke_ckpt}"], "missing argument input")):  # fmt: skip
+        with pytest.raises(SystemExit, match=msg):
+            main(argv)
+
+
+def test_cli_writes_ranked_grasps_and_a_picture_with_ground_truth(smoke_ckpt, smoke_data, tmp_path, scene):
+    files = sorted(smoke_data["id"].glob("scene_*.npz"))
+    src = next(f for f in files if len(load_scene(f).grasp_widths))
+    out, png = tmp_path / "g.npz", tmp_path / "g.png"
+    r = subprocess.run([sys.executable, "-m", "vmfcontact.predict", f"ckpt={smoke_ckpt}", f"input={src}", f"out={out}",
+                        f"render={png}", "top=12", "sort=uncertainty"], capture_output=True, text=True, cwd=ROOT)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "nearest ground-truth grasp of the 12 shown" in r.stdout
+    g = Grasps.load(out)
+    assert (np.diff(g.certainty) <= 0).all()  # saved best first by the chosen ranking
+    assert png.stat().st_size > 20_000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
