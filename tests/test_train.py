@@ -9,11 +9,8 @@ from pathlib import Path
 
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
-from hydra.core.hydra_config import HydraConfig
-from omegaconf import open_dict
 
-from vmfcontact.train import build_model, run
+from vmfcontact.train import build_model, compose_config, run
 
 ROOT = Path(__file__).resolve().parents[1]
 FAST = ["max_steps=4", "pretrain_steps=2", "trainer.check_val_every_n_epoch=100", "logger=none"]
@@ -21,14 +18,7 @@ FAST = ["max_steps=4", "pretrain_steps=2", "trainer.check_val_every_n_epoch=100"
 
 def compose_cfg(overrides, out_dir):
     """The config ``python train.py <overrides>`` would run, with its run directory set to out_dir."""
-    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose("train", overrides=overrides, return_hydra_config=True)
-    with open_dict(cfg):
-        cfg.hydra.runtime.output_dir = str(out_dir)
-    HydraConfig.instance().set_config(cfg)
-    with open_dict(cfg):
-        del cfg["hydra"]
-    return cfg
+    return compose_config(overrides, out_dir)
 
 
 def data_overrides(smoke_data):

@@ -14,7 +14,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from vmfcontact.generate import CONF_DIR
+from vmfcontact import CONF_DIR
 
 __all__ = ["run", "main", "POLICIES"]
 
@@ -24,13 +24,12 @@ POLICIES = ("model", "oracle", "random")
 def make_policy(cfg: dict[str, Any]):
     """The grasp policy a clear config describes."""
     from vmfcontact.sim.clearing import ModelPolicy, OraclePolicy, RandomPolicy
-    from vmfcontact.sim.pipeline import GenConfig
 
     name = cfg["policy"]
     if name not in POLICIES:
         raise ValueError(f"policy must be one of {POLICIES}, got {name!r}")
     if name == "oracle":
-        return OraclePolicy(cfg["top_k"], GenConfig.from_dict(cfg["sim"]).labels)
+        return OraclePolicy(cfg["top_k"])
     if name == "random":
         return RandomPolicy()
     if not cfg.get("ckpt"):

@@ -22,7 +22,7 @@ import numpy as np
 
 from .data.scene import SceneFileError, load_scene, save_scene, scene_filename
 
-CONF_DIR = str(Path(__file__).resolve().parents[2] / "conf")
+from . import CONF_DIR
 
 _TOP_KEYS = {
     "objects",

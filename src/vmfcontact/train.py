@@ -19,10 +19,11 @@ from hydra.core.hydra_config import HydraConfig
 from lightning.pytorch.callbacks import ModelCheckpoint
 from omegaconf import DictConfig, OmegaConf
 
+from vmfcontact import CONF_DIR
 from vmfcontact.lit import VmfContactModule
 from vmfcontact.nn.model import VmfContact
 
-__all__ = ["run", "build_model", "wandb_offline_default"]
+__all__ = ["run", "build_model", "compose_config", "wandb_offline_default"]
 
 
 def wandb_offline_default() -> bool:
@@ -36,6 +37,22 @@ def wandb_offline_default() -> bool:
         return netrc.netrc().authenticators("api.wandb.ai") is None
     except (FileNotFoundError, netrc.NetrcParseError):
         return True
+
+
+def compose_config(overrides: list[str], out_dir: str | os.PathLike) -> DictConfig:
+    """The config ``python train.py <overrides>`` would run, with its run directory set to ``out_dir``
+    (for notebooks and scripts: :func:`run` then behaves as under the CLI)."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import open_dict
+
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):
+        cfg = compose("train", overrides=list(overrides), return_hydra_config=True)
+    with open_dict(cfg):
+        cfg.hydra.runtime.output_dir = str(out_dir)
+    HydraConfig.instance().set_config(cfg)
+    with open_dict(cfg):
+        del cfg["hydra"]
+    return cfg
 
 
 def build_model(cfg: DictConfig) -> tuple[VmfContact, Any]:

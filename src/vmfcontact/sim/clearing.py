@@ -102,7 +102,9 @@ class OraclePolicy:
     name = "oracle"
 
     def __init__(self, top_k: int = 10, labels: LabelConfig | None = None) -> None:
-        self.top_k, self.labels = int(top_k), labels or LabelConfig()
+        """labels: the sampler's options; default: denser than the training labels (32 pairs per object)."""
+        self.top_k = int(top_k)
+        self.labels = labels or LabelConfig(pairs_per_object=32, candidates_per_object=512)
 
     def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None:
         from vmfcontact.predict import Grasps

@@ -1,0 +1,104 @@
+"""The paper's Table II in simulation: grasp success and clearing rates of three conditions, ID and OOD.
+
+    python benchmarks/table2.py                                  # train (if needed) and run everything
+    python benchmarks/table2.py --rounds 20 --objects-per-round 5 --out results/table2
+
+Conditions (as in the paper; PointNeXt + Bayesian loss, grasp drawn at random among the 10 best):
+  none         model trained without reconstruction, grasps ranked by score P(c)
+  recon        model trained with reconstruction, ranked by score
+  recon + unc  the same model, ranked by total uncertainty (posterior concentration k', most certain first)
+on an in-distribution object set (``everyday``, the training objects) and an out-of-distribution one
+(``blobs``), plus two reference policies that bound the benchmark: ``oracle`` (ground-truth grasps of the
+live scene) and ``random``. Every condition sees the same scenes (round r depends only on (seed, r)).
+
+The two models are trained by ``train.py experiment=table2 recon=false|true`` into ``<runs>/recon_<r>``
+unless their ``metrics.json`` exists (an interrupted training resumes from its last checkpoint); every
+clearing run writes ``<out>/clear_<condition>_<set>.json`` and is skipped when that file exists, so the
+script resumes where it stopped. The table goes to ``<out>/table.md`` and ``<out>/table.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+# the camera of the table2 training data (conf/experiment/table2.yaml)
+CAMERA = ["sim.camera.width=320", "sim.camera.height=240", "sim.camera.fx=270", "sim.camera.fy=270", "sim.camera.renderer=tiny"]
+CONDITIONS = {"none": ("false", "score"), "recon": ("true", "score"), "recon + unc": ("true", "uncertainty")}
+SETS = {"ID": "everyday", "OOD": "blobs"}
+
+
+def train(runs: Path, recon: str, extra: list[str]) -> Path:
+    """Train (or resume) the table2 model; returns its checkpoint."""
+    run_dir = runs / f"recon_{recon}"
+    if not (run_dir / "metrics.json").exists():
+        cmd = [sys.executable, "train.py", "experiment=table2", f"recon={recon}", f"hydra.run.dir={run_dir}", "ckpt_path=last", *extra]
+        print("[table2] " + " ".join(cmd[1:]), flush=True)
+        subprocess.run(cmd, check=True, cwd=ROOT)
+    return run_dir / "checkpoints" / "last.ckpt"
+
+
+def clear(out: Path, name: str, objects: str, args: argparse.Namespace, policy: list[str]) -> dict:
+    """One clearing run (skipped when its JSON exists)."""
+    path = out / f"clear_{name.replace(' + ', '_').replace(' ', '_')}_{objects}.json"
+    if not path.exists():
+        cmd = [sys.executable, "-m", "vmfcontact.clear", *policy, f"objects={objects}", f"scene={args.scene}",
+               f"rounds={args.rounds}", f"objects_per_round={args.objects_per_round}", f"seed={args.seed}",
+               f"top_k={args.top_k}", f"min_score={args.min_score}", f"out={path}", "progress=false", *CAMERA]  # fmt: skip
+        print("[table2] " + " ".join(cmd[1:]), flush=True)
+        subprocess.run(cmd, check=True, cwd=ROOT)
+    return json.loads(path.read_text())
+
+
+def _pct(r: dict, key: str) -> str:
+    return "/" if r.get(key) is None else f"{100 * r[key]:.1f}"
+
+
+def table(rows: dict[str, dict[str, dict]]) -> str:
+    """The paper's layout: condition | success ID, OOD | clearing ID, OOD (percent)."""
+    lines = ["| Condition | Success ID % | Success OOD % | Clearing ID % | Clearing OOD % | attempts ID / OOD |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for name, r in rows.items():
+        lines.append(f"| {name} | {_pct(r['ID'], 'success_rate')} | {_pct(r['OOD'], 'success_rate')} | "
+                     f"{_pct(r['ID'], 'clearing_rate')} | {_pct(r['OOD'], 'clearing_rate')} | "
+                     f"{r['ID']['attempts']} / {r['OOD']['attempts']} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--rounds", type=int, default=10)
+    ap.add_argument("--objects-per-round", type=int, default=5)
+    ap.add_argument("--scene", default="pile", choices=["pile", "packed"])
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--top-k", type=int, default=10)
+    ap.add_argument("--min-score", type=float, default=0.0, help="the paper ranks without a score threshold")
+    ap.add_argument("--out", type=Path, default=ROOT / "results/table2")
+    ap.add_argument("--runs", type=Path, default=ROOT / "results/table2_runs")
+    ap.add_argument("--train-override", action="append", default=[], help="extra train.py overrides (repeatable)")
+    args = ap.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+
+    ckpts = {r: train(args.runs, r, args.train_override) for r in ("false", "true")}
+    rows: dict[str, dict[str, dict]] = {}
+    for name, (recon, sort) in CONDITIONS.items():
+        rows[name] = {k: clear(args.out, name, s, args, [f"ckpt={ckpts[recon]}", f"sort={sort}"]) for k, s in SETS.items()}
+    for ref in ("oracle", "random"):
+        rows[f"({ref})"] = {k: clear(args.out, ref, s, args, [f"policy={ref}"]) for k, s in SETS.items()}
+
+    text = table(rows)
+    head = (f"Simulated Table II: {args.rounds} rounds x {args.objects_per_round} objects ({args.scene}), seed {args.seed}, "
+            f"grasp drawn among the {args.top_k} best (min score {args.min_score}); ID = everyday, OOD = blobs.")  # fmt: skip
+    (args.out / "table.md").write_text(head + "\n\n" + text + "\n")
+    summary = {name: {k: {m: r[k][m] for m in ("success_rate", "clearing_rate", "attempts", "successes", "placed", "outcomes")}
+                      for k in SETS} for name, r in rows.items()}  # fmt: skip
+    (args.out / "table.json").write_text(json.dumps({"args": {k: str(v) for k, v in vars(args).items()}, "rows": summary}, indent=2))
+    print("\n" + head + "\n\n" + text)
+
+
+if __name__ == "__main__":
+    main()

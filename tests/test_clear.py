@@ -1,0 +1,158 @@
+"""The clearing benchmark and the gripper geometry it rests on (pybullet, the Franka hand)."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pybullet as p
+import pytest
+import torch
+
+from test_train import ROOT
+from vmfcontact.geometry import contact_grasp_to_pose, pose_to_contact_grasp
+from vmfcontact.sim.clearing import ClearingConfig, ModelPolicy, OraclePolicy, RandomPolicy, run_clearing
+from vmfcontact.sim.gripper import FrankaHand, grasp_and_lift, hand_pose, hand_pose_from_grasp_pose
+from vmfcontact.sim.objects import load_object_set
+from vmfcontact.sim.pipeline import GenConfig
+from vmfcontact.sim.scene import add_floor, new_client
+
+SMOKE_CAMERA = {"width": 320, "height": 240, "fx": 270.0, "fy": 270.0}
+
+
+def test_pose_to_contact_to_pose_round_trip():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(0)
+    pose = np.tile(np.eye(4), (64, 1, 1))
+    pose[:, :3, :3] = Rotation.random(64, random_state=rng).as_matrix()
+    pose[:, :3, 3] = rng.normal(size=(64, 3)) * 0.3
+    w = torch.from_numpy(rng.uniform(0, 0.08, 64))
+    c, b, a = pose_to_contact_grasp(torch.from_numpy(pose), w)
+    np.testing.assert_allclose(contact_grasp_to_pose(c, b, a, w).numpy(), pose, atol=1e-12)
+
+
+def test_grasp_pose_and_sim_hand_frame_agree():
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        c, b = rng.normal(size=3), rng.normal(size=3)
+        b /= np.linalg.norm(b)
+        a = np.cross(b, rng.normal(size=3))
+        w = rng.uniform(0.0, 0.08)
+        pose = contact_grasp_to_pose(*(torch.from_numpy(x) for x in (c, b, a, np.array(w)))).numpy()
+        R1, t1 = hand_pose_from_grasp_pose(pose)
+        R2, t2 = hand_pose(c, b, a, w)
+        np.testing.assert_allclose(R1, R2, atol=1e-12) and np.testing.assert_allclose(t1, t2, atol=1e-12)
+
+
+def _box_world(size):
+    cid = new_client()
+    p.setTimeStep(1 / 240, physicsClientId=cid)
+    floor = add_floor(cid)
+    he = [s / 2 for s in size]
+    col = p.createCollisionShape(p.GEOM_BOX, halfExtents=he, physicsClientId=cid)
+    box = p.createMultiBody(0.1, col, -1, basePosition=[0.15, 0.15, he[2]], physicsClientId=cid)
+    p.changeDynamics(box, -1, lateralFriction=1.0, physicsClientId=cid)
+    return cid, floor, box
+
+
+def test_gripper_at_a_correct_contact_grasp_closes_on_a_box_without_collision():
+    size = (0.04, 0.07, 0.05)  # m: grasped across x (4 cm), 7 cm deep along y
+    cid, floor, box = _box_world(size)
+    try:
+        centre = np.array([0.15, 0.15, 0.03])
+        c, b, a, w = centre - [0.02, 0, 0], np.array([1.0, 0, 0]), np.array([0, 0, -1.0]), 0.04  # from above
+        pose = contact_grasp_to_pose(*(torch.tensor(x, dtype=torch.float64) for x in (c, b, a, w))).numpy()
+        R, t = hand_pose_from_grasp_pose(pose)
+        hand = FrankaHand(cid, dynamic=True)
+        hand.set_pose(R, t, 0.06)  # opened to the pre-grasp width
+        assert not hand.collides([box, floor])
+        gap = min(pt[8] for pt in p.getClosestPoints(hand.body, box, 0.05, physicsClientId=cid))
+        assert 0.005 < gap < 0.0105  # 1 cm a side (less pybullet's few-mm contact margin on the finger meshes)
+        # the contact-grasp convention matters: the Contact-GraspNet rotation used as the hand's collides
+        hand.set_pose(pose[:3, :3], t, 0.06)
+        assert hand.collides([box])
+        # too narrow an opening collides too
+        hand.set_pose(R, t, 0.03)
+        assert hand.collides([box])
+        held = grasp_and_lift(cid, hand, R, t, 0.06, [box])
+        assert held == box
+        assert hand.width() == pytest.approx(0.04, abs=3e-3)  # the fingers stopped on the box's faces
+    finally:
+        p.disconnect(cid)
+
+
+@pytest.fixture(scope="module")
+def everyday():
+    from omegaconf import OmegaConf
+
+    return load_object_set(OmegaConf.to_container(OmegaConf.load(ROOT / "conf/objects/everyday.yaml"), resolve=True))
+
+
+def _cfg(n=3):
+    return ClearingConfig(objects_per_round=n, sim=GenConfig.from_dict({"camera": SMOKE_CAMERA, "labels": {"pairs_per_object": 8}}))
+
+
+def _check_protocol(res, cfg):
+    assert 0.0 <= res["success_rate"] <= 1.0 and 0.0 <= res["clearing_rate"] <= 1.0
+    for r in res["round_records"]:
+        outcomes = [a["outcome"] for a in r["attempts"]]
+        assert r["cleared"] == outcomes.count("held") and r["num_placed"] == len(r["placed"]) <= cfg.objects_per_round
+        assert r["cleared"] + len(r["escaped"]) + r["left"] == r["num_placed"]
+        assert r["end"] in ("cleared", "no_proposal", "failures", "max_attempts")
+        run = 0
+        for o in outcomes:
+            run = 0 if o == "held" else run + 1
+            assert run <= cfg.max_consecutive_failures
+        assert (r["end"] == "cleared") == (r["left"] == 0)
+        assert (r["end"] == "failures") == (run == cfg.max_consecutive_failures and r["left"] > 0)
+    return res
+
+
+def test_oracle_beats_random_and_the_model_completes(everyday, smoke_ckpt):
+    from vmfcontact.predict import GraspPredictor
+
+    cfg = _cfg()
+    oracle = _check_protocol(run_clearing(OraclePolicy(), everyday, cfg, rounds=2, seed=0), cfg)
+    rand = _check_protocol(run_clearing(RandomPolicy(), everyday, cfg, rounds=2, seed=0), cfg)
+    model = _check_protocol(run_clearing(ModelPolicy(GraspPredictor.from_checkpoint(smoke_ckpt), "uncertainty", min_score=0.0),
+                                         everyday, cfg, rounds=2, seed=0), cfg)  # fmt: skip
+    print(f"\nclearing (everyday, 2 rounds x 3): oracle {oracle['success_rate']:.2f}/{oracle['clearing_rate']:.2f}, "
+          f"random {rand['success_rate']:.2f}/{rand['clearing_rate']:.2f}, "
+          f"smoke model {model['success_rate']:.2f}/{model['clearing_rate']:.2f} (success/clearing)")  # fmt: skip
+    assert oracle["success_rate"] > rand["success_rate"] and oracle["clearing_rate"] > rand["clearing_rate"]
+    assert oracle["clearing_rate"] >= 0.5
+    assert model["attempts"] >= 2 and model["policy"] == "model[uncertainty]"
+    assert all(a["certainty"] is not None for r in model["round_records"] for a in r["attempts"])
+
+
+def test_rounds_are_reproducible_from_the_seed(everyday, smoke_ckpt):
+    from vmfcontact.predict import GraspPredictor
+
+    cfg = _cfg(2)
+    policy = ModelPolicy(GraspPredictor.from_checkpoint(smoke_ckpt), min_score=0.0)
+    strip = lambda res: [{k: v for k, v in r.items() if k != "seconds"} for r in res["round_records"]]  # noqa: E731
+    a, b = (run_clearing(policy, everyday, cfg, rounds=1, seed=5) for _ in range(2))
+    assert strip(a) == strip(b)
+    c = run_clearing(RandomPolicy(), everyday, cfg, rounds=2, seed=6)
+    assert strip(c)[0]["placed"] != strip(c)[1]["placed"] or strip(c)[0]["attempts"] != strip(c)[1]["attempts"]
+
+
+def test_cli_writes_json_and_frames_and_rejects_bad_options(tmp_path):
+    out, gif = tmp_path / "clear.json", tmp_path / "round.png"
+    cam = [f"sim.camera.{k}={v}" for k, v in SMOKE_CAMERA.items()]
+    cmd = [sys.executable, "-m", "vmfcontact.clear", "policy=oracle", "rounds=1", "objects_per_round=2", "scene=packed",
+           f"out={out}", f"frames={gif}", "sim.labels.pairs_per_object=8", *cam]  # fmt: skip
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-2000:]
+    res = json.loads(out.read_text())
+    assert res["policy"] == "oracle" and res["layout"] == "packed" and res["rounds"] == 1
+    assert "| oracle | everyday | packed | 1 |" in r.stdout
+    assert gif.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for bad, msg in (("policy=greedy", "policy must be one of"), ("scene=heap", "scene must be 'pile' or 'packed'"),
+                     ("sort=entropy", "sort must be 'score' or 'uncertainty'"), ("colour=red", "colour")):  # fmt: skip
+        extra = ["ckpt=missing.ckpt"] if bad.startswith("sort") else []
+        r = subprocess.run([sys.executable, "-m", "vmfcontact.clear", "rounds=1", bad, *extra], capture_output=True, text=True, cwd=ROOT)
+        assert r.returncode != 0 and msg in r.stdout + r.stderr, (bad, r.stderr[-500:])
+    r = subprocess.run([sys.executable, "-m", "vmfcontact.clear", "ckpt=missing.ckpt", "rounds=1"], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode != 0 and "checkpoint missing.ckpt does not exist" in r.stderr

@@ -1,0 +1,34 @@
+"""Every notebook under notebooks/ executes top to bottom at tiny size (nbclient, a real kernel)."""
+
+from pathlib import Path
+
+import nbformat
+import pytest
+from nbclient import NotebookClient
+
+ROOT = Path(__file__).resolve().parents[1]
+NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
+
+
+def test_the_quickstart_exists():
+    assert ROOT / "notebooks" / "quickstart.ipynb" in NOTEBOOKS
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_notebook_executes(path, tmp_path, monkeypatch):
+    monkeypatch.setenv("VMFCONTACT_QUICKSTART_DIR", str(tmp_path / "work"))
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    nb = nbformat.read(path, as_version=4)
+    NotebookClient(nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
+    assert not [o for o in outputs if o.output_type == "error"]
+    if path.name == "quickstart.ipynb":
+        text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
+        images = [o for o in outputs if o.output_type == "display_data" and "image/png" in o.get("data", {})]
+        assert len(images) == 2  # the grasp picture and the clearing strip
+        assert "nearest ground truth: median" in text and "pose to execute" in text
+        for name in ("model[uncertainty]", "oracle"):
+            line = next(ln for ln in text.splitlines() if ln.strip().startswith(name))
+            rate = float(line.split("success rate ")[1].split(",")[0])
+            assert 0.0 <= rate <= 1.0
+        assert (tmp_path / "work" / "run" / "checkpoints" / "last.ckpt").is_file()
