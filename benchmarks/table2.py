@@ -6,7 +6,9 @@
 Conditions (as in the paper; PointNeXt + Bayesian loss, grasp drawn at random among the 10 best):
   none         model trained without reconstruction, grasps ranked by score P(c)
   recon        model trained with reconstruction, ranked by score
-  recon + unc  the same model, ranked by total uncertainty (posterior concentration k', most certain first)
+  recon + unc  the same model, the 50 best-scoring grasps ranked by total uncertainty (posterior
+               concentration k', most certain first)
+  recon + unc, all   k' ranking over every grasp (no score pool): shows why the pool is needed
 on an in-distribution object set (``everyday``, the training objects) and an out-of-distribution one
 (``blobs``), plus two reference policies that bound the benchmark: ``oracle`` (ground-truth grasps of the
 live scene) and ``random``. Every condition sees the same scenes (round r depends only on (seed, r)).
@@ -28,7 +30,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 # the camera of the table2 training data (conf/experiment/table2.yaml)
 CAMERA = ["sim.camera.width=320", "sim.camera.height=240", "sim.camera.fx=270", "sim.camera.fy=270", "sim.camera.renderer=tiny"]
-CONDITIONS = {"none": ("false", "score"), "recon": ("true", "score"), "recon + unc": ("true", "uncertainty")}
+CONDITIONS = {  # name: (recon, clear.py overrides)
+    "none": ("false", ["sort=score"]),
+    "recon": ("true", ["sort=score"]),
+    "recon + unc": ("true", ["sort=uncertainty"]),  # k' ranks the 50 best-scoring grasps (conf/clear.yaml pool)
+    "recon + unc, pool 20": ("true", ["sort=uncertainty", "pool=20"]),  # closer to the score ranking
+    "recon + unc, all": ("true", ["sort=uncertainty", "pool=null"]),  # k' ranks every grasp (floor included)
+}
 SETS = {"ID": "everyday", "OOD": "blobs"}
 
 
@@ -44,7 +52,7 @@ def train(runs: Path, recon: str, extra: list[str]) -> Path:
 
 def clear(out: Path, name: str, objects: str, args: argparse.Namespace, policy: list[str]) -> dict:
     """One clearing run (skipped when its JSON exists)."""
-    path = out / f"clear_{name.replace(' + ', '_').replace(' ', '_')}_{objects}.json"
+    path = out / f"clear_{name.replace(' + ', '_').replace(', ', '_').replace(' ', '_')}_{objects}.json"
     if not path.exists():
         cmd = [sys.executable, "-m", "vmfcontact.clear", *policy, f"objects={objects}", f"scene={args.scene}",
                f"rounds={args.rounds}", f"objects_per_round={args.objects_per_round}", f"seed={args.seed}",
@@ -54,8 +62,21 @@ def clear(out: Path, name: str, objects: str, args: argparse.Namespace, policy: 
     return json.loads(path.read_text())
 
 
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95% Wilson score interval of a binomial proportion k / n."""
+    if n == 0:
+        return float("nan"), float("nan")
+    p, d = k / n, 1 + z * z / n
+    c, h = (p + z * z / (2 * n)) / d, z * (p * (1 - p) / n + z * z / (4 * n * n)) ** 0.5 / d
+    return c - h, c + h
+
+
 def _pct(r: dict, key: str) -> str:
-    return "/" if r.get(key) is None else f"{100 * r[key]:.1f}"
+    if r.get(key) is None:
+        return "/"
+    k, n = (r["successes"], r["attempts"]) if key == "success_rate" else (r["cleared"], r["placed"])
+    lo, hi = wilson(k, n)
+    return f"{100 * r[key]:.1f} ({max(0.0, 100 * lo):.0f}-{min(100.0, 100 * hi):.0f})"
 
 
 def table(rows: dict[str, dict[str, dict]]) -> str:
@@ -85,14 +106,15 @@ def main() -> None:
 
     ckpts = {r: train(args.runs, r, args.train_override) for r in ("false", "true")}
     rows: dict[str, dict[str, dict]] = {}
-    for name, (recon, sort) in CONDITIONS.items():
-        rows[name] = {k: clear(args.out, name, s, args, [f"ckpt={ckpts[recon]}", f"sort={sort}"]) for k, s in SETS.items()}
+    for name, (recon, overrides) in CONDITIONS.items():
+        rows[name] = {k: clear(args.out, name, s, args, [f"ckpt={ckpts[recon]}", *overrides]) for k, s in SETS.items()}
     for ref in ("oracle", "random"):
         rows[f"({ref})"] = {k: clear(args.out, ref, s, args, [f"policy={ref}"]) for k, s in SETS.items()}
 
     text = table(rows)
     head = (f"Simulated Table II: {args.rounds} rounds x {args.objects_per_round} objects ({args.scene}), seed {args.seed}, "
-            f"grasp drawn among the {args.top_k} best (min score {args.min_score}); ID = everyday, OOD = blobs.")  # fmt: skip
+            f"grasp drawn among the {args.top_k} best (min score {args.min_score}); ID = everyday, OOD = blobs; "
+            "rates in %, 95% Wilson intervals in brackets.")  # fmt: skip
     (args.out / "table.md").write_text(head + "\n\n" + text + "\n")
     summary = {name: {k: {m: r[k][m] for m in ("success_rate", "clearing_rate", "attempts", "successes", "placed", "outcomes")}
                       for k in SETS} for name, r in rows.items()}  # fmt: skip

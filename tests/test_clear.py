@@ -122,7 +122,7 @@ def test_oracle_beats_random_and_the_model_completes(everyday, smoke_ckpt):
           f"smoke model {model['success_rate']:.2f}/{model['clearing_rate']:.2f} (success/clearing)")  # fmt: skip
     assert oracle["success_rate"] > rand["success_rate"] and oracle["clearing_rate"] > rand["clearing_rate"]
     assert oracle["clearing_rate"] >= 0.5
-    assert model["attempts"] >= 2 and model["policy"] == "model[uncertainty]"
+    assert model["attempts"] >= 2 and model["policy"] == "model[uncertainty|top50]"
     assert all(a["certainty"] is not None for r in model["round_records"] for a in r["attempts"])
 
 
@@ -156,3 +156,26 @@ def test_cli_writes_json_and_frames_and_rejects_bad_options(tmp_path):
         assert r.returncode != 0 and msg in r.stdout + r.stderr, (bad, r.stderr[-500:])
     r = subprocess.run([sys.executable, "-m", "vmfcontact.clear", "ckpt=missing.ckpt", "rounds=1"], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode != 0 and "checkpoint missing.ckpt does not exist" in r.stderr
+
+
+def test_model_policy_ranks_certainty_within_the_score_pool(smoke_ckpt, smoke_data):
+    from vmfcontact.data.scene import load_scene
+    from vmfcontact.predict import GraspPredictor
+    from vmfcontact.sim.clearing import Observation
+
+    pred = GraspPredictor.from_checkpoint(smoke_ckpt)
+    scene = load_scene(sorted(smoke_data["id"].glob("scene_*.npz"))[0])
+    obs = Observation(scene.points, scene.normals, scene.point_object_ids, scene.camera_pose, scene=None)
+    policy = ModelPolicy(pred, "uncertainty", top_k=5, pool=20)
+    g = pred.predict(scene.points, scene.normals, viewpoint=scene.camera_pose[:3, 3],
+                     seed=int(np.random.default_rng(0).integers(2**31)))  # the policy's first draw  # fmt: skip
+    pool = g.ranked("score")[:20]
+    allowed = {tuple(c) for c in pool.ranked("uncertainty").contacts[:5]}
+    everything_best = {tuple(c) for c in g.ranked("uncertainty").contacts[:5]}
+    picks = {tuple(policy.propose(obs, np.random.default_rng(0)).contacts[0]) for _ in range(3)}
+    assert len(picks) == 1 and picks <= allowed  # same rng, same pick; among the 5 most certain of the 20 best
+    if not allowed & everything_best:  # the pool matters on this scene: unpooled ranking picks elsewhere
+        unpooled = ModelPolicy(pred, "uncertainty", top_k=5, pool=None).propose(obs, np.random.default_rng(0))
+        assert tuple(unpooled.contacts[0]) in everything_best
+    with pytest.raises(ValueError, match="pool"):
+        ModelPolicy(pred, "uncertainty", top_k=10, pool=5)

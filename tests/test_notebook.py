@@ -27,7 +27,7 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
         images = [o for o in outputs if o.output_type == "display_data" and "image/png" in o.get("data", {})]
         assert len(images) == 2  # the grasp picture and the clearing strip
         assert "nearest ground truth: median" in text and "pose to execute" in text
-        for name in ("model[uncertainty]", "oracle"):
+        for name in ("model[uncertainty|top50]", "oracle"):
             line = next(ln for ln in text.splitlines() if ln.strip().startswith(name))
             rate = float(line.split("success rate ")[1].split(",")[0])
             assert 0.0 <= rate <= 1.0

@@ -37,7 +37,7 @@ def make_policy(cfg: dict[str, Any]):
     from vmfcontact.predict import GraspPredictor
 
     predictor = GraspPredictor.from_checkpoint(cfg["ckpt"], device=cfg.get("device", "cpu"))
-    return ModelPolicy(predictor, cfg["sort"], cfg["top_k"], cfg["min_score"])
+    return ModelPolicy(predictor, cfg["sort"], cfg["top_k"], cfg["min_score"], cfg.get("pool"))
 
 
 def run(cfg: dict[str, Any]) -> dict[str, Any]:

@@ -1,4 +1,4 @@
-"""Simulated training data with pybullet: object sets, clutter scenes, noisy views, grasp labels.
+"""Simulation with pybullet: object sets, clutter scenes, noisy views, grasp labels, the clearing benchmark.
 
 Pipeline (``pipeline.generate_scene``; CLI ``python -m vmfcontact.generate``):
 
@@ -13,6 +13,9 @@ Pipeline (``pipeline.generate_scene``; CLI ``python -m vmfcontact.generate``):
 4. ``labels``   -- ground-truth surface samples; antipodal pairs by exact ray casts against the convex
    pieces; T approaches over 0-180 deg; Franka-hand (``gripper``) collision check at the pre-grasp width.
 5. ``vmfcontact.data.scene`` -- the versioned, atomically written ``.npz`` scene file.
+
+Benchmark: ``clearing`` -- VGN's bin-clearing protocol with the free-floating hand (``gripper``): rounds of
+piles, one noisy view per attempt, model / oracle / random policies (CLI ``python -m vmfcontact.clear``).
 
 Frames and units: world z up, metres; workspace ``[0, 0.3]^3`` with the floor at z = 0; camera poses
 camera-to-world with OpenCV axes. Scene i depends only on ``SeedSequence([seed, i])``.

@@ -78,20 +78,35 @@ class GraspPolicy(Protocol):
 
 class ModelPolicy:
     """A trained model: grasps with score >= ``min_score``, ranked by ``sort`` (score | uncertainty), one
-    drawn at random among the ``top_k`` best (the paper's rule)."""
+    drawn at random among the ``top_k`` best (the paper's rule).
 
-    def __init__(self, predictor: GraspPredictor, sort: str = "score", top_k: int = 10, min_score: float = 0.5) -> None:
+    ``pool``: with ``sort="uncertainty"``, only the ``pool`` best-scoring grasps are ranked by total certainty
+    (None: all of them). Without it the most certain grasps are floor contacts: the floor is the most
+    familiar surface (the highest evidence) and its normal agrees with the likelihood, so k' is largest there
+    while the score says no grasp is possible (measured: results/table2/README.md).
+    """
+
+    def __init__(
+        self, predictor: GraspPredictor, sort: str = "score", top_k: int = 10, min_score: float = 0.0,
+        pool: int | None = 50,
+    ) -> None:  # fmt: skip
         if sort not in ("score", "uncertainty"):
             raise ValueError(f"sort must be 'score' or 'uncertainty', got {sort!r}")
+        if pool is not None and pool < top_k:
+            raise ValueError(f"pool ({pool}) must be None or >= top_k ({top_k})")
         self.predictor, self.sort, self.top_k, self.min_score = predictor, sort, int(top_k), float(min_score)
-        self.name = f"model[{sort}]"
+        self.pool = None if pool is None else int(pool)
+        self.name = f"model[{sort}]" if sort == "score" or pool is None else f"model[{sort}|top{pool}]"
 
     def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None:
         if len(obs.points) < self.predictor.min_points:
             return None
         grasps = self.predictor.predict(obs.points, obs.normals, viewpoint=obs.camera_pose[:3, 3],
                                         seed=int(rng.integers(2**31)))  # fmt: skip
-        pick = grasps.threshold(min_score=self.min_score).select(self.top_k, self.sort, rng)
+        grasps = grasps.threshold(min_score=self.min_score)
+        if self.sort == "uncertainty" and self.pool is not None:
+            grasps = grasps.ranked("score")[: self.pool]
+        pick = grasps.select(self.top_k, self.sort, rng)
         return pick if len(pick) else None
 
 
