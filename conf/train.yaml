@@ -5,7 +5,7 @@ defaults:
   - scale: paper           # paper | tiny (applies conf/encoder_scale/<encoder>_tiny.yaml)
   - optional encoder_scale@encoder: ${encoder}_${scale}
   - loss: bayes            # cosine | nll | bayes
-  - flow: residual         # the density flow (used by loss=bayes only)
+  - flow: autoregressive   # the density flow (loss=bayes only): autoregressive | coupling | radial | residual | residual_truncated
   - data: scenes
   - logger: wandb          # wandb (offline unless logged in) | csv | none
   - trainer: cpu           # cpu | gpu | ddp

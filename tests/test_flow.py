@@ -1,18 +1,37 @@
 """The density flow: exact eval log-density against normflows' own exact 2-D path and a quadrature of
-the density; the stochastic training estimator agrees in expectation; evidence clamp and budgets."""
+the density; the stochastic training estimator agrees in expectation; evidence clamp and budgets.
+Estimators and families: the truncated series against its remainder bound and normflows' unbiased mean,
+every family's density against a brute-force Jacobian and a 2-D quadrature, every conf/flow option
+deterministic in eval mode inside the whole model."""
 
 import math
+from pathlib import Path
 
-import normflows as nf
+import hydra
+import numpy as np
 import pytest
 import torch
+from hydra import compose, initialize_config_dir
 
-from vmfcontact.nn.flow import BUDGETS, DensityFlow, straight_through_clamp
+from vmfcontact.nn.flow import (
+    BUDGETS,
+    FAMILIES,
+    DensityFlow,
+    _logabsdet,
+    probe_vectors,
+    residual_log_det_exact,
+    residual_log_det_series,
+    straight_through_clamp,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+FLOW_OPTIONS = sorted(p.stem for p in (ROOT / "conf" / "flow").glob("*.yaml"))
 
 
-def _trained_flow(latent_dim, in_dim=6, steps=30, seed=0):
+def _trained_flow(latent_dim, in_dim=6, steps=30, seed=0, **kwargs):
     torch.manual_seed(seed)
-    flow = DensityFlow(in_dim=in_dim, latent_dim=latent_dim, num_blocks=2, hidden_dim=16, n_modes=3)
+    np.random.seed(seed)  # normflows draws its power-series lengths with numpy
+    flow = DensityFlow(in_dim=in_dim, latent_dim=latent_dim, num_blocks=2, hidden_dim=16, n_modes=3, **kwargs)
     opt = torch.optim.Adam(flow.parameters(), lr=1e-2)
     x = torch.randn(256, in_dim) @ torch.randn(in_dim, in_dim) + 1.0
     for _ in range(steps):  # make the blocks non-trivial (they start as the identity)
@@ -27,7 +46,7 @@ def test_exact_log_prob_matches_normflows_brute_force_in_2d():
     flow, x = _trained_flow(latent_dim=2)
     u = flow.latent(x[:64])
     with torch.no_grad():
-        ours = flow._exact_log_prob(u)
+        ours = flow.latent_log_prob(u, "exact")
         theirs = flow.flow.log_prob(u)  # normflows computes 2-D Jacobians exactly in eval mode
     torch.testing.assert_close(ours, theirs, rtol=1e-4, atol=1e-4)
 
@@ -37,7 +56,7 @@ def test_density_integrates_to_one():
     g = torch.linspace(-9, 9, 301)
     grid = torch.stack(torch.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)
     with torch.no_grad():
-        dens = flow._exact_log_prob(grid).exp()
+        dens = flow.latent_log_prob(grid).exp()
     cell = float(g[1] - g[0]) ** 2
     assert float(dens.sum()) * cell == pytest.approx(1.0, abs=1e-2)
 
@@ -51,12 +70,20 @@ def test_eval_is_deterministic_and_training_estimator_is_unbiased():
     flow.flow.train()  # stochastic power-series estimator of normflows
     draws = torch.stack([flow.flow.log_prob(u).detach() for _ in range(400)])
     se = draws.std(0) / math.sqrt(len(draws))
-    gap = (draws.mean(0) - flow._exact_log_prob(u).detach()).abs()
+    gap = (draws.mean(0) - flow.latent_log_prob(u).detach()).abs()
     assert (gap <= 5 * se + 1e-3).all(), (gap / se).max()
 
 
 def test_log_prob_gradients_flow_in_training():
-    flow = DensityFlow(in_dim=6, latent_dim=4, num_blocks=1, hidden_dim=8, n_modes=2, detach_input=False, evidence_gradient=True)
+    flow = DensityFlow(
+        in_dim=6,
+        latent_dim=4,
+        num_blocks=1,
+        hidden_dim=8,
+        n_modes=2,
+        detach_input=False,
+        evidence_gradient=True,
+    )
     x = torch.randn(32, 6, requires_grad=True)
     flow.loss(x).backward()
     assert torch.isfinite(x.grad).all() and x.grad.abs().sum() > 0
@@ -106,3 +133,206 @@ def test_evidence_is_detached_unless_asked():
     x = torch.randn(16, 6)
     assert not DensityFlow(in_dim=6, latent_dim=4).log_evidence(x).requires_grad
     assert DensityFlow(in_dim=6, latent_dim=4, evidence_gradient=True).log_evidence(x).requires_grad
+
+
+# ---------------------------------------------------------------------------------------- estimators
+
+
+def _trained_block(d, seed):
+    """The first residual block's net of a trained d-dim flow (a sizeable Jacobian), float64."""
+    flow, _ = _trained_flow(latent_dim=d, steps=60, seed=seed)
+    return flow.flow.flows[0].iresblock.nnet.double()
+
+
+def test_truncated_series_error_is_within_the_remainder_bound():
+    """With exact traces (basis probes), the K-term series misses log det(I + J) by at most the tail
+    d * sum_{k>K} rho^k / k, rho = ||J||_2 of each point (brute-force Jacobian); more terms, less error."""
+    d = 4
+    net = _trained_block(d, seed=1)
+    x = torch.randn(64, d, dtype=torch.float64)
+    _, exact = residual_log_det_exact(net, x)
+    jac = torch.autograd.functional.jacobian(lambda z: net(z).sum(0), x).permute(1, 0, 2)  # (M, d, d)
+    torch.testing.assert_close(exact, torch.linalg.slogdet(torch.eye(d, dtype=x.dtype) + jac).logabsdet)
+    rho = torch.linalg.matrix_norm(jac, 2)
+    assert 0.1 < float(rho.max()) < 1.0  # a non-trivial, contractive block
+    errors = []
+    for k_terms in (1, 2, 4, 8):
+        _, series = residual_log_det_series(net, x, torch.eye(d, dtype=x.dtype), k_terms)
+        tail = d * sum(rho**k / k for k in range(k_terms + 1, 200))
+        err = (series - exact).abs()
+        assert (err <= tail + 1e-12).all(), float((err - tail).max())
+        errors.append(float(err.max()))
+    assert errors[0] > 10 * errors[-1] and errors[-1] < 1e-3, errors
+
+
+def test_truncated_flow_matches_the_mean_of_normflows_unbiased_estimator():
+    """Exact traces, 4 terms (the default eval_terms): within 0.02 nats (+ 5 standard errors) of the mean of
+    400 draws of normflows' unbiased training-mode estimator, on a trained 4-d flow."""
+    flow, x = _trained_flow(latent_dim=4, estimator="truncated", eval_terms=4, eval_probes=None)
+    u = flow.latent(x[:32]).detach()
+    with torch.no_grad():
+        ours = flow.latent_log_prob(u)
+    flow.flow.train()
+    draws = torch.stack([flow.flow.log_prob(u).detach() for _ in range(400)])
+    se = draws.std(0) / math.sqrt(len(draws))
+    gap = (draws.mean(0) - ours).abs()
+    assert (gap <= 0.02 + 5 * se).all(), float((gap - 5 * se).max())
+
+
+def test_fixed_probes_are_an_unbiased_trace_estimate():
+    """Averaged over probe seeds, the single-probe estimate equals the exact-trace one (Hutchinson with
+    E[v v^T] = I), while each seed alone is deterministic and differs from it."""
+    d, k_terms = 4, 3
+    net = _trained_block(d, seed=2)
+    x = torch.randn(16, d, dtype=torch.float64)
+    _, reference = residual_log_det_series(net, x, torch.eye(d, dtype=x.dtype), k_terms)
+    draws = torch.stack(
+        [residual_log_det_series(net, x, probe_vectors(d, 1, s).double(), k_terms)[1] for s in range(300)]
+    )
+    se = draws.std(0) / math.sqrt(len(draws))
+    assert ((draws.mean(0) - reference).abs() <= 5 * se + 1e-6).all()
+    assert float((draws[0] - reference).abs().max()) > 1e-3
+    torch.testing.assert_close(probe_vectors(d, 2, 7), probe_vectors(d, 2, 7), rtol=0, atol=0)
+    assert torch.equal(probe_vectors(d, None, 0), torch.eye(d)) and torch.equal(
+        probe_vectors(d, 9, 0), torch.eye(d)
+    )
+
+
+def test_log_abs_det_of_large_batches_matches_eigenvalues():
+    """d = 200: beyond the size where MKL's batched LU fails on CPU (the full-feature exact estimator)."""
+    torch.manual_seed(0)
+    a = torch.eye(200) + 0.05 * torch.randn(3, 200, 200)
+    oracle = torch.linalg.eigvals(a.double()).abs().log().sum(-1).float()
+    torch.testing.assert_close(_logabsdet(a), oracle, rtol=1e-4, atol=1e-3)
+    small = a[:, :20, :20]
+    torch.testing.assert_close(
+        _logabsdet(small),
+        torch.linalg.eigvals(small.double()).abs().log().sum(-1).float(),
+        rtol=1e-4,
+        atol=1e-4,
+    )
+
+
+# ------------------------------------------------------------------------------------------ families
+
+
+def _map_to_base(flow, u):
+    """The density-direction map latent -> base variable of a flow (normflows' inverse passes)."""
+    z = u
+    for layer in reversed(flow.flow.flows):
+        z = layer.inverse(z)[0]
+    return z
+
+
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+def test_every_family_log_prob_is_base_density_plus_brute_force_log_det(family):
+    """log f(u) = log q0(T(u)) + log |det dT/du|, the Jacobian by torch.autograd.functional.jacobian."""
+    flow, x = _trained_flow(latent_dim=4, family=family)
+    u = flow.latent(x[:24]).detach()
+    with torch.no_grad():
+        ours = flow.latent_log_prob(u)
+    jac = torch.autograd.functional.jacobian(lambda v: _map_to_base(flow, v).sum(0), u).permute(1, 0, 2)
+    with torch.no_grad():
+        brute = flow.flow.q0.log_prob(_map_to_base(flow, u)) + torch.linalg.slogdet(jac).logabsdet
+    torch.testing.assert_close(ours, brute, rtol=1e-4, atol=1e-4)
+    assert float(ours.std()) > 0.1  # the flow is not trivial
+
+
+@pytest.mark.parametrize("family", ["coupling", "autoregressive", "radial"])
+def test_new_family_densities_integrate_to_one_in_2d(family):
+    flow, _ = _trained_flow(latent_dim=2, family=family)
+    g = torch.linspace(-10, 10, 201)
+    grid = torch.stack(torch.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)
+    with torch.no_grad():
+        dens = flow.latent_log_prob(grid).exp()
+    cell = float(g[1] - g[0]) ** 2
+    assert float(dens.sum()) * cell == pytest.approx(1.0, abs=1e-2)
+
+
+def test_bad_family_or_estimator_is_a_clear_value_error():
+    with pytest.raises(ValueError, match="family must be one of"):
+        DensityFlow(in_dim=6, latent_dim=4, family="spline")
+    with pytest.raises(ValueError, match="estimator must be one of"):
+        DensityFlow(in_dim=6, latent_dim=4, estimator="stochastic")
+    with pytest.raises(ValueError, match="applies to family='residual' only"):
+        DensityFlow(in_dim=6, latent_dim=4, family="coupling", estimator="truncated")
+    with pytest.raises(ValueError, match="eval_terms"):
+        DensityFlow(in_dim=6, latent_dim=4, estimator="truncated", eval_terms=0)
+    with pytest.raises(ValueError, match="not available"):
+        DensityFlow(in_dim=6, latent_dim=4, family="radial").latent_log_prob(torch.zeros(2, 4), "truncated")
+
+
+def test_residual_checkpoint_keys_do_not_depend_on_the_estimator():
+    """Checkpoints written before estimators existed (these exact keys) load into both residual estimators."""
+    lipschitz = [f"flow.flows.0.iresblock.nnet.net.{i}.beta" for i in (0, 2, 4)]
+    lipschitz += [
+        f"flow.flows.0.iresblock.nnet.net.{i}.{p}"
+        for i in (1, 3, 5)
+        for p in ("bias", "scale", "u", "v", "weight")
+    ]
+    expected = {*(f"flow.flows.0.iresblock.{p}" for p in ("geom_p", "lamb", "last_firmom", "last_n_samples", "last_secmom")),
+                *lipschitz, "flow.flows.1.s", "flow.flows.1.t", "flow.q0.loc", "flow.q0.log_scale", "flow.q0.weight_scores",
+                "norm.num_batches_tracked", "norm.running_mean", "norm.running_var",
+                "proj.parametrizations.weight.0.base", "proj.parametrizations.weight.original"}  # fmt: skip
+    small = {"in_dim": 6, "latent_dim": 4, "num_blocks": 1, "hidden_dim": 8, "n_modes": 2}
+    exact, truncated = DensityFlow(**small), DensityFlow(**small, estimator="truncated", eval_probes=2)
+    assert set(exact.state_dict()) == expected == set(truncated.state_dict())
+    truncated.load_state_dict(exact.state_dict(), strict=True)
+
+
+# ------------------------------------------------------------------------------- config and model
+
+
+def _smoke_cfg(option):
+    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+        return compose(
+            "train",
+            overrides=[
+                "experiment=smoke",
+                "encoder=pointnext",
+                "loss=bayes",
+                f"flow={option}",
+                "logger=none",
+            ],
+        )
+
+
+@pytest.mark.parametrize("option", FLOW_OPTIONS)
+def test_every_flow_option_instantiates_at_paper_scale(option):
+    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("train", overrides=[f"flow={option}"])
+    flow = hydra.utils.instantiate(cfg.flow, _convert_="all")
+    assert isinstance(flow, DensityFlow) and flow.in_dim == 240 and flow.family == cfg.flow.family
+    assert flow.latent_dim == (cfg.flow.latent_dim or 240)
+
+
+@pytest.mark.parametrize("option", FLOW_OPTIONS)
+def test_every_flow_option_gives_the_same_evidence_twice_in_the_whole_model(option):
+    """model.eval(): two forwards of one batch give identical evidence, and a contact's evidence does not
+    depend on the other contacts it is evaluated with."""
+    from vmfcontact.train import build_model
+
+    torch.manual_seed(0)
+    np.random.seed(0)
+    model, _ = build_model(_smoke_cfg(option))
+    xyz = torch.rand(2, 2048, 3) * torch.tensor([0.3, 0.3, 0.1])
+    normals = torch.nn.functional.normalize(torch.randn(2, 2048, 3), dim=-1)
+    with torch.no_grad():
+        feats = model.encoder(xyz).features
+    opt = torch.optim.Adam(model.flow.parameters(), lr=1e-2)
+    for _ in range(10):  # make the flow non-trivial (its residual blocks start as the identity)
+        opt.zero_grad()
+        model.flow.loss(feats).backward()
+        opt.step()
+        model.flow.update_lipschitz(5)
+    model.eval()
+    with torch.no_grad():
+        a, b = model(xyz, normals, use_folding=False), model(xyz, normals, use_folding=False)
+        alone = model.flow.log_prob(a.features[:1, :100])
+    assert a.log_evidence.shape == (2, 256) and torch.isfinite(a.log_evidence).all()
+    assert torch.equal(a.log_evidence, b.log_evidence) and torch.equal(a.posterior_kappa, b.posterior_kappa)
+    assert float(a.log_evidence.std()) > 1e-3
+    torch.testing.assert_close(alone, a.log_density[:1, :100], rtol=1e-5, atol=1e-5)
+    if model.flow.family == "residual":  # normflows' own eval estimator would not pass the test above
+        u = model.flow.latent(a.features[0])
+        assert not torch.equal(model.flow.flow.log_prob(u), model.flow.flow.log_prob(u))

@@ -31,8 +31,8 @@ def test_grasps_are_consistent_poses_on_input_points(predictor, scene):
     n_contacts = predictor.config["encoder"]["num_contacts"]
     assert len(g) == n_contacts and g.poses.shape == (n_contacts, 4, 4)
     R = g.poses[:, :3, :3]
-    np.testing.assert_allclose(R.transpose(0, 2, 1) @ R, np.broadcast_to(np.eye(3), R.shape), atol=1e-6)
-    np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-6)
+    np.testing.assert_allclose(R.transpose(0, 2, 1) @ R, np.broadcast_to(np.eye(3), R.shape), atol=1e-5)  # float32
+    np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-5)
     c, b, a = (x.numpy() for x in pose_to_contact_grasp(torch.from_numpy(g.poses), torch.from_numpy(g.widths)))
     np.testing.assert_allclose(c, g.contacts, atol=1e-6)
     np.testing.assert_allclose(b, g.baselines, atol=1e-6)

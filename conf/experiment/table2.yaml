@@ -6,6 +6,7 @@ defaults:
   - override /loss: bayes
   - override /scale: tiny
   - override /logger: csv
+  - override /flow: residual   # the flow the committed results/table2 models were trained with
 
 recon: true
 max_steps: 3000

@@ -32,6 +32,8 @@ def make_policy(cfg: dict[str, Any]):
         return OraclePolicy(cfg["top_k"])
     if name == "random":
         return RandomPolicy()
+    if cfg["sort"] not in ("score", "uncertainty"):
+        raise ValueError(f"sort must be 'score' or 'uncertainty', got {cfg['sort']!r}")
     if not cfg.get("ckpt"):
         raise ValueError("policy=model needs ckpt=PATH (a checkpoint written by train.py)")
     from vmfcontact.predict import GraspPredictor

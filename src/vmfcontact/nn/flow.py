@@ -42,13 +42,14 @@ from torch import Tensor, nn
 from torch.nn.utils.parametrizations import orthogonal
 
 __all__ = [
+    "BUDGETS",
+    "ESTIMATORS",
+    "FAMILIES",
     "DensityFlow",
-    "straight_through_clamp",
+    "probe_vectors",
     "residual_log_det_exact",
     "residual_log_det_series",
-    "BUDGETS",
-    "FAMILIES",
-    "ESTIMATORS",
+    "straight_through_clamp",
 ]
 
 BUDGETS = {
@@ -58,7 +59,8 @@ BUDGETS = {
     "normal": lambda h: 0.5 * math.log(4 * math.pi) * h,
 }
 ESTIMATORS = ("exact", "truncated")  # eval-mode log-det of the residual family
-COUPLING_LOG_SCALE_BOUND = 3.0  # |log-scale| per coupling layer (tanh-bounded: finite densities far from the data)
+# |log-scale| bound of each coupling layer (tanh): densities stay finite far from the data
+COUPLING_LOG_SCALE_BOUND = 3.0
 
 
 def straight_through_clamp(x: Tensor, lo: float, hi: float) -> Tensor:
@@ -96,13 +98,21 @@ def _coupling_layers(d: int, hidden: int, num_blocks: int, lipschitz_const: floa
     for i in range(num_blocks):
         m = mask if i % 2 == 0 else 1 - mask  # alternate which half is transformed
         # log-scale net: bound * tanh(a / bound), the identity near 0
-        s = nf.nets.MLP([d, hidden, hidden, d], init_zeros=True, output_fn="tanh", score_scale=1 / bound, output_scale=bound)
+        s = nf.nets.MLP(
+            [d, hidden, hidden, d],
+            init_zeros=True,
+            output_fn="tanh",
+            score_scale=1 / bound,
+            output_scale=bound,
+        )
         t = nf.nets.MLP([d, hidden, hidden, d], init_zeros=True)
         layers.append(nf.flows.MaskedAffineFlow(m, t, s))
     return layers
 
 
-def _autoregressive_layers(d: int, hidden: int, num_blocks: int, lipschitz_const: float) -> list[nf.flows.Flow]:
+def _autoregressive_layers(
+    d: int, hidden: int, num_blocks: int, lipschitz_const: float
+) -> list[nf.flows.Flow]:
     layers: list[nf.flows.Flow] = []
     for i in range(num_blocks):
         # normflows' MAF is one MADE pass in ``forward`` and d passes in ``inverse``; ``Reverse`` puts the
@@ -126,7 +136,7 @@ FAMILIES: dict[str, Callable[[int, int, int, float], list[nf.flows.Flow]]] = {
 }
 
 
-def _probe_vectors(d: int, num: int | None, seed: int) -> Tensor:
+def probe_vectors(d: int, num: int | None, seed: int) -> Tensor:
     """Fixed trace probes ``(P, d)`` with ``sum_p v_p v_p^T = I`` exactly (basis) or in expectation (Rademacher / sqrt(P))."""
     if num is None or num >= d:
         return torch.eye(d)
@@ -188,9 +198,13 @@ class DensityFlow(nn.Module):
         if estimator not in ESTIMATORS:
             raise ValueError(f"estimator must be one of {list(ESTIMATORS)}, got {estimator!r}")
         if family != "residual" and estimator != "exact":
-            raise ValueError(f"estimator={estimator!r} applies to family='residual' only ({family!r} has an exact log-det)")
+            raise ValueError(
+                f"estimator={estimator!r} applies to family='residual' only ({family!r} has an exact log-det)"
+            )
         if int(eval_terms) < 1 or (eval_probes is not None and int(eval_probes) < 1):
-            raise ValueError(f"eval_terms and eval_probes must be >= 1 (eval_probes may be None), got {eval_terms}, {eval_probes}")
+            raise ValueError(
+                f"eval_terms and eval_probes must be >= 1 (eval_probes may be None), got {eval_terms}, {eval_probes}"
+            )
         if latent_dim and latent_dim > in_dim:
             raise ValueError(f"latent_dim ({latent_dim}) must not exceed in_dim ({in_dim})")
         self.in_dim = in_dim
@@ -198,14 +212,16 @@ class DensityFlow(nn.Module):
         self.detach_input = bool(detach_input)
         self.evidence_gradient = bool(evidence_gradient)
         self.family, self.estimator, self.eval_terms = family, estimator, int(eval_terms)
-        self.proj = orthogonal(nn.Linear(in_dim, self.latent_dim, bias=False)) if latent_dim else nn.Identity()
+        self.proj = (
+            orthogonal(nn.Linear(in_dim, self.latent_dim, bias=False)) if latent_dim else nn.Identity()
+        )
         self.norm = nn.BatchNorm1d(self.latent_dim, affine=False)
         d = self.latent_dim
         layers = FAMILIES[family](d, hidden_dim, num_blocks, lipschitz_const)
         base = nf.distributions.GaussianMixture(n_modes, d, trainable=True)
         self.flow = nf.NormalizingFlow(base, layers).float()  # normflows' GMM parameters are float64
         # not persistent: rebuilt from probe_seed, so checkpoints of every estimator share their keys
-        self.register_buffer("probes", _probe_vectors(d, eval_probes, probe_seed), persistent=False)
+        self.register_buffer("probes", probe_vectors(d, eval_probes, probe_seed), persistent=False)
         self.budget = budget
         self.log_budget = BUDGETS[budget](d)
         self.log_evidence_range = (float(log_evidence_range[0]), float(log_evidence_range[1]))
@@ -275,7 +291,8 @@ class DensityFlow(nn.Module):
 
 
 def _vjp_input(x: Tensor) -> tuple[Tensor, bool]:
-    """The input to differentiate at, and whether the caller needs a graph through the result."""
+    """The input to differentiate at, and whether the caller needs a graph through the result (read before
+    the callee turns grad mode on for its VJPs)."""
     needs_graph = torch.is_grad_enabled() and x.requires_grad
     return (x if needs_graph else x.detach().requires_grad_(True)), needs_graph
 
@@ -283,19 +300,34 @@ def _vjp_input(x: Tensor) -> tuple[Tensor, bool]:
 def residual_log_det_exact(net: nn.Module, x: Tensor) -> tuple[Tensor, Tensor]:
     """``y = x + g(x)`` ``(M, d)`` and ``log |det(I + dg/dx)|`` ``(M,)`` exactly, for x ``(M, d)`` (d VJPs, then slogdet).
 
-    Call with autograd enabled. The results carry a graph only when x does.
+    Works under ``torch.no_grad()`` too; the results carry a graph only when x does (and grad mode is on).
     """
     xi, needs_graph = _vjp_input(x)
-    g = net(xi)
     d = x.shape[1]
-    rows = [torch.autograd.grad(g[:, i].sum(), xi, retain_graph=True, create_graph=needs_graph)[0] for i in range(d)]
+    with torch.enable_grad():
+        g = net(xi)
+        rows = [
+            torch.autograd.grad(g[:, i].sum(), xi, retain_graph=True, create_graph=needs_graph)[0]
+            for i in range(d)
+        ]
     jac = torch.stack(rows, dim=1)  # (M, d, d): jac[m, i, j] = dg_i / dx_j
     eye = torch.eye(d, dtype=x.dtype, device=x.device)
-    log_det = torch.linalg.slogdet(eye + jac).logabsdet
+    log_det = _logabsdet(eye + jac)
     y = x + g
     if not needs_graph:
         y, log_det = y.detach(), log_det.detach()
     return y, log_det
+
+
+def _logabsdet(a: Tensor) -> Tensor:
+    """``log |det a|`` of a batch ``(M, d, d)`` -> ``(M,)``.
+
+    On CPU, MKL's batched LU (torch 2.13 wheel) fails for d >= 160 ("Parameter 6 was incorrect on entry to
+    SLASWP", then hangs), so matrices that large go one at a time (~1 ms each at d = 240).
+    """
+    if a.device.type != "cpu" or a.shape[-1] < 128:
+        return torch.linalg.slogdet(a).logabsdet
+    return torch.cat([torch.linalg.slogdet(a[i : i + 1]).logabsdet for i in range(len(a))])
 
 
 def residual_log_det_series(net: nn.Module, x: Tensor, probes: Tensor, n_terms: int) -> tuple[Tensor, Tensor]:
@@ -303,17 +335,18 @@ def residual_log_det_series(net: nn.Module, x: Tensor, probes: Tensor, n_terms: 
 
     J = dg/dx at each point; ``tr(J^k) ~ sum_p v_p^T J^k v_p`` with probes ``(P, d)`` shared by all points
     (exact for the basis vectors). Costs one forward and ``P * n_terms`` VJPs; deterministic given the probes.
-    The series converges to ``log det(I + J)`` because ``||J|| <= Lip(g) < 1``. Call with autograd enabled.
+    The series converges to ``log det(I + J)`` because ``||J|| <= Lip(g) < 1``. Works under ``torch.no_grad()``.
     """
     xi, needs_graph = _vjp_input(x)
-    g = net(xi)
     log_det = torch.zeros(len(x), dtype=x.dtype, device=x.device)
-    for v in probes.to(x.dtype):
-        v = v.expand_as(xi)
-        w = v
-        for k in range(1, n_terms + 1):
-            w = torch.autograd.grad(g, xi, w, retain_graph=True, create_graph=needs_graph)[0]  # v^T J^k
-            log_det = log_det + (-1) ** (k + 1) / k * (w * v).sum(-1)
+    with torch.enable_grad():
+        g = net(xi)
+        for v in probes.to(x.dtype):
+            v = v.expand_as(xi)
+            w = v
+            for k in range(1, n_terms + 1):
+                w = torch.autograd.grad(g, xi, w, retain_graph=True, create_graph=needs_graph)[0]  # v^T J^k
+                log_det = log_det + (-1) ** (k + 1) / k * (w * v).sum(-1)
     y = x + g
     if not needs_graph:
         y, log_det = y.detach(), log_det.detach()
