@@ -1,7 +1,7 @@
 """Evidence estimators side by side: what each conf/flow option costs at inference, and what it buys.
 
     python benchmarks/evidence.py                          # every conf/flow option; batch 1 and 8; ~15 min on 2 CPU threads
-    python benchmarks/evidence.py --quick                  # batch 1, one repeat, one short training: ~3 min
+    python benchmarks/evidence.py --quick                  # batch 1, one repeat, one short training: ~2 min (runs; quality not meaningful)
     python benchmarks/evidence.py --batch 1 8 --options residual coupling --ckpt PATH/last.ckpt
 
 Three tables, each timed round-robin (variants interleaved, best of --repeats), so load from other processes
