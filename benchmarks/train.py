@@ -7,7 +7,7 @@ For each encoder (paper-scale config: N = 20000 -> N' = 2000, C = 240, attention
   * train step: forward + losses + backward + AdamW step (flow and reconstruction active), train mode;
   * inference, eval mode, no optimiser:
       - deterministic: encoder + heads only (no flow, no posterior);
-      - vMF-Contact: + flow evidence (exact log-det on the 16-d latent) + posterior update;
+      - vMF-Contact: + flow evidence (the configured conf/flow option; benchmarks/evidence.py compares them) + posterior update;
       - 5-member ensemble of the deterministic model (the alternative the paper argues against).
 Ratios are against the deterministic forward of the same encoder. The input is a real generated scene
 (``--scene``, resampled to N points) when one is given or found under data/cache, else a synthetic cloud.

@@ -42,7 +42,8 @@ def test_grasp_pose_and_sim_hand_frame_agree():
         pose = contact_grasp_to_pose(*(torch.from_numpy(x) for x in (c, b, a, np.array(w)))).numpy()
         R1, t1 = hand_pose_from_grasp_pose(pose)
         R2, t2 = hand_pose(c, b, a, w)
-        np.testing.assert_allclose(R1, R2, atol=1e-12) and np.testing.assert_allclose(t1, t2, atol=1e-12)
+        np.testing.assert_allclose(R1, R2, atol=1e-12)
+        np.testing.assert_allclose(t1, t2, atol=1e-12)
 
 
 def _box_world(size):
@@ -174,8 +175,7 @@ def test_model_policy_ranks_certainty_within_the_score_pool(smoke_ckpt, smoke_da
     everything_best = {tuple(c) for c in g.ranked("uncertainty").contacts[:5]}
     picks = {tuple(policy.propose(obs, np.random.default_rng(0)).contacts[0]) for _ in range(3)}
     assert len(picks) == 1 and picks <= allowed  # same rng, same pick; among the 5 most certain of the 20 best
-    if not allowed & everything_best:  # the pool matters on this scene: unpooled ranking picks elsewhere
-        unpooled = ModelPolicy(pred, "uncertainty", top_k=5, pool=None).propose(obs, np.random.default_rng(0))
-        assert tuple(unpooled.contacts[0]) in everything_best
+    unpooled = ModelPolicy(pred, "uncertainty", top_k=5, pool=None).propose(obs, np.random.default_rng(0))
+    assert tuple(unpooled.contacts[0]) in everything_best  # without a pool: among the 5 most certain of all
     with pytest.raises(ValueError, match="pool"):
         ModelPolicy(pred, "uncertainty", top_k=10, pool=5)

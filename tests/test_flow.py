@@ -51,9 +51,11 @@ def test_exact_log_prob_matches_normflows_brute_force_in_2d():
     torch.testing.assert_close(ours, theirs, rtol=1e-4, atol=1e-4)
 
 
-def test_density_integrates_to_one():
-    flow, _ = _trained_flow(latent_dim=2)
-    g = torch.linspace(-9, 9, 301)
+@pytest.mark.parametrize("family,half,n", [("residual", 9, 301), ("coupling", 10, 201), ("autoregressive", 10, 201),
+                                           ("radial", 10, 201)])  # fmt: skip
+def test_density_integrates_to_one_in_2d(family, half, n):
+    flow, _ = _trained_flow(latent_dim=2, family=family)
+    g = torch.linspace(-half, half, n)
     grid = torch.stack(torch.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)
     with torch.no_grad():
         dens = flow.latent_log_prob(grid).exp()
@@ -236,17 +238,6 @@ def test_every_family_log_prob_is_base_density_plus_brute_force_log_det(family):
         brute = flow.flow.q0.log_prob(_map_to_base(flow, u)) + torch.linalg.slogdet(jac).logabsdet
     torch.testing.assert_close(ours, brute, rtol=1e-4, atol=1e-4)
     assert float(ours.std()) > 0.1  # the flow is not trivial
-
-
-@pytest.mark.parametrize("family", ["coupling", "autoregressive", "radial"])
-def test_new_family_densities_integrate_to_one_in_2d(family):
-    flow, _ = _trained_flow(latent_dim=2, family=family)
-    g = torch.linspace(-10, 10, 201)
-    grid = torch.stack(torch.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)
-    with torch.no_grad():
-        dens = flow.latent_log_prob(grid).exp()
-    cell = float(g[1] - g[0]) ** 2
-    assert float(dens.sum()) * cell == pytest.approx(1.0, abs=1e-2)
 
 
 def test_bad_family_or_estimator_is_a_clear_value_error():

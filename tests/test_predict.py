@@ -36,7 +36,7 @@ def test_grasps_are_consistent_poses_on_input_points(predictor, scene):
     c, b, a = (x.numpy() for x in pose_to_contact_grasp(torch.from_numpy(g.poses), torch.from_numpy(g.widths)))
     np.testing.assert_allclose(c, g.contacts, atol=1e-6)
     np.testing.assert_allclose(b, g.baselines, atol=1e-6)
-    np.testing.assert_allclose(np.einsum("ij,ij->i", a, b), 0.0, atol=1e-6)  # approach perpendicular to baseline
+    np.testing.assert_allclose(np.einsum("ij,ij->i", a, b), 0.0, atol=1e-5)  # approach perpendicular to baseline (float32)
     # no offset head in this config: every contact is an input point (in the world frame, centre added back)
     np.testing.assert_allclose(g.contacts, scene.points[g.point_index], atol=1e-6)
     assert ((g.scores >= 0) & (g.scores <= 1)).all() and (g.kappa > 0).all()
@@ -165,11 +165,13 @@ def test_cloud_files_round_trip(tmp_path, scene):
     for ext in (".ply", ".pcd"):
         o3d.io.write_point_cloud(str(tmp_path / f"c{ext}"), pc)
         p, n, s = load_cloud(tmp_path / f"c{ext}")
-        np.testing.assert_allclose(p, pts, atol=1e-6) and np.testing.assert_allclose(n, nrm, atol=1e-6)
+        np.testing.assert_allclose(p, pts, atol=1e-6)
+        np.testing.assert_allclose(n, nrm, atol=1e-6)
         assert s is None
     np.save(tmp_path / "c.npy", np.hstack([pts, nrm]))
     p, n, _ = load_cloud(tmp_path / "c.npy")
-    np.testing.assert_array_equal(p, pts) and np.testing.assert_array_equal(n, nrm)
+    np.testing.assert_array_equal(p, pts)
+    np.testing.assert_array_equal(n, nrm)
     np.save(tmp_path / "xyz.npy", pts)
     assert load_cloud(tmp_path / "xyz.npy")[1] is None
     np.savez(tmp_path / "c.npz", points=pts)

@@ -33,7 +33,7 @@ SMALL = [
 
 
 def _small_cfg() -> GenConfig:
-    cfg = GenConfig.from_dict(OmegaConf.to_container(OmegaConf.load(ROOT / "conf" / "generate.yaml"))["sim"])
+    cfg = GenConfig.from_dict(OmegaConf.to_container(OmegaConf.load(ROOT / "conf" / "sim" / "default.yaml")))
     cfg.camera.width, cfg.camera.height, cfg.camera.fx, cfg.camera.fy = 160, 120, 135.0, 135.0
     cfg.camera.renderer = "tiny"
     cfg.scene.min_objects, cfg.scene.max_objects = 2, 3

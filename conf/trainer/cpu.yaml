@@ -6,6 +6,6 @@ gradient_clip_val: 1.0
 log_every_n_steps: 10
 val_check_interval: null        # null: every epoch
 check_val_every_n_epoch: 1
-inference_mode: false           # the flow's exact log-det needs autograd in evaluation
+inference_mode: false           # the residual flow options (exact / truncated log-det) need autograd in evaluation
 enable_progress_bar: true
 default_root_dir: ${hydra:runtime.output_dir}

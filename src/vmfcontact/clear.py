@@ -32,11 +32,12 @@ def make_policy(cfg: dict[str, Any]):
         return OraclePolicy(cfg["top_k"])
     if name == "random":
         return RandomPolicy()
-    if cfg["sort"] not in ("score", "uncertainty"):
+    from vmfcontact.predict import RANKINGS, GraspPredictor
+
+    if cfg["sort"] not in RANKINGS:  # before the (slow) checkpoint load; ModelPolicy checks it too
         raise ValueError(f"sort must be 'score' or 'uncertainty', got {cfg['sort']!r}")
     if not cfg.get("ckpt"):
         raise ValueError("policy=model needs ckpt=PATH (a checkpoint written by train.py)")
-    from vmfcontact.predict import GraspPredictor
 
     predictor = GraspPredictor.from_checkpoint(cfg["ckpt"], device=cfg.get("device", "cpu"))
     return ModelPolicy(predictor, cfg["sort"], cfg["top_k"], cfg["min_score"], cfg.get("pool"))

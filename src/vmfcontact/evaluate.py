@@ -32,6 +32,7 @@ from torch import Tensor
 from torch.utils.data import DataLoader
 from torchmetrics.classification import BinaryAUROC, BinaryAveragePrecision
 
+from vmfcontact.cli import parse_key_values
 from vmfcontact.data.datamodule import SceneDataModule, SceneDataset, collate_scenes
 from vmfcontact.lit.module import EvalMetrics
 from vmfcontact.metrics import plot_sparsification
@@ -226,20 +227,9 @@ def evaluate(
     return result
 
 
-def _parse(argv: list[str]) -> dict[str, str]:
-    allowed = {"ckpt", "run_dir", "data_dir", "ood_dir", "batch_size", "out", "seed"}
-    args: dict[str, str] = {}
-    for a in argv:
-        key, sep, value = a.partition("=")
-        if not sep or key not in allowed:
-            raise SystemExit(f"unknown argument {a!r}; use key=value with keys {sorted(allowed)}")
-        args[key] = value
-    return args
-
-
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """CLI: ``python -m vmfcontact.evaluate ckpt=PATH|run_dir=DIR [data_dir= ood_dir= batch_size= out= seed=]``."""
-    a = _parse(sys.argv[1:] if argv is None else argv)
+    a = parse_key_values(sys.argv[1:] if argv is None else argv, ("ckpt", "run_dir", "data_dir", "ood_dir", "batch_size", "out", "seed"))
     try:
         res = evaluate(a.get("ckpt"), a.get("run_dir"), a.get("data_dir"), a.get("ood_dir"),
                        int(a["batch_size"]) if "batch_size" in a else None, a.get("out"), int(a.get("seed", 0)))  # fmt: skip

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from vmfcontact.cli import parse_key_values
 from vmfcontact.geometry import contact_grasp_to_pose
 from vmfcontact.geometry.normals import estimate_normals
 
@@ -338,23 +339,10 @@ def match_to_ground_truth(grasps: Grasps, gt_contacts: np.ndarray, gt_baselines:
 _ARGS = {"ckpt", "input", "out", "render", "top", "min_score", "sort", "device", "seed", "viewpoint", "camera_pose"}
 
 
-def _parse(argv: list[str]) -> dict[str, str]:
-    args: dict[str, str] = {}
-    for a in argv:
-        key, sep, value = a.partition("=")
-        if not sep or key not in _ARGS:
-            raise SystemExit(f"unknown argument {a!r}; use key=value with keys {sorted(_ARGS)}")
-        args[key] = value
-    for need in ("ckpt", "input"):
-        if need not in args:
-            raise SystemExit(f"missing argument {need}=...; usage: python -m vmfcontact.predict ckpt=PATH input=FILE "
-                             "[out=grasps.npz] [render=grasps.png]")  # fmt: skip
-    return args
-
-
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """CLI (see the module docstring). Prints the top grasps; returns a summary dict."""
-    a = _parse(sys.argv[1:] if argv is None else argv)
+    a = parse_key_values(sys.argv[1:] if argv is None else argv, _ARGS, ("ckpt", "input"),
+                         "python -m vmfcontact.predict ckpt=PATH input=FILE [out=grasps.npz] [render=grasps.png]")
     try:
         sort = a.get("sort", "score")
         if sort not in RANKINGS:

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from vmfcontact.predict import Grasps
+    from vmfcontact.predict import Grasps  # noqa: F811
 
 __all__ = ["gripper_outline", "render_grasps"]
 
@@ -30,15 +30,6 @@ def gripper_outline(pose: np.ndarray, width: float) -> np.ndarray:
     return local @ pose[:3, :3].T + pose[:3, 3]
 
 
-def _gt_poses(contacts: np.ndarray, baselines: np.ndarray, approaches: np.ndarray, widths: np.ndarray) -> np.ndarray:
-    import torch
-
-    from vmfcontact.geometry import contact_grasp_to_pose
-
-    t = lambda x: torch.as_tensor(np.asarray(x), dtype=torch.float64)  # noqa: E731
-    return contact_grasp_to_pose(t(contacts), t(baselines), t(approaches), t(widths)).numpy()
-
-
 def render_grasps(
     points: np.ndarray,
     grasps: Grasps,
@@ -55,10 +46,10 @@ def render_grasps(
     (a random ``max_gt`` of them). Two views: oblique and top-down. Written atomically.
     """
     import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
     from matplotlib import cm, colors
+    from matplotlib.figure import Figure  # no pyplot: headless whatever the session's backend
+
+    from vmfcontact.predict import Grasps
 
     path = Path(path)
     if path.suffix.lower() != ".png":
@@ -67,16 +58,17 @@ def render_grasps(
     pts = np.asarray(points, dtype=np.float64)
     if len(pts) > max_points:
         pts = pts[rng.choice(len(pts), max_points, replace=False)]
-    cmap, norm = plt.get_cmap("RdYlGn"), colors.Normalize(0.0, 1.0)
+    cmap, norm = matplotlib.colormaps["RdYlGn"], colors.Normalize(0.0, 1.0)
     cert = np.log(np.maximum(grasps.certainty, 1e-6)) if len(grasps) else np.zeros(0)
     span = cert.max() - cert.min() if len(cert) else 0.0
     sizes = 15 + 120 * ((cert - cert.min()) / span if span > 0 else np.ones_like(cert))
     gt_poses = None
     if gt is not None and len(gt[0]):
         pick = rng.choice(len(gt[0]), min(max_gt, len(gt[0])), replace=False)
-        gt_poses = (_gt_poses(*(np.asarray(x)[pick] for x in gt)), np.asarray(gt[3])[pick])
+        g = Grasps.from_arrays(*(np.asarray(x)[pick] for x in gt))
+        gt_poses = (g.poses, g.widths)
 
-    fig = plt.figure(figsize=(12, 6))
+    fig = Figure(figsize=(12, 6))
     for v, (elev, azim) in enumerate(((35, -60), (89, -90))):
         ax = fig.add_subplot(1, 2, v + 1, projection="3d")
         ax.scatter(*pts.T, s=1.2, c=pts[:, 2], cmap="viridis", alpha=0.6, linewidths=0)
@@ -108,7 +100,6 @@ def render_grasps(
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp.png")
     fig.savefig(tmp, dpi=110)
-    plt.close(fig)
     tmp.replace(path)
     return path
 

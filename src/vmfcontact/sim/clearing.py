@@ -90,7 +90,9 @@ class ModelPolicy:
         self, predictor: GraspPredictor, sort: str = "score", top_k: int = 10, min_score: float = 0.0,
         pool: int | None = 50,
     ) -> None:  # fmt: skip
-        if sort not in ("score", "uncertainty"):
+        from vmfcontact.predict import RANKINGS
+
+        if sort not in RANKINGS:
             raise ValueError(f"sort must be 'score' or 'uncertainty', got {sort!r}")
         if pool is not None and pool < top_k:
             raise ValueError(f"pool ({pool}) must be None or >= top_k ({top_k})")
