@@ -27,6 +27,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from vmfcontact.metrics import wilson_interval
+
 ROOT = Path(__file__).resolve().parents[1]
 # the camera of the table2 training data (conf/experiment/table2.yaml)
 CAMERA = ["sim.camera.width=320", "sim.camera.height=240", "sim.camera.fx=270", "sim.camera.fy=270", "sim.camera.renderer=tiny"]
@@ -62,20 +64,11 @@ def clear(out: Path, name: str, objects: str, args: argparse.Namespace, policy: 
     return json.loads(path.read_text())
 
 
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95% Wilson score interval of a binomial proportion k / n."""
-    if n == 0:
-        return float("nan"), float("nan")
-    p, d = k / n, 1 + z * z / n
-    c, h = (p + z * z / (2 * n)) / d, z * (p * (1 - p) / n + z * z / (4 * n * n)) ** 0.5 / d
-    return c - h, c + h
-
-
 def _pct(r: dict, key: str) -> str:
     if r.get(key) is None:
         return "/"
     k, n = (r["successes"], r["attempts"]) if key == "success_rate" else (r["cleared"], r["placed"])
-    lo, hi = wilson(k, n)
+    lo, hi = wilson_interval(k, n)
     return f"{100 * r[key]:.1f} ({max(0.0, 100 * lo):.0f}-{min(100.0, 100 * hi):.0f})"
 
 

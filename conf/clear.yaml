@@ -15,6 +15,7 @@ objects_per_round: 5
 sort: score                   # model grasps ranked by score | uncertainty (total: posterior concentration)
 top_k: 10                     # the grasp is drawn at random among the top_k best (paper)
 pool: 50                      # sort=uncertainty ranks only the `pool` best-scoring grasps (null: all; see ModelPolicy)
+collision_check: true         # drop model grasps whose swept hand hits the observed cloud (false: the paper's protocol)
 min_score: 0.0                # model grasps below this score are not proposed (the paper only ranks; e.g. 0.5)
 seed: 0                       # round r depends only on (seed, r)
 device: cpu

@@ -18,6 +18,11 @@ max_steps: 20000
 pretrain_steps: 4000       # encoder + heads only; then flow and reconstruction join (paper)
 ckpt_path: null            # resume: "last" (this run directory's last.ckpt) or a path
 run_test: true             # after training: test (in-distribution) and ood sets -> metrics.json
+clearing:                  # after training: a short simulated clearing run, model next to the oracle (rounds: 0 = off)
+  rounds: 0
+  objects: everyday
+  scene: pile
+  seed: 1000
 
 model:
   heads:

@@ -4,7 +4,7 @@ import math
 
 import torch
 
-from vmfcontact.geometry import approach_bins, bin_reference, contact_grasp_to_pose, pose_to_contact_grasp
+from vmfcontact.geometry import approach_bins, approach_frame, contact_grasp_to_pose, pose_to_contact_grasp
 
 
 def _unit(n, g):
@@ -22,15 +22,24 @@ def test_bins_are_unit_perpendicular_and_evenly_spaced(generator):
     torch.testing.assert_close(bins[:, -1], -bins[:, 0])  # 0 and 180 degrees
 
 
-def test_reference_is_even_and_pairs_cover_every_approach(generator):
-    b = _unit(300, generator)
-    torch.testing.assert_close(bin_reference(b), bin_reference(-b))
-    # any approach perpendicular to b lies within 5 degrees of a bin of b or of -b
-    a = torch.nn.functional.normalize(torch.linalg.cross(b, _unit(300, generator), dim=-1), dim=-1)
-    best = torch.maximum(
-        (approach_bins(b) * a[:, None]).sum(-1).max(-1).values, (approach_bins(-b) * a[:, None]).sum(-1).max(-1).values
-    )
+def test_bins_cover_every_approach_from_above_at_its_own_baseline(generator):
+    b = torch.cat([_unit(300, generator), torch.tensor([[0, 0, 1.0], [0.0, 0.6, -0.8]], dtype=torch.float64)])
+    side, down = approach_frame(b)
+    assert (down[:, 2] <= 1e-12).all() and side[:, 2].abs().max() < 1e-12  # side horizontal, down never up
+    # b and -b: the same bins in reverse order (both contacts of a pair share their approaches)
+    torch.testing.assert_close(approach_bins(-b), approach_bins(b).flip(-2))
+    # any approach perpendicular to b that points down or sideways lies within 5 degrees of a bin of b
+    # (for a vertical b every perpendicular is horizontal and the bins cover a fixed half-turn: left out)
+    b = b[b[:, 2].abs() < 0.999]
+    a = torch.nn.functional.normalize(torch.linalg.cross(b, _unit(len(b), generator), dim=-1), dim=-1)
+    a = torch.where(a[:, 2:] > 0, -a, a)
+    best = (approach_bins(b) * a[:, None]).sum(-1).max(-1).values
     assert (best >= math.cos(math.radians(5.0)) - 1e-9).all()
+    # ... and an approach from below is more than 5 degrees from every bin (the bins are not a full turn)
+    up = -a
+    steep = up[:, 2] > 0.5
+    assert steep.sum() > 20
+    assert ((approach_bins(b[steep]) * up[steep, None]).sum(-1).max(-1).values < math.cos(math.radians(5.0))).all()
 
 
 def test_pose_round_trip_and_convention(generator):

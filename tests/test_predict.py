@@ -239,3 +239,29 @@ def test_cli_writes_ranked_grasps_and_a_picture_with_ground_truth(smoke_ckpt, sm
     g = Grasps.load(out)
     assert (np.diff(g.certainty) <= 0).all()  # saved best first by the chosen ranking
     assert png.stat().st_size > 20_000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_collision_check_keeps_only_grasps_whose_swept_hand_is_free(predictor, scene):
+    from vmfcontact.geometry.collision import swept_hand_collisions_reference
+
+    every = predictor.predict(scene.points, scene.normals, seed=1, table_height=0.0)
+    free = predictor.predict(scene.points, scene.normals, seed=1, table_height=0.0, collision_check=True)
+    assert 0 < len(free) < len(every)  # the floor and neighbours rule some grasps out
+    opening = np.minimum(free.widths + 0.02, 0.08)
+    hit = swept_hand_collisions_reference(scene.points, free.poses, opening, clearance=predictor.clearance)
+    assert not hit.any()
+    # kept grasps are the same contacts (scores, widths, baselines unchanged), each with one of its best bins
+    pos = {int(i): k for k, i in enumerate(every.point_index)}
+    k = np.array([pos[int(i)] for i in free.point_index])
+    np.testing.assert_array_equal(free.scores, every.scores[k])
+    np.testing.assert_array_equal(free.baselines, every.baselines[k])
+    np.testing.assert_allclose(np.einsum("ij,ij->i", free.approaches, free.baselines), 0.0, atol=1e-6)
+    assert (free.approaches[:, 2] <= 1e-6).all()  # from above or the side, as every bin
+
+
+def test_the_model_sees_only_points_above_the_table(predictor, scene):
+    g = predictor.predict(scene.points, scene.normals, seed=2, table_height=0.0)
+    assert predictor.min_height is not None
+    assert (scene.points[g.point_index, 2] > predictor.min_height).all()
+    fitted = predictor.predict(scene.points, scene.normals, seed=2)  # the table found by RANSAC instead
+    assert (scene.points[fitted.point_index, 2] > predictor.min_height - 0.003).all()

@@ -75,6 +75,44 @@ def test_stored_grasps_are_geometrically_sound(objects, scenes):
         assert (a[:, 2] < 1e-5).all()
 
 
+def test_every_stored_grasp_is_within_5_degrees_of_a_bin_of_its_own_baseline(scenes):
+    import torch
+
+    from vmfcontact.geometry import approach_bins
+
+    for d in scenes:
+        bins = approach_bins(torch.as_tensor(d.grasp_baselines, dtype=torch.float64), 19)
+        cos = (bins * torch.as_tensor(d.grasp_approaches, dtype=torch.float64)[:, None]).sum(-1).max(-1).values
+        assert (cos >= np.cos(np.radians(5.0)) - 1e-6).all(), float(torch.rad2deg(torch.arccos(cos.min().clamp(-1, 1))))
+
+
+def _distinct(points: np.ndarray, spacing: float = 0.005) -> int:
+    """Greedy count of points at least ``spacing`` m apart."""
+    kept: list[np.ndarray] = []
+    for x in points:
+        if all(np.linalg.norm(x - y) >= spacing for y in kept):
+            kept.append(x)
+    return len(kept)
+
+
+def test_labels_are_dense_on_everyday_piles():
+    """Default labels (the cut after the collision check): >= 20 distinct contacts (5 mm apart) per labelled
+    object, median over the objects of 3 everyday piles, and most objects get labels."""
+    objs = load_object_set(OmegaConf.to_container(OmegaConf.load(CONF / "everyday.yaml")))
+    cfg = small_config()
+    cfg.labels = LabelConfig()  # the defaults
+    cfg.scene.min_objects = cfg.scene.max_objects = 5
+    counts, labelled = [], 0
+    for i in range(3):
+        d = generate_scene(objs, cfg, seed=11, index=i)[0]
+        ids = np.unique(d.grasp_object_ids)
+        labelled += len(ids)
+        counts += [_distinct(d.grasp_contacts[d.grasp_object_ids == k]) for k in ids]
+    print(f"\ndistinct contacts per labelled object: median {np.median(counts)}, min {min(counts)}; "
+          f"{labelled} of 15 objects labelled")
+    assert np.median(counts) >= 20 and labelled >= 10
+
+
 def test_stored_grasps_lift_objects_with_the_franka_hand(objects, scenes):
     rng = np.random.default_rng(0)
     results, controls = [], []

@@ -27,6 +27,35 @@ def test_matching_is_nearest_within_radius(generator):
                 torch.testing.assert_close(t.width[b, m], width[b, j])
 
 
+def test_consistent_matching_is_nearest_consistent_within_radius(generator):
+    B, M, G = 2, 60, 20
+    contacts = torch.rand(B, M, 3, generator=generator) * 0.05
+    gt = torch.rand(B, G, 3, generator=generator) * 0.05
+    base = torch.nn.functional.normalize(torch.randn(B, G, 3, generator=generator), dim=-1)
+    inward = torch.nn.functional.normalize(torch.randn(B, M, 3, generator=generator), dim=-1)
+    appr = torch.nn.functional.normalize(torch.randn(B, G, 3, generator=generator), dim=-1)
+    width = torch.rand(B, G, generator=generator) * 0.08
+    mask = torch.rand(B, G, generator=generator) > 0.2
+    t = match_grasps(contacts, gt, base, appr, width, mask, radius=0.02, inward=inward, max_angle_deg=60.0, candidates=G)
+    n_matched = 0
+    for b in range(B):
+        for m in range(M):
+            d = (gt[b] - contacts[b, m]).norm(dim=-1)
+            d[~mask[b] | ((base[b] @ inward[b, m]) < 0.5)] = float("inf")
+            j = int(d.argmin())
+            ok = bool(d[j] <= 0.02)
+            assert bool(t.matched[b, m]) == ok
+            if ok:
+                n_matched += 1
+                assert int(t.gt_index[b, m]) == j
+                torch.testing.assert_close(t.distance[b, m], d[j])
+                assert float(base[b, j] @ inward[b, m]) >= 0.5
+    assert 0 < n_matched < B * M  # the test exercises both outcomes
+    # without the test of consistency, more contacts match (the nearest entry, whatever its baseline)
+    plain = match_grasps(contacts, gt, base, appr, width, mask, radius=0.02)
+    assert plain.matched.sum() > t.matched.sum()
+
+
 def test_matching_with_no_ground_truth():
     t = match_grasps(torch.rand(1, 5, 3), torch.zeros(1, 0, 3), torch.zeros(1, 0, 3), torch.zeros(1, 0, 3),
                      torch.zeros(1, 0), torch.zeros(1, 0, dtype=torch.bool))  # fmt: skip

@@ -140,6 +140,28 @@ def test_learning_drives_the_error_down(smoke_data, tmp_path):
     assert before > 0.6 and after < 0.3, (before, after)
 
 
+def test_nll_and_bayesian_means_learn_as_fast_as_the_cosine_one(smoke_data, tmp_path):
+    """100 steps on 2 fixed scenes: with the default ``loss.mean_loss=cosine`` the NLL and Bayesian models'
+    mean error (1 - cos of the likelihood mean) is within 10% of the cosine model's; trained jointly (the
+    paper), the NLL model's concentration collapses and its mean lags far behind."""
+    batch, _ = _fixed_batches(smoke_data)
+
+    def mean_error(overrides):
+        module = _fit(overrides, batch, 100, tmp_path)
+        with torch.no_grad():
+            _, _, out, t = module._step(batch)
+        return float((1 - (out.baseline * t.baseline).sum(-1))[t.matched].mean()), float(out.kappa[t.matched].median())
+
+    cosine, _ = mean_error(["loss=cosine"])
+    nll, _ = mean_error(["loss=nll"])
+    bayes, _ = mean_error(["loss=bayes", "pretrain_steps=40"])
+    joint, joint_kappa = mean_error(["loss=nll", "loss.mean_loss=joint"])
+    print(f"1 - cos of the mean after 100 steps: cosine {cosine:.3f}, nll {nll:.3f}, bayes {bayes:.3f}, "
+          f"nll joint {joint:.3f} (kappa {joint_kappa:.2f})")
+    assert nll <= 1.1 * cosine and bayes <= 1.1 * cosine, (cosine, nll, bayes)
+    assert joint > 1.1 * cosine, (cosine, joint)
+
+
 def test_bayesian_evidence_is_higher_on_training_scenes_than_ood(smoke_data, tmp_path):
     """40 NLL pre-training steps, then 200 Bayesian steps (flow lr 1e-2): mean log-evidence on the objects
     of the training scenes exceeds that on the objects of out-of-distribution scenes by > 1 nat."""

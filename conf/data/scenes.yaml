@@ -11,4 +11,5 @@ num_workers: 2
 rotate: true               # random rotation about the vertical
 jitter: 0.001              # m
 split_seed: 0
+min_height: 0.01           # m: sample only points this far above the table (null: all, table included)
 generate: null             # {num_scenes, objects, seed, ood_objects, extra}: make missing data on the fly

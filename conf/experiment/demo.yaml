@@ -1,53 +1,25 @@
 # @package _global_
-# README's main job (make demo): a small PointNeXt + Bayesian loss + reconstruction model trained on a
-# small dataset generated on the fly, evaluated on held-out and out-of-distribution scenes. CPU, minutes.
+# README's main job (make demo): a shorter cut of experiment=cpu (the same model and recipe) on fewer scenes
+# and steps, then a short simulated clearing run of the model next to the scripted oracle. CPU, ~5 minutes.
 defaults:
-  - override /encoder: pointnext
-  - override /loss: bayes
-  - override /scale: tiny
+  - cpu
+  - _self_
 
-recon: true
 max_steps: 1500
 pretrain_steps: 500
-run_test: true
-
-model:
-  heads:
-    hidden_dim: 32
-  folding:
-    grid_size: 4
-    hidden_dim: 32
-
-flow:
-  latent_dim: 8
-  num_blocks: 2
-  hidden_dim: 32
-  n_modes: 10
-
-optim:
-  lr: 3.0e-3
-  flow_lr: 3.0e-3
 
 data:
   data_dir: data/cache/demo_everyday
   ood_dir: data/cache/demo_blobs
-  num_points: 2048
-  num_gt_points: 2048
-  batch_size: 4
-  num_workers: 0
-  val_fraction: 0.2
-  test_fraction: 0.2
+  val_fraction: 0.1
+  test_fraction: 0.1
   generate:
-    num_scenes: 24
+    num_scenes: 48
     ood_num_scenes: 6
-    objects: everyday
-    ood_objects: blobs
-    seed: 0
-    extra: ["sim.camera.width=320", "sim.camera.height=240", "sim.camera.fx=270", "sim.camera.fy=270",
-            "sim.labels.pairs_per_object=8", "sim.labels.gt_points=4000", "sim.scene.max_objects=4",
-            "sim.camera.renderer=tiny", "workers=2"]
+    extra: ["sim.scene.min_objects=2", "workers=2"]
+
+clearing:
+  rounds: 6
 
 trainer:
-  log_every_n_steps: 10
-  check_val_every_n_epoch: 10
-  enable_progress_bar: false
+  log_every_n_steps: 20

@@ -4,6 +4,7 @@ num_views: 1                # views per scene, one file each (scene_000012_v00.n
 max_points: 20000           # random subset of the cropped cloud; null keeps all
 keep_background: true       # keep floor points (point_object_ids = -1)
 normal_knn: 30
+depth_correction: true      # undo each view's depth scale from the fitted table plane (its true height: z = 0)
 scene:
   layout: pile              # pile | packed
   min_objects: 3
@@ -33,7 +34,7 @@ camera:
   renderer: auto            # auto (EGL where it loads, else TinyRenderer) | egl | tiny
   noise: dex                # dex (GIGA) | none
 labels:
-  pairs_per_object: 16
+  pairs_per_object: 32      # collision-free pairs kept per object (the cut comes after the collision check)
   candidates_per_object: 256
   num_approaches: 12
   max_tilt: 0.19634954084936207        # pi/16
@@ -41,4 +42,6 @@ labels:
   min_width: 0.002
   max_width: 0.08
   pregrasp_clearance: 0.02
+  collision_margin: 0.004   # m: the open hand keeps this far from everything
+  approach_clearance: 0.05  # m: the way in (from this far back along the approach) is checked too
   gt_points: 20000

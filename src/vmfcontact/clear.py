@@ -40,7 +40,8 @@ def make_policy(cfg: dict[str, Any]):
         raise ValueError("policy=model needs ckpt=PATH (a checkpoint written by train.py)")
 
     predictor = GraspPredictor.from_checkpoint(cfg["ckpt"], device=cfg.get("device", "cpu"))
-    return ModelPolicy(predictor, cfg["sort"], cfg["top_k"], cfg["min_score"], cfg.get("pool"))
+    return ModelPolicy(predictor, cfg["sort"], cfg["top_k"], cfg["min_score"], cfg.get("pool"),
+                       bool(cfg.get("collision_check", True)))
 
 
 def run(cfg: dict[str, Any]) -> dict[str, Any]:

@@ -99,7 +99,7 @@ def evaluate_split(
     for batch in loader:
         out = model(batch["points"], batch["normals"])
         t = objective.targets(out, batch)
-        metrics.update(out, t)
+        metrics.update(out, t, objective.score_target(t))
         num_scenes += len(batch["points"])
         num_matched += int(t.matched.sum())
         if with_flow:
@@ -138,7 +138,8 @@ def _atomic_json(path: Path, obj: Any) -> None:
 
 
 def _loader(files: list[Path], data_cfg: dict[str, Any], batch_size: int) -> DataLoader:
-    ds = SceneDataset(files, data_cfg.get("num_points", 20000), data_cfg.get("num_gt_points", 8192), rotate=False, jitter=0.0)
+    ds = SceneDataset(files, data_cfg.get("num_points", 20000), data_cfg.get("num_gt_points", 8192), rotate=False, jitter=0.0,
+                      min_height=data_cfg.get("min_height"))
     return DataLoader(ds, batch_size=batch_size, shuffle=False, num_workers=0, collate_fn=collate_scenes)
 
 

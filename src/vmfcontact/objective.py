@@ -24,6 +24,7 @@ from vmfcontact.nn.model import GraspOutput
 __all__ = ["GraspObjective", "LossWeights", "BASELINE_LOSSES"]
 
 BASELINE_LOSSES = ("cosine", "nll", "bayes")
+MEAN_LOSSES = ("cosine", "joint")
 
 
 @dataclass
@@ -43,21 +44,33 @@ class GraspObjective:
     """Computes targets and the weighted loss for a batch.
 
     baseline: ``cosine`` | ``nll`` | ``bayes``; entropy_weight: gamma of the Bayesian loss;
-    match_radius: metres (paper: 0.02); patch_radius / patch_points: the ground-truth patch for the
+    match_radius: metres (paper: 0.02); match_max_angle_deg: normal consistency of a match (None: off, the
+    paper; see ``data.targets.match_grasps`` and ``benchmarks/label_ceiling.py``); score_radius: metres, a
+    contact is a positive for the grasp score only when its match is this close (None: every match);
+    patch_radius / patch_points: the ground-truth patch for the
     reconstruction target; pretrain_steps: steps before the flow and reconstruction join.
+    mean_loss (``nll`` and ``bayes`` only): ``cosine`` (default) trains the likelihood mean mu_c with the cosine
+    loss and the concentration (and, for ``bayes``, the evidence) with the NLL / Bayesian loss of the detached
+    mean; ``joint`` is the paper: one loss for both. Jointly, the mean's gradient scales with kappa, which
+    collapses to ~0.1 within tens of steps on noisy targets, so the mean learns ~10x slower than with cosine.
     """
 
     baseline: str = "bayes"
     weights: LossWeights = field(default_factory=LossWeights)
     entropy_weight: float = 1e-6
-    match_radius: float = 0.02
+    match_radius: float = 0.01
+    match_max_angle_deg: float | None = None
+    score_radius: float | None = 0.005
     patch_radius: float = 0.02
     patch_points: int = 32
     pretrain_steps: int = 4000
+    mean_loss: str = "cosine"
 
     def __post_init__(self) -> None:
         if self.baseline not in BASELINE_LOSSES:
             raise ValueError(f"loss baseline must be one of {BASELINE_LOSSES}, got {self.baseline!r}")
+        if self.mean_loss not in MEAN_LOSSES:
+            raise ValueError(f"loss mean_loss must be one of {MEAN_LOSSES}, got {self.mean_loss!r}")
         if isinstance(self.weights, dict):
             self.weights = LossWeights(**self.weights)
 
@@ -81,7 +94,13 @@ class GraspObjective:
             batch["grasp_widths"],
             batch["grasp_mask"],
             self.match_radius,
+            inward=out.prior_direction.detach(),
+            max_angle_deg=self.match_max_angle_deg,
         )
+
+    def score_target(self, t: GraspTargets) -> Tensor:
+        """Positives of the grasp score ``(B, M)`` bool: matched within ``score_radius`` (or matched at all)."""
+        return t.matched if self.score_radius is None else t.matched & (t.distance <= self.score_radius)
 
     def __call__(
         self, out: GraspOutput, batch: dict[str, Tensor], step: int, flow_loss: Tensor | None = None
@@ -94,23 +113,26 @@ class GraspObjective:
         w = t.matched.to(out.kappa.dtype)
         parts: dict[str, Tensor] = {
             "width": losses.width_loss(out.width, t.width, weight=w),
-            "score": losses.score_loss(out.score_logit, t.matched.to(out.score_logit.dtype)),
+            "score": losses.score_loss(out.score_logit, self.score_target(t).to(out.score_logit.dtype)),
             "approach": losses.approach_bin_loss(out.approach_scores, t.approach, out.approach_bins.detach(), weight=w),
         }
+        decoupled = self.baseline != "cosine" and self.mean_loss == "cosine"
+        mean = out.baseline.detach() if decoupled else out.baseline
         if self.baseline == "cosine":
             parts["baseline"] = losses.cosine_loss(out.baseline, t.baseline, weight=w)
         elif self.baseline == "nll" or not self.flow_active(step) or out.posterior_kappa is None:
-            parts["baseline"] = losses.nll_loss(out.baseline, out.kappa, t.baseline, weight=w)
+            parts["baseline"] = losses.nll_loss(mean, out.kappa, t.baseline, weight=w)
         else:
-            parts["baseline"] = losses.bayesian_loss(
-                out.posterior_direction, out.posterior_kappa, out.kappa, t.baseline, self.entropy_weight, weight=w
-            )
+            post_dir, post_kappa = out.posterior(mean) if decoupled else (out.posterior_direction, out.posterior_kappa)
+            parts["baseline"] = losses.bayesian_loss(post_dir, post_kappa, out.kappa, t.baseline, self.entropy_weight, weight=w)
+        if decoupled:
+            parts["mean_cosine"] = losses.cosine_loss(out.baseline, t.baseline, weight=w)
         ws = self.weights
         total = (
             ws.width * parts["width"]
             + ws.score * parts["score"]
             + ws.approach * parts["approach"]
-            + ws.baseline * parts["baseline"]
+            + ws.baseline * (parts["baseline"] + parts.get("mean_cosine", 0.0))
         )
         if flow_loss is not None and self.flow_active(step):
             parts["flow"] = flow_loss

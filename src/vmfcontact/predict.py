@@ -2,6 +2,11 @@
 
     python -m vmfcontact.predict ckpt=PATH input=cloud.ply [out=grasps.npz] [render=grasps.png] [top=20]
         [min_score=0.5] [sort=score|uncertainty] [device=cpu] [seed=0] [viewpoint=x,y,z]
+        [collision_check=true|false] [table_height=fit|<z in m>]
+
+By default grasps whose hand, swept in along the approach, would hit an observed point are dropped
+(``collision_check=false`` keeps them), and the table is found by a RANSAC plane fit (``table_height=0.0``
+when its height is known); the model sees only points above it, as in training.
 
 Python::
 
@@ -34,12 +39,16 @@ import torch
 
 from vmfcontact.cli import parse_key_values
 from vmfcontact.geometry import contact_grasp_to_pose
+from vmfcontact.geometry.collision import swept_hand_collisions
 from vmfcontact.geometry.normals import estimate_normals
+from vmfcontact.geometry.support import fit_support_plane, height_above
 
 __all__ = ["Grasps", "GraspPredictor", "load_cloud", "match_to_ground_truth", "main", "CLOUD_EXTENSIONS"]
 
 CLOUD_EXTENSIONS = (".ply", ".pcd", ".npy", ".npz")
 RANKINGS = ("score", "uncertainty")
+PREGRASP_CLEARANCE = 0.02  # m: the hand opens to min(width + this, MAX_OPENING) before closing (as in clearing)
+MAX_OPENING = 0.08  # m, Franka hand
 
 
 @dataclass
@@ -180,15 +189,22 @@ class GraspPredictor:
     Args:
         model: a ``VmfContact`` (put in eval mode here). num_points: the N the model was trained with.
         device: torch device. normal_knn: neighbours for normal estimation. min_points: smallest cloud accepted.
+        min_height: metres; the model sees only points higher than this above the support plane (the table),
+            as in training (``data.min_height``); None: every point.
+        clearance: metres the hand travels along the approach before the grasp (the swept collision test).
+        approach_candidates: with the collision test, each contact tries its best-scoring approach bins in
+            turn (this many) and keeps the first whose swept hand is free.
     """
 
     def __init__(
         self, model: torch.nn.Module, num_points: int, device: str | torch.device = "cpu", normal_knn: int = 30,
-        min_points: int = 64,
+        min_points: int = 64, min_height: float | None = None, clearance: float = 0.05, approach_candidates: int = 3,
     ) -> None:  # fmt: skip
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
         self.num_points, self.normal_knn, self.min_points = int(num_points), int(normal_knn), int(min_points)
+        self.min_height = None if min_height is None else float(min_height)
+        self.clearance, self.approach_candidates = float(clearance), int(approach_candidates)
         self.config: dict[str, Any] = {}
 
     @classmethod
@@ -197,6 +213,7 @@ class GraspPredictor:
         from vmfcontact.evaluate import load_checkpoint
 
         model, _, cfg, step = load_checkpoint(path)
+        kwargs.setdefault("min_height", cfg["data"].get("min_height"))
         pred = cls(model, num_points=int(cfg["data"]["num_points"]), device=device, **kwargs)
         pred.config, pred.step = cfg, step
         return pred
@@ -213,13 +230,19 @@ class GraspPredictor:
         camera_pose: Any = None,
         viewpoint: Any = None,
         seed: int = 0,
+        table_height: float | None = None,
+        collision_check: bool = False,
     ) -> Grasps:
         """Grasps for one cloud.
 
         points ``(P, 3)`` m; normals ``(P, 3)`` towards the camera, or None (estimated); camera_pose ``(4, 4)``
         camera to world when the points are in camera coordinates (normals rotate with them); viewpoint
         ``(3,)`` the camera centre for orienting estimated normals; seed: the resampling to N points.
-        Returns one grasp per contact candidate (N'), in the world frame, in the model's order.
+        table_height: the support plane's z (m) when known; None: fitted (RANSAC, ``geometry.support``).
+        collision_check: drop grasps whose hand, opened to the pre-grasp width and swept in along the
+        approach by ``clearance``, hits an observed point (``geometry.collision``); each contact first tries
+        its ``approach_candidates`` best approach bins.
+        Returns one grasp per contact candidate (N', fewer with the collision check), in the world frame.
         """
         pts = _as_cloud(points, "points")
         if len(pts) < self.min_points:
@@ -246,12 +269,51 @@ class GraspPredictor:
             nrm = estimate_normals(pts, eye, min(self.normal_knn, len(pts)))
 
         rng = np.random.default_rng(seed)
-        pick = rng.choice(len(pts), self.num_points, replace=len(pts) < self.num_points)
+        pool = self._above_table(pts, table_height, seed)
+        pick = pool[rng.choice(len(pool), self.num_points, replace=len(pool) < self.num_points)]
         center = pts[pick].mean(0)
         xyz = torch.as_tensor(pts[pick] - center, dtype=torch.float32, device=self.device)[None]
         n = torch.as_tensor(nrm[pick], dtype=torch.float32, device=self.device)[None]
-        out = self.model(xyz, n)
-        return self._to_grasps(out, center, pick)
+        out = self.model(xyz, n, use_folding=False)
+        grasps = self._to_grasps(out, center, pick)
+        return self._collision_free(grasps, out, pts) if collision_check else grasps
+
+    def _above_table(self, pts: np.ndarray, table_height: float | None, seed: int) -> np.ndarray:
+        """Indices of the points the model samples from: those above the support plane by ``min_height``."""
+        every = np.arange(len(pts))
+        if self.min_height is None:
+            return every
+        if table_height is not None:
+            height = pts[:, 2] - float(table_height)
+        else:
+            plane = fit_support_plane(pts, seed=seed)
+            if plane is None:  # no table in view
+                return every
+            height = height_above(pts, plane)
+        above = np.flatnonzero(height > self.min_height)
+        return above if len(above) >= self.min_points else every
+
+    def _collision_free(self, grasps: Grasps, out: Any, cloud: np.ndarray) -> Grasps:
+        """For each contact, the first of its best approach bins whose swept hand is free of the cloud."""
+        k = max(1, min(self.approach_candidates, out.approach_scores.shape[-1]))
+        order = out.approach_scores[0].argsort(-1, descending=True)[:, :k]  # (G, k)
+        bins = torch.gather(out.approach_bins[0], 1, order[..., None].expand(-1, -1, 3))  # (G, k, 3)
+        g = len(grasps)
+        c = torch.as_tensor(grasps.contacts, dtype=torch.float64)[:, None].expand(g, k, 3)
+        b = torch.as_tensor(grasps.baselines, dtype=torch.float64)[:, None].expand(g, k, 3)
+        w = torch.as_tensor(grasps.widths, dtype=torch.float64)[:, None].expand(g, k)
+        poses = contact_grasp_to_pose(c, b, bins.double().cpu(), w)  # (G, k, 4, 4)
+        opening = np.minimum(grasps.widths + PREGRASP_CLEARANCE, MAX_OPENING)
+        hit = swept_hand_collisions(cloud, poses.reshape(-1, 4, 4).numpy(), np.repeat(opening, k),
+                                    clearance=self.clearance).reshape(g, k)  # fmt: skip
+        free = ~hit
+        first = np.where(free.any(1), free.argmax(1), -1)
+        keep = np.flatnonzero(first >= 0)
+        chosen = poses.numpy()[keep, first[keep]]
+        out_g = grasps[keep]
+        out_g.poses = chosen
+        out_g.approaches = chosen[:, :3, 2].copy()
+        return out_g
 
     def _to_grasps(self, out: Any, center: np.ndarray, pick: np.ndarray) -> Grasps:
         c = torch.as_tensor(center, dtype=out.contacts.dtype, device=out.contacts.device)
@@ -336,7 +398,8 @@ def match_to_ground_truth(grasps: Grasps, gt_contacts: np.ndarray, gt_baselines:
             "median_distance": float(np.median(dist)), "median_angle_deg": float(np.median(angle))}  # fmt: skip
 
 
-_ARGS = {"ckpt", "input", "out", "render", "top", "min_score", "sort", "device", "seed", "viewpoint", "camera_pose"}
+_ARGS = {"ckpt", "input", "out", "render", "top", "min_score", "sort", "device", "seed", "viewpoint", "camera_pose",
+         "collision_check", "table_height"}  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -350,11 +413,18 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         top, min_score, seed = int(a.get("top", 20)), float(a.get("min_score", 0.0)), int(a.get("seed", 0))
         viewpoint = [float(v) for v in a["viewpoint"].split(",")] if "viewpoint" in a else None
         camera_pose = np.load(a["camera_pose"]) if "camera_pose" in a else None
+        check = a.get("collision_check", "true").lower()
+        if check not in ("true", "false"):
+            raise ValueError(f"collision_check must be true or false, got {a['collision_check']!r}")
+        table_height = None if a.get("table_height", "fit") == "fit" else float(a["table_height"])
         points, normals, scene = load_cloud(a["input"])
         if scene is not None and camera_pose is None and viewpoint is None:
             viewpoint = scene.camera_pose[:3, 3]  # a scene file is in world coordinates; its camera is known
         predictor = GraspPredictor.from_checkpoint(a["ckpt"], device=a.get("device", "cpu"))
-        grasps = predictor.predict(points, normals, camera_pose=camera_pose, viewpoint=viewpoint, seed=seed)
+        if scene is not None and "table_height" not in a:
+            table_height = 0.0  # a scene file's world frame has its table at z = 0
+        grasps = predictor.predict(points, normals, camera_pose=camera_pose, viewpoint=viewpoint, seed=seed,
+                                   table_height=table_height, collision_check=check == "true")  # fmt: skip
     except (FileNotFoundError, ValueError) as e:
         raise SystemExit(f"[vmfcontact.predict] error: {e}") from e
     shown = grasps.threshold(min_score=min_score).ranked(sort)[:top]

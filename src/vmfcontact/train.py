@@ -133,7 +133,41 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     _atomic_json(out_dir / "metrics.json", result)
     OmegaConf.save(cfg, out_dir / "config.yaml")
     print(summary(result, out_dir))
+    if int(cfg.clearing.rounds) > 0:
+        result["clearing"] = clearing_check(ckpt_dir / "last.ckpt", cfg.clearing, out_dir)
+        _atomic_json(out_dir / "metrics.json", result)
     return result
+
+
+def clearing_check(ckpt: Path, clear_cfg: Any, out_dir: Path) -> dict[str, Any]:
+    """A short simulated bin-clearing run of the trained model and of the scripted oracle on the same scenes
+    (``python -m vmfcontact.clear``, its defaults otherwise); prints both success rates with 95% Wilson
+    intervals and returns them. The JSON files go to ``<out_dir>/clear_{model,oracle}.json``."""
+    import subprocess
+    import sys
+
+    from vmfcontact.metrics import wilson_interval
+
+    rows = {}
+    common = [f"rounds={clear_cfg.rounds}", f"objects={clear_cfg.objects}", f"scene={clear_cfg.scene}",
+              f"seed={clear_cfg.seed}", "progress=false"]  # fmt: skip
+    for name, policy in (("model", [f"ckpt={ckpt}"]), ("oracle", ["policy=oracle"])):
+        out = out_dir / f"clear_{name}.json"
+        cmd = [sys.executable, "-m", "vmfcontact.clear", *policy, *common, f"out={out}"]
+        print(f"[vmfcontact] clearing check: {' '.join(cmd[1:])}", flush=True)
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+        r = json.loads(out.read_text())
+        lo, hi = wilson_interval(r["successes"], r["attempts"])
+        rows[name] = {"success_rate": r["success_rate"], "wilson_95": [lo, hi], "attempts": r["attempts"],
+                      "clearing_rate": r["clearing_rate"], "file": str(out)}  # fmt: skip
+    lines = [f"\n[vmfcontact] clearing check: {clear_cfg.rounds} rounds of {clear_cfg.objects} ({clear_cfg.scene}), seed {clear_cfg.seed}",
+             "| policy | success % (95% Wilson) | attempts | clearing % |", "|---|---|---|---|"]  # fmt: skip
+    for name, r in rows.items():
+        sr = "/" if r["success_rate"] is None else f"{100 * r['success_rate']:.1f} ({100 * r['wilson_95'][0]:.0f}-{100 * r['wilson_95'][1]:.0f})"
+        cr = "/" if r["clearing_rate"] is None else f"{100 * r['clearing_rate']:.1f}"
+        lines.append(f"| {name} | {sr} | {r['attempts']} | {cr} |")
+    print("\n".join(lines), flush=True)
+    return rows
 
 
 def summary(result: dict[str, Any], out_dir: Path) -> str:

@@ -6,7 +6,9 @@ from a separate directory (another object set).
 
 Each item is one view: ``num_points`` points sampled from the cloud (without replacement when it has
 enough, with replacement otherwise), centred on the cloud's mean (``center`` is returned to undo it),
-optionally rotated about the vertical (world z) and jittered; ``point_object_ids`` (-1: background)
+optionally rotated about the vertical (world z) and jittered; with ``min_height`` only points higher than
+that above the table (world z = 0; the generator corrects each view's depth scale from the table plane)
+are sampled, so the contact candidates land on objects and not on the ~75% of the view that is table; ``point_object_ids`` (-1: background)
 come along. Ground-truth surfaces are subsampled to
 ``num_gt_points``. Grasps are padded per batch with a mask.
 """
@@ -71,15 +73,20 @@ class SceneDataset(Dataset):
     Args:
         files: scene files. num_points: N points per cloud. num_gt_points: ground-truth surface samples.
         rotate: random rotation about the vertical. jitter: std (metres) of Gaussian point jitter, clipped at 3 std.
+        min_height: metres; sample only points above it (None: every point). A view with fewer than
+        ``MIN_ABOVE`` such points (an empty table) falls back to every point.
     """
+
+    MIN_ABOVE = 32
 
     def __init__(
         self, files: Sequence[str | Path], num_points: int = 20000, num_gt_points: int = 8192,
-        rotate: bool = False, jitter: float = 0.0,
+        rotate: bool = False, jitter: float = 0.0, min_height: float | None = None,
     ) -> None:  # fmt: skip
         self.files = [Path(f) for f in files]
         self.num_points, self.num_gt_points = int(num_points), int(num_gt_points)
         self.rotate, self.jitter = bool(rotate), float(jitter)
+        self.min_height = None if min_height is None else float(min_height)
 
     def __len__(self) -> int:
         return len(self.files)
@@ -91,7 +98,11 @@ class SceneDataset(Dataset):
         if p == 0:
             raise SceneFileError(f"{path}: the point cloud is empty; cannot sample {self.num_points} points")
         rng = np.random.default_rng(int(torch.randint(0, 2**62, ()).item()))  # follows torch/Lightning seeding
-        pick = rng.choice(p, self.num_points, replace=p < self.num_points)
+        pool = np.arange(p)
+        if self.min_height is not None:
+            above = np.flatnonzero(scene.points[:, 2] > self.min_height)
+            pool = above if len(above) >= self.MIN_ABOVE else pool
+        pick = rng.choice(pool, self.num_points, replace=len(pool) < self.num_points)
         pts, nrm, ids = scene.points[pick], scene.normals[pick], scene.point_object_ids[pick]
         gt = scene.gt_points
         gt = gt[rng.choice(len(gt), self.num_gt_points, replace=len(gt) < self.num_gt_points)] if len(gt) else np.zeros((0, 3), np.float32)
@@ -164,6 +175,7 @@ class SceneDataModule(L.LightningDataModule):
         jitter: float = 0.001,
         split_seed: int = 0,
         generate: dict | None = None,
+        min_height: float | None = None,
     ) -> None:
         super().__init__()
         self.data_dir, self.ood_dir = data_dir, ood_dir
@@ -171,6 +183,7 @@ class SceneDataModule(L.LightningDataModule):
         self.val_fraction, self.test_fraction = val_fraction, test_fraction
         self.num_workers, self.rotate, self.jitter, self.split_seed = num_workers, rotate, jitter, split_seed
         self.generate = dict(generate) if generate else None
+        self.min_height = min_height
         self.splits: dict[str, list[Path]] = {}
 
     def prepare_data(self) -> None:
@@ -203,7 +216,7 @@ class SceneDataModule(L.LightningDataModule):
 
     def _loader(self, split: str, train: bool) -> DataLoader:
         ds = SceneDataset(self.splits[split], self.num_points, self.num_gt_points,
-                          rotate=self.rotate and train, jitter=self.jitter if train else 0.0)  # fmt: skip
+                          rotate=self.rotate and train, jitter=self.jitter if train else 0.0, min_height=self.min_height)  # fmt: skip
         return DataLoader(ds, batch_size=self.batch_size, shuffle=train, num_workers=self.num_workers,
                           collate_fn=collate_scenes, drop_last=False, persistent_workers=self.num_workers > 0)  # fmt: skip
 

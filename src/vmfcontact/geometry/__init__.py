@@ -4,7 +4,7 @@ from vmfcontact.geometry.frames import orthonormal_basis
 from vmfcontact.geometry.grasp import (
     FRANKA_DEPTH,
     approach_bins,
-    bin_reference,
+    approach_frame,
     contact_grasp_to_pose,
     pose_to_contact_grasp,
 )
@@ -13,7 +13,7 @@ __all__ = [
     "orthonormal_basis",
     "FRANKA_DEPTH",
     "approach_bins",
-    "bin_reference",
+    "approach_frame",
     "contact_grasp_to_pose",
     "pose_to_contact_grasp",
 ]

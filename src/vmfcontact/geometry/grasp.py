@@ -15,33 +15,37 @@ from torch import Tensor
 FRANKA_DEPTH = 0.1034  # metres, hand frame to the fingers' baseline (Contact-GraspNet convention)
 
 
-def bin_reference(baseline: Tensor, vertical_threshold: float = 0.99) -> Tensor:
-    """The reference approach (bin 0) for each baseline: the "up" direction perpendicular to it.
+def approach_frame(baseline: Tensor, vertical_threshold: float = 0.999) -> tuple[Tensor, Tensor]:
+    """The frame in which approaches are swept about a baseline: ``(side, down)``, each ``(..., 3)`` unit.
 
-    baseline: ``(..., 3)`` unit. Returns ``(..., 3)`` unit, perpendicular to the baseline: world +z
-    projected onto the plane perpendicular to b, or world +x projected where ``|b_z| > vertical_threshold``
-    (the authors' "highest-z perpendicular" is undefined there). Even in b (``ref(-b) = ref(b)``), so the
-    0–180° bins of the two contacts of a pair (baselines b and -b) sweep opposite half-turns and together
-    cover every approach.
+    baseline: ``(..., 3)`` unit. ``down`` is world -z projected onto the plane perpendicular to b (the most
+    downward approach); ``side = down x b`` is horizontal. Approaches ``cos(t) side + sin(t) down`` for
+    t in [0, 180] degrees cover every approach that points down or sideways (from the hand above the
+    table towards the object), the only ones a hand above a table can take. This is the one convention
+    for approaches in the project: the label sampler draws its approaches from it and
+    :func:`approach_bins` builds the bins from it, so every stored label lies within half a bin step of a
+    bin of its own baseline. For b and -b the frame gives the same down and the opposite side (the bins
+    of the two contacts of a pair are the same set in reverse order). Where ``|b_z| > vertical_threshold``
+    every perpendicular is horizontal; ``down`` is then world +x projected (any fixed choice works).
     """
-    up = torch.zeros_like(baseline)
-    vertical = baseline[..., 2].abs() > vertical_threshold
-    up[..., 2] = torch.where(vertical, 0.0, 1.0).to(baseline.dtype)
-    up[..., 0] = torch.where(vertical, 1.0, 0.0).to(baseline.dtype)
-    ref = up - (up * baseline).sum(-1, keepdim=True) * baseline
-    return F.normalize(ref, dim=-1)
+    b = F.normalize(baseline, dim=-1)
+    ref = torch.zeros_like(b)
+    vertical = b[..., 2].abs() > vertical_threshold
+    ref[..., 2] = torch.where(vertical, 0.0, -1.0).to(b.dtype)
+    ref[..., 0] = torch.where(vertical, 1.0, 0.0).to(b.dtype)
+    down = F.normalize(ref - (ref * b).sum(-1, keepdim=True) * b, dim=-1)
+    side = torch.linalg.cross(down, b, dim=-1)
+    return side, down
 
 
 def approach_bins(baseline: Tensor, num_bins: int = 19, max_angle: float = math.pi) -> Tensor:
-    """Candidate approach directions: ``num_bins`` rotations of :func:`bin_reference` about the baseline.
-
-    baseline: ``(..., 3)`` unit. Angles ``linspace(0, max_angle, num_bins)`` (0, 10, ..., 180 degrees by
-    default), right-handed about b. Returns ``(..., T, 3)`` unit vectors, each perpendicular to b.
-    """
-    ref = bin_reference(baseline)
-    side = torch.linalg.cross(baseline, ref, dim=-1)
+    """Candidate approach directions ``(..., T, 3)``: ``cos(t) side + sin(t) down`` (:func:`approach_frame`)
+    for ``t = linspace(0, max_angle, num_bins)`` (0, 10, ..., 180 degrees by default): from horizontal on
+    one side, through straight down, to horizontal on the other. baseline: ``(..., 3)`` unit; every bin is
+    a unit vector perpendicular to it."""
+    side, down = approach_frame(baseline)
     theta = torch.linspace(0.0, max_angle, num_bins, dtype=baseline.dtype, device=baseline.device)
-    return torch.cos(theta)[:, None] * ref.unsqueeze(-2) + torch.sin(theta)[:, None] * side.unsqueeze(-2)
+    return torch.cos(theta)[:, None] * side.unsqueeze(-2) + torch.sin(theta)[:, None] * down.unsqueeze(-2)
 
 
 def contact_grasp_to_pose(

@@ -39,9 +39,11 @@ class EvalMetrics(torch.nn.Module):
         self.sparsification = torch.nn.ModuleDict({k: Sparsification(fractions) for k in self.kinds})
         self.log_evidence = MeanMetric() if with_flow else None
 
-    def update(self, out: GraspOutput, targets: Any) -> None:
+    def update(self, out: GraspOutput, targets: Any, positives: Tensor | None = None) -> None:
+        """positives ``(B, N')``: the grasp score's targets (``GraspObjective.score_target``; default: matched)."""
         m = targets.matched
-        self.score_ap.update(out.score.flatten(), m.flatten().long())
+        pos = m if positives is None else positives
+        self.score_ap.update(out.score.flatten(), pos.flatten().long())
         if m.any():
             direction = out.direction
             cos = (direction * targets.baseline).sum(-1)[m]
@@ -185,7 +187,7 @@ class VmfContactModule(L.LightningModule):
     def _eval_step(self, split: str, batch: dict[str, Tensor]) -> GraspOutput:
         loss, _, out, targets = self._step(batch)
         self.log(f"{split}/loss", loss, batch_size=batch["points"].shape[0], add_dataloader_idx=False)
-        self.eval_metrics[split].update(out, targets)
+        self.eval_metrics[split].update(out, targets, self.objective.score_target(targets))
         return out
 
     def validation_step(self, batch: dict[str, Tensor], batch_idx: int) -> None:

@@ -1,5 +1,6 @@
-"""Metrics: sparsification curves (AUSC/AUSE) and angular errors."""
+"""Metrics: sparsification curves (AUSC/AUSE), angular errors, Wilson intervals of success rates."""
 
+from vmfcontact.metrics.proportion import wilson_interval
 from vmfcontact.metrics.sparsification import (
     Sparsification,
     angular_error_deg,
@@ -8,4 +9,5 @@ from vmfcontact.metrics.sparsification import (
     sparsification,
 )
 
-__all__ = ["Sparsification", "sparsification", "default_fractions", "angular_error_deg", "plot_sparsification"]
+__all__ = ["Sparsification", "sparsification", "default_fractions", "angular_error_deg", "plot_sparsification",
+           "wilson_interval"]  # fmt: skip

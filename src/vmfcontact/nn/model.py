@@ -28,7 +28,8 @@ class GraspOutput:
       patches ``(B, N', P, 3)`` reconstructed local surface (None without the FoldingNet head).
     Likelihood (aleatoric): baseline ``(B, N', 3)`` unit mean mu_c; kappa ``(B, N')`` its concentration.
     Evidence and posterior (None without a flow): log_evidence ``(B, N')`` log m_c; prior_direction
-      ``(B, N', 3)`` = -normal at the contact; posterior_direction ``(B, N', 3)``; posterior_kappa ``(B, N')``.
+      ``(B, N', 3)`` = -normal at the contact, prior_kappa its concentration k0 (exact_posterior: which
+      update); posterior_direction ``(B, N', 3)``; posterior_kappa ``(B, N')``.
       log_density ``(B, N')`` the flow's log-density of each contact's latent (its KL loss is ``-mean``).
     Scores: approach_scores ``(B, N', T)``; score_logit ``(B, N')`` (grasp success, pre-sigmoid).
     features ``(B, N', C)`` the contact features the heads saw.
@@ -45,6 +46,8 @@ class GraspOutput:
     score_logit: Tensor
     features: Tensor
     prior_direction: Tensor
+    prior_kappa: float = 1.0
+    exact_posterior: bool = True
     log_evidence: Tensor | None = None
     log_density: Tensor | None = None
     posterior_direction: Tensor | None = None
@@ -59,6 +62,14 @@ class GraspOutput:
         rotate the posterior, so mu_c alone is not the Bayesian model's estimate.
         """
         return self.baseline if self.posterior_direction is None else self.posterior_direction
+
+    def posterior(self, mean: Tensor) -> tuple[Tensor, Tensor]:
+        """The posterior ``(direction (B, N', 3), kappa (B, N'))`` of the prior updated by this output's
+        evidence along ``mean`` (e.g. the likelihood mean, or it detached). Needs a flow's evidence."""
+        if self.log_evidence is None:
+            raise ValueError("no evidence: the model has no flow, or it was skipped")
+        k0 = torch.full_like(self.log_evidence, self.prior_kappa)
+        return vmf.posterior_update(self.prior_direction, k0, mean, self.log_evidence.exp(), exact=self.exact_posterior)
 
     @property
     def score(self) -> Tensor:
@@ -125,14 +136,13 @@ class VmfContact(nn.Module):
             score_logit=h.score_logit,
             features=feats,
             prior_direction=prior_dir,
+            prior_kappa=self.prior_concentration,
+            exact_posterior=self.exact_posterior,
         )
         if self.flow is not None and use_flow:
             out.log_density = self.flow.log_prob(feats)
             out.log_evidence = self.flow.evidence_from_log_prob(out.log_density)
-            k0 = torch.full_like(out.log_evidence, self.prior_concentration)
-            out.posterior_direction, out.posterior_kappa = vmf.posterior_update(
-                prior_dir, k0, h.mean, out.log_evidence.exp(), exact=self.exact_posterior
-            )
+            out.posterior_direction, out.posterior_kappa = out.posterior(h.mean)
         if self.folding is not None and use_folding:
             out.patches = self.folding(feats, contacts)
         return out

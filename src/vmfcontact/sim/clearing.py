@@ -84,11 +84,14 @@ class ModelPolicy:
     (None: all of them). Without it the most certain grasps are floor contacts: the floor is the most
     familiar surface (the highest evidence) and its normal agrees with the likelihood, so k' is largest there
     while the score says no grasp is possible (measured: results/table2/README.md).
+
+    ``collision_check``: drop grasps whose swept hand hits the observed cloud (``GraspPredictor.predict``);
+    the table's height is known here (z = 0), as on a calibrated robot.
     """
 
     def __init__(
         self, predictor: GraspPredictor, sort: str = "score", top_k: int = 10, min_score: float = 0.0,
-        pool: int | None = 50,
+        pool: int | None = 50, collision_check: bool = True,
     ) -> None:  # fmt: skip
         from vmfcontact.predict import RANKINGS
 
@@ -98,13 +101,17 @@ class ModelPolicy:
             raise ValueError(f"pool ({pool}) must be None or >= top_k ({top_k})")
         self.predictor, self.sort, self.top_k, self.min_score = predictor, sort, int(top_k), float(min_score)
         self.pool = None if pool is None else int(pool)
+        self.collision_check = bool(collision_check)
         self.name = f"model[{sort}]" if sort == "score" or pool is None else f"model[{sort}|top{pool}]"
+        if not self.collision_check:
+            self.name += "[no collision check]"
 
     def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None:
         if len(obs.points) < self.predictor.min_points:
             return None
         grasps = self.predictor.predict(obs.points, obs.normals, viewpoint=obs.camera_pose[:3, 3],
-                                        seed=int(rng.integers(2**31)))  # fmt: skip
+                                        seed=int(rng.integers(2**31)), table_height=0.0,
+                                        collision_check=self.collision_check)  # fmt: skip
         grasps = grasps.threshold(min_score=self.min_score)
         if self.sort == "uncertainty" and self.pool is not None:
             grasps = grasps.ranked("score")[: self.pool]
@@ -119,9 +126,10 @@ class OraclePolicy:
     name = "oracle"
 
     def __init__(self, top_k: int = 10, labels: LabelConfig | None = None) -> None:
-        """labels: the sampler's options; default: denser than the training labels (32 pairs per object)."""
+        """labels: the sampler's options; default: the training labels' (collision margin and the way in checked),
+        16 collision-free pairs per object (it only needs the best few)."""
         self.top_k = int(top_k)
-        self.labels = labels or LabelConfig(pairs_per_object=32, candidates_per_object=512)
+        self.labels = labels or LabelConfig(pairs_per_object=16)
 
     def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None:
         from vmfcontact.predict import Grasps

@@ -112,12 +112,13 @@ class FrankaHand:
             for pt in p.getClosestPoints(self.body, o, margin, physicsClientId=self.cid)
         )
 
-    def overlapping(self, candidates: set[int]) -> list[int]:
-        """The bodies in ``candidates`` whose AABB overlaps the hand's (a cheap broad phase)."""
+    def overlapping(self, candidates: set[int], margin: float = 0.0) -> list[int]:
+        """The bodies in ``candidates`` whose AABB overlaps the hand's grown by ``margin`` m (a cheap broad phase)."""
         lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
         for j in (-1, 0, 1):
             a, b = p.getAABB(self.body, j, physicsClientId=self.cid)
             lo, hi = np.minimum(lo, a), np.maximum(hi, b)
+        lo, hi = lo - margin, hi + margin
         hits = p.getOverlappingObjects(lo.tolist(), hi.tolist(), physicsClientId=self.cid) or []
         return sorted({h[0] for h in hits if h[0] in candidates})
 

@@ -5,11 +5,16 @@ normal; the contacts are where the ray first enters and last leaves the object (
 fingers would touch it), found by exact ray casts against the object's convex pieces (the geometry
 pybullet collides with). A pair is kept when its width is in (``min_width``, ``max_width``] and both
 surface normals lie within the friction cone (half-angle ``friction_angle``) of the baseline. Each pair
-gets ``num_approaches`` approach directions at rotations about the baseline spanning 0-180 degrees
-(from above: the frame is chosen so that every approach points down or sideways), and every one is
-checked for collisions of the hand, opened to the pre-grasp width, against the whole scene (pybullet
-``getClosestPoints`` after an AABB broad phase). Both contacts of a collision-free grasp are stored,
-the second with the baseline flipped.
+gets ``num_approaches`` approach directions at rotations about the baseline spanning 0-180 degrees in
+the project's one approach convention (``vmfcontact.geometry.approach_frame``: from horizontal through
+straight down, the half-turn the model's approach bins cover), and every one is checked for collisions
+of the hand, opened to the pre-grasp width, against the whole scene (pybullet ``getClosestPoints`` after
+an AABB broad phase), with a safety margin and along the way in (``collision_margin``,
+``approach_clearance``): a grasp executed a few millimetres off its label, as a learner predicts it at a
+nearby observed point, must not touch the floor or a neighbour either. Both contacts of a collision-free grasp are stored, the second with the baseline
+flipped. Pairs are checked in random order until ``pairs_per_object`` of them have at least one
+collision-free approach: the cut comes after the check, so the labels stay dense where the hand fits
+(most hand poses hit the floor or a neighbour).
 
 Scores: the friction-cone margin ``(min(cos1, cos2) - cos(friction_angle)) / (1 - cos(friction_angle))``
 in [0, 1] (1: both normals along the baseline, 0: on the cone's edge).
@@ -20,7 +25,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import torch
 
+from ..geometry.grasp import approach_frame
 from .gripper import MAX_WIDTH, FrankaHand, hand_pose
 from .mesh import ray_cast, sample_surface
 from .scene import SimScene
@@ -30,7 +37,7 @@ from .scene import SimScene
 class LabelConfig:
     """Grasp sampler options (lengths in metres, angles in radians)."""
 
-    pairs_per_object: int = 16  # antipodal pairs kept per object (before the collision check)
+    pairs_per_object: int = 32  # antipodal pairs kept per object with >= 1 collision-free approach (after the check)
     candidates_per_object: int = 256  # surface samples tried per object
     num_approaches: int = 12  # rotations about the baseline over 0-180 deg
     max_tilt: float = float(np.pi / 16)
@@ -38,6 +45,8 @@ class LabelConfig:
     min_width: float = 0.002
     max_width: float = MAX_WIDTH
     pregrasp_clearance: float = 0.02  # pre-grasp opening = min(width + clearance, max_width)
+    collision_margin: float = 0.004  # the open hand keeps this far from everything (robust to a few mm of error)
+    approach_clearance: float = 0.05  # the way in is checked too: the hand from this far back along the approach
     gt_points: int = 20000  # ground-truth surface samples per scene (area-weighted over objects)
 
 
@@ -67,24 +76,11 @@ class Grasps:
         )
 
 
-def approach_frame(b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Two unit vectors ``e1, e2`` perpendicular to the unit baseline ``b (3,)``, defined for every b:
-    e1 horizontal, e2 = b x e1 chosen with e2_z <= 0 so that rotations over 0-180 deg point down."""
-    e1 = np.cross(b, [0.0, 0.0, 1.0])
-    if np.linalg.norm(e1) < 1e-6:  # vertical baseline
-        e1 = np.cross(b, [1.0, 0.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(b, e1)
-    if e2[2] > 0:
-        e2 = -e2
-    return e1, e2
-
-
 def antipodal_pairs(
     scene: SimScene, k: int, cfg: LabelConfig, rng: np.random.Generator
 ) -> dict[str, np.ndarray]:
     """Antipodal contact pairs on object k, world frame: ``c1, c2, b (n,3)`` (b from c1 to c2),
-    ``w, score (n,)``; at most ``cfg.pairs_per_object`` pairs."""
+    ``w, score (n,)``: every pair found among ``cfg.candidates_per_object`` surface samples, in random order."""
     mesh = scene.mesh(k)
     pts, nrm = sample_surface(mesh, cfg.candidates_per_object, rng)
     m = len(pts)
@@ -105,7 +101,7 @@ def antipodal_pairs(
     cos2 = np.einsum("ij,ij->i", hit["n_out"], d)
     cone = np.cos(cfg.friction_angle)
     ok = hit["hit"] & (w > cfg.min_width) & (w <= cfg.max_width) & (cos1 >= cone) & (cos2 >= cone)
-    idx = np.flatnonzero(ok)[: cfg.pairs_per_object]
+    idx = rng.permutation(np.flatnonzero(ok))
     R, t = scene.pose(k)
     c1 = (o[idx] + hit["t_in"][idx, None] * d[idx]) @ R.T + t
     c2 = (o[idx] + hit["t_out"][idx, None] * d[idx]) @ R.T + t
@@ -126,20 +122,39 @@ def label_grasps(
     acc, rej = [], []
     for k in range(len(scene.bodies)):
         pairs = antipodal_pairs(scene, k, cfg, rng)
-        for c1, c2, b, w, s in zip(pairs["c1"], pairs["c2"], pairs["b"], pairs["w"], pairs["score"]):
-            e1, e2 = approach_frame(b)
+        if len(pairs["w"]) == 0:
+            continue
+        side, down = (x.numpy() for x in approach_frame(torch.as_tensor(pairs["b"])))
+        kept = 0
+        for i, (c1, c2, b, w, s) in enumerate(zip(pairs["c1"], pairs["c2"], pairs["b"], pairs["w"], pairs["score"])):
+            if kept >= cfg.pairs_per_object:
+                break
             pre = min(w + cfg.pregrasp_clearance, cfg.max_width)
+            free = False
             for th in (np.arange(cfg.num_approaches) + rng.random()) * np.pi / cfg.num_approaches:
-                a = np.cos(th) * e1 + np.sin(th) * e2
+                a = np.cos(th) * side[i] + np.sin(th) * down[i]
                 R, t = hand_pose(c1, b, a, w)
-                hand.set_pose(R, t, pre)
-                if hand.collides(hand.overlapping(everything)):
+                if _hand_collides(hand, R, t, pre, everything, cfg):
                     rej.append((c1, b, a, w, s, k))
                 else:
+                    free = True
                     acc.append((c1, b, a, w, s, k))
                     acc.append((c2, -b, a, w, s, k))
+            kept += free
     hand.set_pose(np.eye(3), np.array([0.0, 0.0, 10.0]), MAX_WIDTH)  # park it out of the way
     return Grasps.stack(acc), Grasps.stack(rej)
+
+
+def _hand_collides(hand: FrankaHand, R: np.ndarray, t: np.ndarray, opening: float, others: set[int], cfg: LabelConfig) -> bool:
+    """Whether the open hand at (R, t), or on its way in along the approach (checked at the final pose first,
+    then at 1 cm steps back to ``cfg.approach_clearance``, as the clearing benchmark executes it), comes
+    within ``cfg.collision_margin`` of any body in ``others``."""
+    steps = max(1, int(round(cfg.approach_clearance / 0.01)))
+    for back in np.linspace(0.0, cfg.approach_clearance, steps + 1):
+        hand.set_pose(R, t - back * R[:, 2], opening)
+        if hand.collides(hand.overlapping(others, cfg.collision_margin), cfg.collision_margin):
+            return True
+    return False
 
 
 def ground_truth_points(

@@ -17,6 +17,7 @@ import pybullet as p
 from .. import __version__
 from ..data.scene import SceneData
 from ..geometry.normals import estimate_normals
+from ..geometry.support import correct_depth_scale, fit_support_plane
 from .camera import CameraConfig, back_project, dex_noise, intrinsics, render, sample_pose
 from .labels import LabelConfig, ground_truth_points, label_grasps
 from .objects import ObjectSet
@@ -34,6 +35,7 @@ class GenConfig:
     max_points: int | None = 20000  # random subset of the cropped cloud; None keeps all
     keep_background: bool = True  # keep floor points (point_object_ids = -1)
     normal_knn: int = 30
+    depth_correction: bool = True  # undo the view's depth scale from the fitted table plane (true height z = 0)
 
     @staticmethod
     def from_dict(d: Mapping[str, Any]) -> GenConfig:
@@ -67,8 +69,12 @@ def observe(
     scene: SimScene, cfg: GenConfig, K: np.ndarray, rng: np.random.Generator, egl: bool
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One view: a random camera pose ``(4,4)``, and the observed points ``(P,3)`` m (noisy depth,
-    back-projected, cropped to the workspace, subsampled), their normals ``(P,3)`` facing the camera and
-    object ids ``(P,)`` (-1: floor)."""
+    back-projected, depth scale corrected from the table plane when ``cfg.depth_correction``, cropped to
+    the workspace, subsampled), their normals ``(P,3)`` facing the camera and object ids ``(P,)`` (-1: floor).
+
+    The correction is what a calibrated real setup does (``vmfcontact.geometry.support``): the table is fitted
+    by RANSAC in the view and its known height (z = 0) fixes the image's depth scale, so clouds and the
+    world-frame labels agree up to the remaining non-uniform noise."""
     cam = cfg.camera
     pose = sample_pose(cam, rng)
     depth, seg = render(scene.client, pose, K, cam, egl)
@@ -76,6 +82,10 @@ def observe(
     if cam.noise == "dex":
         depth = dex_noise(depth, rng)
     pts = back_project(depth, K, pose)
+    if cfg.depth_correction:
+        plane = fit_support_plane(pts[valid], seed=int(rng.integers(2**31)))
+        if plane is not None:
+            pts = correct_depth_scale(pts, pose[:3, 3], plane, 0.0)[0]
     body_to_obj = {b: k for k, b in enumerate(scene.bodies)}
     bodies, inverse = np.unique(seg.reshape(-1), return_inverse=True)
     obj = np.array([body_to_obj.get(int(b), -1) for b in bodies], dtype=np.int64)[inverse]
@@ -191,3 +201,16 @@ def rebuild_scene(data: SceneData, objects: ObjectSet, with_floor: bool = True) 
         spec, mesh = objects.objects[i], objects.meshes[i]
         bodies.append(add_object(cid, mesh, pose[:3], pose[3:], spec.mass, spec.friction))
     return cid, bodies
+
+
+def restore_scene(data: SceneData, objects: ObjectSet) -> SimScene:
+    """A stored scene as a live :class:`SimScene` (objects at their stored poses, the floor), e.g. to
+    execute grasps in it with ``vmfcontact.sim.clearing.attempt_grasp``. Close it when done."""
+    from .scene import SceneConfig
+
+    cid, bodies = rebuild_scene(data, objects, with_floor=False)
+    from .scene import add_floor
+
+    floor = add_floor(cid)
+    return SimScene(client=cid, objects=objects, bodies=list(bodies), object_index=[int(i) for i in data.meta["object_set_indices"]],
+                    statics=[floor], config=SceneConfig())  # fmt: skip

@@ -1,0 +1,64 @@
+# @package _global_
+# The best model this 2-core CPU trains in under an hour, data generation included:
+#   python train.py experiment=cpu
+# 240 everyday pile scenes (2-5 objects) x 2 noisy 640x480 views, generated into data/cache/ on the fly
+# (the clear CLI's default camera; ~2.5 s a scene and worker), and 24 blobs scenes as the OOD test set;
+# a small PointNeXt (2048 points above the table -> 256 contact candidates), Bayesian loss with the mean
+# trained by the cosine loss, the autoregressive flow, no reconstruction head.
+defaults:
+  - override /encoder: pointnext
+  - override /loss: bayes
+  - override /logger: csv
+
+recon: false
+max_steps: 12000
+pretrain_steps: 4000
+run_test: true
+
+encoder:
+  num_contacts: 256
+  out_dim: 48
+  variant: s
+  width: 16
+  nsample: 16
+  expansion: 2
+  radius: 0.02
+  attention_args: {num_layers: 1, num_heads: 4}
+
+model:
+  heads:
+    hidden_dim: 64
+
+flow:
+  latent_dim: 8
+  num_blocks: 2
+  hidden_dim: 32
+  n_modes: 10
+
+optim:
+  lr: 2.0e-3
+  flow_lr: 3.0e-3
+
+data:
+  data_dir: data/cache/cpu_everyday
+  ood_dir: data/cache/cpu_blobs
+  num_points: 2048
+  num_gt_points: 2048
+  batch_size: 8
+  num_workers: 0
+  val_fraction: 0.05
+  test_fraction: 0.05
+  min_height: 0.01
+  generate:
+    num_scenes: 240
+    ood_num_scenes: 24
+    objects: everyday
+    ood_objects: blobs
+    seed: 0
+    extra: ["sim.num_views=2", "sim.scene.min_objects=2", "workers=2"]
+
+trainer:
+  log_every_n_steps: 50
+  val_check_interval: null
+  check_val_every_n_epoch: 10
+  enable_progress_bar: false
