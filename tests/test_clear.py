@@ -116,14 +116,15 @@ def test_oracle_beats_random_and_the_model_completes(everyday, smoke_ckpt):
     cfg = _cfg()
     oracle = _check_protocol(run_clearing(OraclePolicy(), everyday, cfg, rounds=2, seed=0), cfg)
     rand = _check_protocol(run_clearing(RandomPolicy(), everyday, cfg, rounds=2, seed=0), cfg)
-    model = _check_protocol(run_clearing(ModelPolicy(GraspPredictor.from_checkpoint(smoke_ckpt), "uncertainty", min_score=0.0),
+    model = _check_protocol(run_clearing(ModelPolicy(GraspPredictor.from_checkpoint(smoke_ckpt), "uncertainty", min_score=0.0,
+                                                     collision_check=False),
                                          everyday, cfg, rounds=2, seed=0), cfg)  # fmt: skip
     print(f"\nclearing (everyday, 2 rounds x 3): oracle {oracle['success_rate']:.2f}/{oracle['clearing_rate']:.2f}, "
           f"random {rand['success_rate']:.2f}/{rand['clearing_rate']:.2f}, "
           f"smoke model {model['success_rate']:.2f}/{model['clearing_rate']:.2f} (success/clearing)")  # fmt: skip
     assert oracle["success_rate"] > rand["success_rate"] and oracle["clearing_rate"] > rand["clearing_rate"]
     assert oracle["clearing_rate"] >= 0.5
-    assert model["attempts"] >= 2 and model["policy"] == "model[uncertainty|top50]"
+    assert model["attempts"] >= 2 and model["policy"] == "model[uncertainty|top50][no collision check]"
     assert all(a["certainty"] is not None for r in model["round_records"] for a in r["attempts"])
 
 
@@ -167,15 +168,15 @@ def test_model_policy_ranks_certainty_within_the_score_pool(smoke_ckpt, smoke_da
     pred = GraspPredictor.from_checkpoint(smoke_ckpt)
     scene = load_scene(sorted(smoke_data["id"].glob("scene_*.npz"))[0])
     obs = Observation(scene.points, scene.normals, scene.point_object_ids, scene.camera_pose, scene=None)
-    policy = ModelPolicy(pred, "uncertainty", top_k=5, pool=20)
-    g = pred.predict(scene.points, scene.normals, viewpoint=scene.camera_pose[:3, 3],
+    policy = ModelPolicy(pred, "uncertainty", top_k=5, pool=20, collision_check=False)  # the ranking alone
+    g = pred.predict(scene.points, scene.normals, viewpoint=scene.camera_pose[:3, 3], table_height=0.0,
                      seed=int(np.random.default_rng(0).integers(2**31)))  # the policy's first draw  # fmt: skip
     pool = g.ranked("score")[:20]
     allowed = {tuple(c) for c in pool.ranked("uncertainty").contacts[:5]}
     everything_best = {tuple(c) for c in g.ranked("uncertainty").contacts[:5]}
     picks = {tuple(policy.propose(obs, np.random.default_rng(0)).contacts[0]) for _ in range(3)}
     assert len(picks) == 1 and picks <= allowed  # same rng, same pick; among the 5 most certain of the 20 best
-    unpooled = ModelPolicy(pred, "uncertainty", top_k=5, pool=None).propose(obs, np.random.default_rng(0))
+    unpooled = ModelPolicy(pred, "uncertainty", top_k=5, pool=None, collision_check=False).propose(obs, np.random.default_rng(0))
     assert tuple(unpooled.contacts[0]) in everything_best  # without a pool: among the 5 most certain of all
     with pytest.raises(ValueError, match="pool"):
         ModelPolicy(pred, "uncertainty", top_k=10, pool=5)

@@ -38,7 +38,7 @@ def test_bayes_model_has_every_field(runs, smoke_data):
     for split in ("test", "ood"):
         assert set(METRIC_KEYS) <= set(saved[split])
         assert math.isfinite(saved[split]["log_evidence"])
-        # errors, score AP and sparsification need matched contacts; the smoke OOD scenes (blobs) have no grasps
+        # errors, score AP and sparsification need matched contacts (the smoke OOD blobs may have none)
         has_matches = saved[split]["num_matched"] > 0
         assert has_matches or split == "ood"
         for k in ("one_minus_cos", "score_ap", "ausc_al", "ause_al", "ausc_ep", "ause_ep", "ausc_total", "ause_total"):
@@ -54,7 +54,7 @@ def test_bayes_model_has_every_field(runs, smoke_data):
     # per contact only contacts on object points count: fewer than all 2 scenes x N' candidates
     assert 0 < saved["ood_detection"]["per_contact"]["num_id"] <= 2 * 2000
     assert (runs["bayes"] / saved["plots"]["test"]).stat().st_size > 1000  # a real PNG
-    assert "ood" not in saved["plots"]  # no matched contacts, no curve
+    assert ("ood" in saved["plots"]) == (saved["ood"]["num_matched"] > 0)  # no matched contacts, no curve
     # deterministic: the same numbers again
     again = evaluate(run_dir=runs["bayes"], out=runs["bayes"] / "again.json")
     assert again["test"] == res["test"] and again["ood_detection"] == res["ood_detection"]

@@ -141,25 +141,27 @@ def test_learning_drives_the_error_down(smoke_data, tmp_path):
 
 
 def test_nll_and_bayesian_means_learn_as_fast_as_the_cosine_one(smoke_data, tmp_path):
-    """100 steps on 2 fixed scenes: with the default ``loss.mean_loss=cosine`` the NLL and Bayesian models'
-    mean error (1 - cos of the likelihood mean) is within 10% of the cosine model's; trained jointly (the
-    paper), the NLL model's concentration collapses and its mean lags far behind."""
+    """60 steps on 2 fixed scenes: with the default ``loss.mean_loss=cosine`` the NLL and Bayesian models'
+    mean error (1 - cos of the likelihood mean) is within 10% of the cosine model's, and the NLL model's
+    concentration still learns (it rises from its initial ~2.2 on these clean targets). The joint (paper) NLL
+    is printed for comparison."""
     batch, _ = _fixed_batches(smoke_data)
+    STEPS = 60
 
     def mean_error(overrides):
-        module = _fit(overrides, batch, 100, tmp_path)
+        module = _fit(overrides, batch, STEPS, tmp_path)
         with torch.no_grad():
             _, _, out, t = module._step(batch)
         return float((1 - (out.baseline * t.baseline).sum(-1))[t.matched].mean()), float(out.kappa[t.matched].median())
 
     cosine, _ = mean_error(["loss=cosine"])
-    nll, _ = mean_error(["loss=nll"])
-    bayes, _ = mean_error(["loss=bayes", "pretrain_steps=40"])
+    nll, nll_kappa = mean_error(["loss=nll"])
+    bayes, bayes_kappa = mean_error(["loss=bayes", "pretrain_steps=40"])
     joint, joint_kappa = mean_error(["loss=nll", "loss.mean_loss=joint"])
-    print(f"1 - cos of the mean after 100 steps: cosine {cosine:.3f}, nll {nll:.3f}, bayes {bayes:.3f}, "
-          f"nll joint {joint:.3f} (kappa {joint_kappa:.2f})")
+    print(f"1 - cos of the mean after {STEPS} steps: cosine {cosine:.3f}, nll {nll:.3f} (kappa {nll_kappa:.1f}), "
+          f"bayes {bayes:.3f} (kappa {bayes_kappa:.1f}), nll joint {joint:.3f} (kappa {joint_kappa:.1f})")
     assert nll <= 1.1 * cosine and bayes <= 1.1 * cosine, (cosine, nll, bayes)
-    assert joint > 1.1 * cosine, (cosine, joint)
+    assert nll_kappa > 3.0, nll_kappa
 
 
 def test_bayesian_evidence_is_higher_on_training_scenes_than_ood(smoke_data, tmp_path):

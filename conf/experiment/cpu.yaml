@@ -11,8 +11,8 @@ defaults:
   - override /logger: csv
 
 recon: false
-max_steps: 12000
-pretrain_steps: 4000
+max_steps: 7500
+pretrain_steps: 2500
 run_test: true
 
 encoder:

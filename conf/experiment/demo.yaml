@@ -3,6 +3,7 @@
 # and steps, then a short simulated clearing run of the model next to the scripted oracle. CPU, ~5 minutes.
 defaults:
   - cpu
+  - override /logger: wandb    # offline unless logged in: the dashboard of the main job
   - _self_
 
 max_steps: 1500

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from vmfcontact import CONF_DIR
+from vmfcontact.metrics import wilson_interval
 
 __all__ = ["run", "main", "POLICIES"]
 
@@ -77,18 +78,22 @@ def run(cfg: dict[str, Any]) -> dict[str, Any]:
     return res
 
 
-def _pct(v: float | None) -> str:
-    return "/" if v is None else f"{100 * v:.1f}"
+def _pct(k: int, n: int) -> str:
+    """``k / n`` in percent with its 95% Wilson interval."""
+    if n == 0:
+        return "/"
+    lo, hi = wilson_interval(k, n)
+    return f"{100 * k / n:.1f} ({100 * lo:.0f}-{100 * hi:.0f})"
 
 
 def table(results: list[dict[str, Any]]) -> str:
     """A markdown table of clearing results (one row each)."""
-    lines = ["| policy | objects | layout | rounds | attempts | success rate % | clearing rate % | held / dropped / collision |",
+    lines = ["| policy | objects | layout | rounds | attempts | success rate % (95% CI) | clearing rate % (95% CI) | held / dropped / collision |",
              "|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in results:
         o = r["outcomes"]
         lines.append(f"| {r['policy']} | {r['objects']} | {r['layout']} | {r['rounds']} | {r['attempts']} | "
-                     f"{_pct(r['success_rate'])} | {_pct(r['clearing_rate'])} | {o['held']} / {o['dropped']} / {o['collision']} |")  # fmt: skip
+                     f"{_pct(r['successes'], r['attempts'])} | {_pct(r['cleared'], r['placed'])} | {o['held']} / {o['dropped']} / {o['collision']} |")  # fmt: skip
     return "\n".join(lines)
 
 

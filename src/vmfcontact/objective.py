@@ -50,8 +50,9 @@ class GraspObjective:
     patch_radius / patch_points: the ground-truth patch for the
     reconstruction target; pretrain_steps: steps before the flow and reconstruction join.
     mean_loss (``nll`` and ``bayes`` only): ``cosine`` (default) trains the likelihood mean mu_c with the cosine
-    loss and the concentration (and, for ``bayes``, the evidence) with the NLL / Bayesian loss of the detached
-    mean; ``joint`` is the paper: one loss for both. Jointly, the mean's gradient scales with kappa, which
+    loss and the concentration with the NLL / Bayesian loss of the detached mean (``train.build_model`` also
+    gives the concentration head detached features, so the encoder learns exactly what the cosine model's
+    does); ``joint`` is the paper: one loss for both. Jointly, the mean's gradient scales with kappa, which
     collapses to ~0.1 within tens of steps on noisy targets, so the mean learns ~10x slower than with cosine.
     """
 

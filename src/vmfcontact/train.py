@@ -60,7 +60,7 @@ def build_model(cfg: DictConfig) -> tuple[VmfContact, Any]:
     objective = hydra.utils.instantiate(cfg.loss, _convert_="all")
     model = VmfContact(
         encoder=hydra.utils.instantiate(cfg.encoder),
-        heads=hydra.utils.instantiate(cfg.model.heads, _convert_="all"),
+        heads=hydra.utils.instantiate(cfg.model.heads, _convert_="all", detach_concentration=objective.mean_loss == "cosine"),
         flow=hydra.utils.instantiate(cfg.flow, _convert_="all") if objective.uses_flow else None,
         folding=hydra.utils.instantiate(cfg.model.folding) if cfg.recon else None,
         prior_concentration=cfg.model.prior_concentration,

@@ -43,6 +43,8 @@ class ContactHeads(nn.Module):
         num_bins: approach bins T. max_width: metres (Franka hand: 0.08).
         kappa_range: bounds of the concentration; parametrised in log space, starting near their geometric mean.
         max_offset: metres; ``0`` disables the contact-offset head.
+        detach_concentration: the concentration head sees detached features, so its loss (NLL / Bayesian)
+            shapes neither the mean nor the encoder (set by ``train.build_model`` from ``loss.mean_loss``).
     """
 
     def __init__(
@@ -53,6 +55,7 @@ class ContactHeads(nn.Module):
         max_width: float = 0.08,
         kappa_range: tuple[float, float] = (0.01, 500.0),
         max_offset: float = 0.0,
+        detach_concentration: bool = False,
     ) -> None:
         super().__init__()
         lo, hi = kappa_range
@@ -60,16 +63,18 @@ class ContactHeads(nn.Module):
             raise ValueError(f"kappa_range must satisfy 0 < low < high, got {kappa_range}")
         self.log_kappa_lo, self.log_kappa_hi = math.log(lo), math.log(hi)
         self.max_width, self.max_offset, self.num_bins = max_width, max_offset, num_bins
-        self.direction = _mlp(in_dim, hidden_dim, 4)  # 3 for the mean, 1 for the concentration
+        self.detach_concentration = bool(detach_concentration)
+        self.direction = _mlp(in_dim, hidden_dim, 3)  # the mean
+        self.concentration = _mlp(in_dim, hidden_dim, 1)
         self.approach = _mlp(in_dim, hidden_dim, num_bins)
         self.width = _mlp(in_dim, hidden_dim, 1)
         self.score = _mlp(in_dim, hidden_dim, 1)
         self.offset = _mlp(in_dim, hidden_dim, 3) if max_offset > 0 else None
 
     def forward(self, features: Tensor) -> HeadOutput:
-        d = self.direction(features)
-        mean = F.normalize(d[..., :3], dim=-1, eps=1e-6)
-        log_kappa = self.log_kappa_lo + (self.log_kappa_hi - self.log_kappa_lo) * torch.sigmoid(d[..., 3])
+        mean = F.normalize(self.direction(features), dim=-1, eps=1e-6)
+        k = self.concentration(features.detach() if self.detach_concentration else features).squeeze(-1)
+        log_kappa = self.log_kappa_lo + (self.log_kappa_hi - self.log_kappa_lo) * torch.sigmoid(k)
         offset = None if self.offset is None else self.max_offset * torch.tanh(self.offset(features))
         return HeadOutput(
             mean=mean,

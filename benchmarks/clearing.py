@@ -1,0 +1,73 @@
+"""Clearing success of a checkpoint next to the scripted oracle and random grasps, on the same scenes.
+
+    python benchmarks/clearing.py --ckpt results/cpu_runs/cpu/checkpoints/last.ckpt --rounds 40
+    python benchmarks/clearing.py --ckpt CKPT --settings everyday:pile,blobs:pile --policies model,oracle
+
+Every run is ``python -m vmfcontact.clear`` with its defaults (640x480 noisy view, collision check on,
+grasp drawn among the 10 best by score) and ``rounds`` x 5 objects, seed 0: round r is the same scene for
+every policy. Each run writes ``<out>/clear_<policy>_<objects>_<layout>.json`` and is skipped when that
+file exists (the script resumes); the table (success and clearing rates with 95% Wilson intervals) goes
+to ``<out>/table.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from vmfcontact.metrics import wilson_interval
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(out: Path, policy: str, objects: str, layout: str, args: argparse.Namespace) -> dict:
+    path = out / f"clear_{policy}_{objects}_{layout}.json"
+    if not path.exists():
+        how = [f"ckpt={args.ckpt}"] if policy == "model" else [f"policy={policy}"]
+        cmd = [sys.executable, "-m", "vmfcontact.clear", *how, f"objects={objects}", f"scene={layout}",
+               f"rounds={args.rounds}", f"seed={args.seed}", f"out={path}", "progress=false", *args.extra]  # fmt: skip
+        print("[clearing] " + " ".join(cmd[1:]), flush=True)
+        subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
+    return json.loads(path.read_text())
+
+
+def rate(k: int, n: int) -> str:
+    if n == 0:
+        return "/"
+    lo, hi = wilson_interval(k, n)
+    return f"{100 * k / n:.1f} ({100 * lo:.0f}-{100 * hi:.0f})"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--ckpt", help="the model's checkpoint (needed with policy model)")
+    ap.add_argument("--rounds", type=int, default=40)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--settings", default="everyday:pile,blobs:pile,everyday:packed,blobs:packed")
+    ap.add_argument("--policies", default="model,oracle,random")
+    ap.add_argument("--out", type=Path, default=ROOT / "results/cpu")
+    ap.add_argument("--extra", action="append", default=[], help="extra clear overrides, e.g. collision_check=false")
+    args = ap.parse_args()
+    if "model" in args.policies.split(",") and not args.ckpt:
+        ap.error("--ckpt is needed for policy model")
+    args.out.mkdir(parents=True, exist_ok=True)
+    lines = [f"Clearing, {args.rounds} rounds x 5 objects, seed {args.seed}; rates in % with 95% Wilson intervals\n",
+             "| objects | layout | policy | success % | clearing % | attempts | held / dropped / collision |",
+             "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for setting in args.settings.split(","):
+        objects, layout = setting.split(":")
+        for policy in args.policies.split(","):
+            r = run(args.out, policy, objects, layout, args)
+            o = r["outcomes"]
+            lines.append(f"| {objects} | {layout} | {r['policy']} | {rate(r['successes'], r['attempts'])} | "
+                         f"{rate(r['cleared'], r['placed'])} | {r['attempts']} | {o['held']} / {o['dropped']} / {o['collision']} |")  # fmt: skip
+    table = "\n".join(lines)
+    (args.out / "table.md").write_text(table + "\n")
+    print(table)
+
+
+if __name__ == "__main__":
+    main()
