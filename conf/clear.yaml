@@ -16,6 +16,7 @@ sort: score                   # model grasps ranked by score | uncertainty (tota
 top_k: 10                     # the grasp is drawn at random among the top_k best (paper)
 pool: 50                      # sort=uncertainty ranks only the `pool` best-scoring grasps (null: all; see ModelPolicy)
 collision_check: true         # drop model grasps whose swept hand hits the observed cloud (false: the paper's protocol)
+collision_margin: 0.004       # m: the hand's boxes grown by this in that check (the labels' collision margin)
 min_score: 0.0                # model grasps below this score are not proposed (the paper only ranks; e.g. 0.5)
 seed: 0                       # round r depends only on (seed, r)
 device: cpu

@@ -257,7 +257,8 @@ def test_collision_check_keeps_only_grasps_whose_swept_hand_is_free(predictor, s
     free = predictor.predict(scene.points, scene.normals, seed=1, table_height=0.0, collision_check=True)
     assert len(free) < len(every)  # the floor and neighbours rule some grasps out
     opening = np.minimum(free.widths + 0.02, 0.08)
-    hit = swept_hand_collisions_reference(scene.points, free.poses, opening, clearance=predictor.clearance)
+    hit = swept_hand_collisions_reference(scene.points, free.poses, opening, clearance=predictor.clearance,
+                                          margin=predictor.collision_margin)
     assert not hit.any()
     # kept grasps are the same contacts (scores, widths, baselines unchanged), each with one of its best bins
     pos = {int(i): k for k, i in enumerate(every.point_index)}

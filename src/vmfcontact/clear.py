@@ -40,7 +40,8 @@ def make_policy(cfg: dict[str, Any]):
     if not cfg.get("ckpt"):
         raise ValueError("policy=model needs ckpt=PATH (a checkpoint written by train.py)")
 
-    predictor = GraspPredictor.from_checkpoint(cfg["ckpt"], device=cfg.get("device", "cpu"))
+    predictor = GraspPredictor.from_checkpoint(cfg["ckpt"], device=cfg.get("device", "cpu"),
+                                               collision_margin=float(cfg.get("collision_margin", 0.004)))
     return ModelPolicy(predictor, cfg["sort"], cfg["top_k"], cfg["min_score"], cfg.get("pool"),
                        bool(cfg.get("collision_check", True)))
 

@@ -194,17 +194,22 @@ class GraspPredictor:
         clearance: metres the hand travels along the approach before the grasp (the swept collision test).
         approach_candidates: with the collision test, each contact tries its best-scoring approach bins in
             turn (this many) and keeps the first whose swept hand is free.
+        collision_margin: metres the hand's boxes are grown by in the collision test (default 4 mm, the labels'
+            margin): what the camera does not see, e.g. an object's far side behind the second finger, is not
+            in the cloud. In clearing, 3 mm / 6 mm gave 86% / 94% success at 84% / 68% clearing (everyday piles).
     """
 
     def __init__(
         self, model: torch.nn.Module, num_points: int, device: str | torch.device = "cpu", normal_knn: int = 30,
         min_points: int = 64, min_height: float | None = None, clearance: float = 0.05, approach_candidates: int = 3,
+        collision_margin: float = 0.004,
     ) -> None:  # fmt: skip
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
         self.num_points, self.normal_knn, self.min_points = int(num_points), int(normal_knn), int(min_points)
         self.min_height = None if min_height is None else float(min_height)
         self.clearance, self.approach_candidates = float(clearance), int(approach_candidates)
+        self.collision_margin = float(collision_margin)
         self.config: dict[str, Any] = {}
 
     @classmethod
@@ -305,7 +310,7 @@ class GraspPredictor:
         poses = contact_grasp_to_pose(c, b, bins.double().cpu(), w)  # (G, k, 4, 4)
         opening = np.minimum(grasps.widths + PREGRASP_CLEARANCE, MAX_OPENING)
         hit = swept_hand_collisions(cloud, poses.reshape(-1, 4, 4).numpy(), np.repeat(opening, k),
-                                    clearance=self.clearance).reshape(g, k)  # fmt: skip
+                                    clearance=self.clearance, margin=self.collision_margin).reshape(g, k)  # fmt: skip
         free = ~hit
         first = np.where(free.any(1), free.argmax(1), -1)
         keep = np.flatnonzero(first >= 0)
