@@ -2,8 +2,9 @@
 # The best model this 2-core CPU trains in under an hour, data generation included:
 #   python train.py experiment=cpu
 # 240 everyday pile scenes (2-5 objects) x 2 noisy 640x480 views, generated into data/cache/ on the fly
-# (the clear CLI's default camera; ~2.5 s a scene and worker), and 24 blobs scenes as the OOD test set;
-# a small PointNeXt (2048 points above the table -> 256 contact candidates), Bayesian loss with the mean
+# (the clear CLI's default camera; 19 min with 2 workers, labelling dominates), and 24 blobs scenes as the
+# OOD test set; then 7500 steps (33 min with one torch thread): 52 min here. Results: results/cpu/README.md.
+# A small PointNeXt (2048 points above the table -> 256 contact candidates), Bayesian loss with the mean
 # trained by the cosine loss, the autoregressive flow, no reconstruction head.
 defaults:
   - override /encoder: pointnext

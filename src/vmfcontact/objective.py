@@ -52,8 +52,9 @@ class GraspObjective:
     mean_loss (``nll`` and ``bayes`` only): ``cosine`` (default) trains the likelihood mean mu_c with the cosine
     loss and the concentration with the NLL / Bayesian loss of the detached mean (``train.build_model`` also
     gives the concentration head detached features, so the encoder learns exactly what the cosine model's
-    does); ``joint`` is the paper: one loss for both. Jointly, the mean's gradient scales with kappa, which
-    collapses to ~0.1 within tens of steps on noisy targets, so the mean learns ~10x slower than with cosine.
+    does); ``joint`` is the paper: one loss for both. Jointly, the mean's gradient scales with kappa (which
+    collapses on noisy targets) and the kappa gradient reshapes the mean's features: after 60 steps on 2 fixed
+    scenes the joint NLL mean is at 1 - cos = 0.67, the decoupled one at 0.14, as the cosine model's.
     """
 
     baseline: str = "bayes"

@@ -206,11 +206,9 @@ def rebuild_scene(data: SceneData, objects: ObjectSet, with_floor: bool = True) 
 def restore_scene(data: SceneData, objects: ObjectSet) -> SimScene:
     """A stored scene as a live :class:`SimScene` (objects at their stored poses, the floor), e.g. to
     execute grasps in it with ``vmfcontact.sim.clearing.attempt_grasp``. Close it when done."""
-    from .scene import SceneConfig
+    from .scene import SceneConfig, add_floor
 
     cid, bodies = rebuild_scene(data, objects, with_floor=False)
-    from .scene import add_floor
-
     floor = add_floor(cid)
     return SimScene(client=cid, objects=objects, bodies=list(bodies), object_index=[int(i) for i in data.meta["object_set_indices"]],
                     statics=[floor], config=SceneConfig())  # fmt: skip
