@@ -30,8 +30,8 @@ from pathlib import Path
 from vmfcontact.metrics import wilson_interval
 
 ROOT = Path(__file__).resolve().parents[1]
-# the camera of the table2 training data (conf/experiment/table2.yaml)
-CAMERA = ["sim.camera.width=320", "sim.camera.height=240", "sim.camera.fx=270", "sim.camera.fy=270", "sim.camera.renderer=tiny"]
+# the camera of the table2 training data (conf/experiment/table2.yaml: experiment=cpu's data) is the clear CLI's default
+CAMERA: list[str] = []
 CONDITIONS = {  # name: (recon, clear.py overrides)
     "none": ("false", ["sort=score"]),
     "recon": ("true", ["sort=score"]),

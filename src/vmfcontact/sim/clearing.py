@@ -83,7 +83,8 @@ class ModelPolicy:
     ``pool``: with ``sort="uncertainty"``, only the ``pool`` best-scoring grasps are ranked by total certainty
     (None: all of them). Without it the most certain grasps are floor contacts: the floor is the most
     familiar surface (the highest evidence) and its normal agrees with the likelihood, so k' is largest there
-    while the score says no grasp is possible (measured: results/table2/README.md).
+    while the score says no grasp is possible (measured before the model saw only points above the table:
+    0% success; now `results/table2/README.md`).
 
     ``collision_check``: drop grasps whose swept hand hits the observed cloud (``GraspPredictor.predict``);
     the table's height is known here (z = 0), as on a calibrated robot.

@@ -11,10 +11,10 @@ straight down, the half-turn the model's approach bins cover), and every one is 
 of the hand, opened to the pre-grasp width, against the whole scene (pybullet ``getClosestPoints`` after
 an AABB broad phase), with a safety margin and along the way in (``collision_margin``,
 ``approach_clearance``): a grasp executed a few millimetres off its label, as a learner predicts it at a
-nearby observed point, must not touch the floor or a neighbour either. Both contacts of a collision-free grasp are stored, the second with the baseline
-flipped. Pairs are checked in random order until ``pairs_per_object`` of them have at least one
-collision-free approach: the cut comes after the check, so the labels stay dense where the hand fits
-(most hand poses hit the floor or a neighbour).
+nearby observed point, must not touch the floor or a neighbour either. Both contacts of a collision-free
+grasp are stored, the second with the baseline flipped. Pairs are checked in random order until
+``pairs_per_object`` of them have at least one collision-free approach: the cut comes after the check,
+so the labels stay dense where the hand fits (most hand poses hit the floor or a neighbour).
 
 Scores: the friction-cone margin ``(min(cos1, cos2) - cos(friction_angle)) / (1 - cos(friction_angle))``
 in [0, 1] (1: both normals along the baseline, 0: on the cone's edge).
