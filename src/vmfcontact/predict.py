@@ -47,8 +47,7 @@ __all__ = ["Grasps", "GraspPredictor", "load_cloud", "match_to_ground_truth", "m
 
 CLOUD_EXTENSIONS = (".ply", ".pcd", ".npy", ".npz")
 RANKINGS = ("score", "uncertainty")
-PREGRASP_CLEARANCE = 0.02  # m: the hand opens to min(width + this, MAX_OPENING) before closing (as in clearing)
-MAX_OPENING = 0.08  # m, Franka hand
+PREGRASP_CLEARANCE = 0.02  # m: the hand opens to width + this (clipped to the hand's opening) before closing, as in clearing
 
 
 @dataclass
@@ -308,7 +307,7 @@ class GraspPredictor:
         b = torch.as_tensor(grasps.baselines, dtype=torch.float64)[:, None].expand(g, k, 3)
         w = torch.as_tensor(grasps.widths, dtype=torch.float64)[:, None].expand(g, k)
         poses = contact_grasp_to_pose(c, b, bins.double().cpu(), w)  # (G, k, 4, 4)
-        opening = np.minimum(grasps.widths + PREGRASP_CLEARANCE, MAX_OPENING)
+        opening = grasps.widths + PREGRASP_CLEARANCE  # clipped to the hand's 8 cm by the collision test
         hit = swept_hand_collisions(cloud, poses.reshape(-1, 4, 4).numpy(), np.repeat(opening, k),
                                     clearance=self.clearance, margin=self.collision_margin).reshape(g, k)  # fmt: skip
         free = ~hit

@@ -8,7 +8,8 @@ Each item is one view: ``num_points`` points sampled from the cloud (without rep
 enough, with replacement otherwise), centred on the cloud's mean (``center`` is returned to undo it),
 optionally rotated about the vertical (world z) and jittered; with ``min_height`` only points higher than
 that above the table (world z = 0; the generator corrects each view's depth scale from the table plane)
-are sampled, so the contact candidates land on objects and not on the ~75% of the view that is table; ``point_object_ids`` (-1: background)
+are sampled, so the contact candidates land on objects and not on the ~75% of the view that is table;
+``point_object_ids`` (-1: background)
 come along. Ground-truth surfaces are subsampled to
 ``num_gt_points``. Grasps are padded per batch with a mask.
 """
