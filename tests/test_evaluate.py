@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from test_train import FAST, ROOT, compose_cfg, data_overrides
-from vmfcontact.evaluate import METRIC_KEYS, evaluate, load_checkpoint, ood_detection
+from vmfcontact.evaluate import METRIC_KEYS, evaluate, load_checkpoint
 from vmfcontact.train import run
 
 
@@ -46,11 +46,21 @@ def test_bayes_model_has_every_field(runs, smoke_data):
         if has_matches:
             assert 0.0 <= saved[split]["one_minus_cos"] <= 2.0 and 0.0 <= saved[split]["angle_deg"] <= 180.0
             assert saved[split]["ausc_al"] >= saved[split]["ause_al"] >= -1e-9  # AUSE = AUSC - oracle area >= 0 ... <= AUSC
-    for kind, n_id in (("per_scene", 2), ("per_contact", None)):
-        d = saved["ood_detection"][kind]
-        assert 0.0 <= d["auroc"] <= 1.0 and 0.0 <= d["aupr"] <= 1.0, kind
-        if n_id is not None:
-            assert d["num_id"] == n_id and d["num_ood"] == 2
+    for score in ("epistemic", "aleatoric", "total"):
+        det = saved["ood_detection"] if score == "epistemic" else saved["ood_detection"][score]
+        for kind, n_id in (("per_scene", 2), ("per_object", None), ("per_contact", None)):
+            d = det[kind]
+            assert 0.0 <= d["auroc"] <= 1.0 and 0.0 <= d["aupr"] <= 1.0, (score, kind)
+            if n_id is not None:
+                assert d["num_id"] == n_id and d["num_ood"] == 2
+        # objects lie between scenes and contacts in number
+        assert det["per_scene"]["num_id"] <= det["per_object"]["num_id"] <= det["per_contact"]["num_id"]
+    # the first (only) OOD set is also under ood_sets, by folder name
+    (name, st), = saved["ood_sets"].items()
+    assert st["metrics"] == saved["ood"] and st["ood_detection"] == saved["ood_detection"]
+    assert (runs["bayes"] / saved["plots"]["log_evidence"]).read_bytes()[:4] == b"\x89PNG"
+    for k in ("al", "ep", "total"):  # the part of the random-to-oracle gap closed: at most 1
+        assert saved["test"][f"gap_{k}"] is None or saved["test"][f"gap_{k}"] <= 1.0 + 1e-9
     # per contact only contacts on object points count: fewer than all 2 scenes x N' candidates
     assert 0 < saved["ood_detection"]["per_contact"]["num_id"] <= 2 * 2000
     assert (runs["bayes"] / saved["plots"]["test"]).stat().st_size > 1000  # a real PNG
@@ -67,16 +77,21 @@ def test_cosine_model_has_null_epistemic_fields(runs):
         for k in ("ausc_ep", "ause_ep", "ausc_total", "ause_total", "log_evidence"):
             assert res[split][k] is None, (split, k)
     assert res["test"]["ausc_al"] is not None and res["test"]["score_ap"] is not None  # aleatoric ranking exists without a flow
-    for kind in ("per_scene", "per_contact"):
+    for kind in ("per_scene", "per_object", "per_contact"):
         assert res["ood_detection"][kind]["auroc"] is None and res["ood_detection"][kind]["aupr"] is None
+        assert res["ood_detection"]["aleatoric"][kind]["auroc"] is not None  # the likelihood's score exists without a flow
+    assert "log_evidence" not in res["plots"]
 
 
-def test_ood_detection_scores():
-    perfect = ood_detection(torch.tensor([0.1, 0.2, 0.3]), torch.tensor([0.5, 0.9]))
-    assert perfect["auroc"] == pytest.approx(1.0) and perfect["aupr"] == pytest.approx(1.0)
-    reversed_ = ood_detection(torch.tensor([0.5, 0.9]), torch.tensor([0.1, 0.2, 0.3]))
-    assert reversed_["auroc"] == pytest.approx(0.0)
-    assert ood_detection(torch.tensor([0.1]), torch.zeros(0))["auroc"] is None
+def test_several_ood_sets(runs, smoke_data, tmp_path):
+    """A second OOD folder (here the same scenes again) gets its own metrics and detection, equal to the first's."""
+    res = evaluate(run_dir=runs["bayes"], ood_dir=f"{smoke_data['ood']},{smoke_data['ood']}", out=tmp_path / "e.json")
+    assert list(res["ood_sets"]) == ["ood", "ood1"]  # same folder name twice: numbered
+    a, b = res["ood_sets"]["ood"], res["ood_sets"]["ood1"]
+    assert a["metrics"]["num_scenes"] == b["metrics"]["num_scenes"] == 2
+    assert a == {**b, "dir": a["dir"]}  # each set is sampled from the same seed: identical folders, identical numbers
+    with pytest.raises(FileNotFoundError, match="no_such_ood"):
+        evaluate(run_dir=runs["bayes"], ood_dir=f"{smoke_data['ood']},{tmp_path / 'no_such_ood'}", out=tmp_path / "f.json")
 
 
 def test_bad_inputs_name_the_path(runs, tmp_path):

@@ -103,7 +103,10 @@ def test_ranking_threshold_and_select():
     g = _toy([0.2, 0.9, 0.5, 0.9, 0.1], certainty=[5.0, 1.0, 9.0, 3.0, 7.0])
     np.testing.assert_array_equal(g.order("score"), [1, 3, 2, 0, 4])  # ties keep input order
     np.testing.assert_array_equal(g.order("uncertainty"), [2, 4, 0, 3, 1])
-    np.testing.assert_array_equal(g.ranked("uncertainty").certainty, [9, 7, 5, 3, 1])
+    np.testing.assert_array_equal(g.ranked("uncertainty").posterior_kappa, [9, 7, 5, 3, 1])
+    # without a likelihood kappa the certainty is the posterior's alone: 1 / (1 - A3(k')), A3 = coth - 1/k
+    k = np.array([5.0, 1.0, 9.0, 3.0, 7.0])
+    np.testing.assert_allclose(g.certainty, 1 / (1 - (1 / np.tanh(k) - 1 / k)), rtol=1e-12)
     assert len(g.threshold(min_score=0.5)) == 3 and len(g.threshold(min_certainty=5.0)) == 3
     assert len(g.threshold(min_score=0.5, min_certainty=2.0)) == 2
     with pytest.raises(ValueError, match="unknown ranking"):
@@ -113,13 +116,26 @@ def test_ranking_threshold_and_select():
     picks = [int(np.flatnonzero(g.scores == g.select(3, "score", rng).scores[0])[0]) for _ in range(300)]
     counts = np.bincount(picks, minlength=5)
     assert set(np.flatnonzero(counts)) == {1, 2}  # scores 0.9 (two of them, index 1 first) and 0.5
-    sel = [g.select(3, "uncertainty", rng).certainty[0] for _ in range(300)]
+    sel = [g.select(3, "uncertainty", rng).posterior_kappa[0] for _ in range(300)]
     assert set(sel) == {9.0, 7.0, 5.0} and min(np.unique(sel, return_counts=True)[1]) > 60
-    assert g.select(1, "uncertainty", 5).certainty[0] == 9.0
+    assert g.select(1, "uncertainty", 5).posterior_kappa[0] == 9.0
     np.testing.assert_array_equal(g.select(3, "score", 7).contacts, g.select(3, "score", 7).contacts)
     assert len(g[np.zeros(0, int)].select(10)) == 0
     with pytest.raises(ValueError, match="k must be"):
         g.select(0)
+
+
+def test_total_certainty_combines_likelihood_and_posterior():
+    g = _toy([0.5, 0.5, 0.5], certainty=[1e6, 50.0, 50.0])
+    g.kappa = np.array([50.0, 1e6, 50.0])
+    a3 = lambda x: 1 / np.tanh(x) - 1 / x  # noqa: E731
+    np.testing.assert_allclose(g.total_uncertainty, 1 - a3(g.kappa) * a3(g.posterior_kappa), rtol=1e-9)
+    # either concentration alone bounds it; both at 50 ~ 25 (variances add, like resistors in parallel)
+    np.testing.assert_allclose(g.certainty[:2], 50.0, rtol=1e-3)
+    assert 24.0 < g.certainty[2] < 26.0
+    g.kappa[:] = np.nan
+    g.posterior_kappa[0] = np.nan
+    assert np.isnan(g.total_uncertainty[0]) and np.isfinite(g.total_uncertainty[1:]).all()
 
 
 def test_save_load_round_trip(tmp_path):

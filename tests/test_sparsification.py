@@ -57,6 +57,24 @@ def test_constant_uncertainty_gives_a_flat_curve(generator):
     torch.testing.assert_close(r["curve"], torch.full((20,), float(e.double().mean()), dtype=torch.float64))
 
 
+def test_gap_closed_is_one_for_the_oracle_zero_for_constant_and_negative_reversed(generator):
+    e = torch.rand(500, generator=generator, dtype=torch.float64)
+    assert float(sparsification(e, e)["gap_closed"]) == pytest.approx(1.0, abs=1e-12)
+    flat = sparsification(e, torch.zeros(500))
+    assert float(flat["gap_closed"]) == pytest.approx(0.0, abs=1e-12)
+    assert float(flat["ausc_random"]) == pytest.approx(float(e.mean()) * 0.95, rel=1e-12)
+    assert float(sparsification(e, -e)["gap_closed"]) < 0
+
+
+def test_gap_closed_hand_computed():
+    # the hand-computed case above: random = 2.5 x 0.5 = 1.25, AUSC = 1.4375, oracle = AUSC - AUSE = 1.0
+    r = sparsification(torch.tensor([4.0, 1.0, 3.0, 2.0]), torch.tensor([0.1, 0.9, 0.5, 0.2]), fractions=[0.0, 0.25, 0.5])
+    assert float(r["ausc_random"]) == pytest.approx(1.25)
+    assert float(r["gap_closed"]) == pytest.approx((1.25 - 1.4375) / (1.25 - 1.0))
+    # all errors equal: the oracle is no better than random, the fraction is undefined
+    assert torch.isnan(sparsification(torch.ones(10), torch.rand(10))["gap_closed"])
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_equals_numpy_reference_on_random_data_with_ties(seed):
     g = torch.Generator().manual_seed(seed)

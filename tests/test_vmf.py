@@ -300,3 +300,21 @@ def test_orthonormal_basis_everywhere(generator):
     eye = torch.eye(3, dtype=torch.float64).expand_as(frame)
     torch.testing.assert_close(frame.transpose(-1, -2) @ frame, eye)
     torch.testing.assert_close(torch.linalg.det(frame), torch.ones(len(n), dtype=torch.float64))
+
+
+def test_predictive_circular_variance_matches_monte_carlo_and_limits():
+    """1 - A3(k) A3(k') against sampling mu' ~ vMF(mu, k') then x ~ vMF(mu', k)."""
+    g = torch.Generator().manual_seed(0)
+    mu = torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64)
+    for k, kp in [(2.0, 5.0), (20.0, 3.0), (50.0, 50.0)]:
+        mu_post = vmf.sample(mu, kp, 200_000, generator=g)  # (n, 3)
+        x = vmf.sample(mu_post, k, 1, generator=g)[0]  # one draw per posterior mean
+        mc = 1 - x.mean(0).norm()  # standard error < 2e-3
+        assert float(vmf.predictive_circular_variance(k, kp)) == pytest.approx(float(mc), abs=6e-3)
+    # limits: one side certain -> the other's circular variance; either uniform -> 1; both large -> 1/k + 1/k'
+    big = torch.tensor(1e300, dtype=torch.float64)
+    k = torch.tensor([0.5, 3.0, 40.0], dtype=torch.float64)
+    torch.testing.assert_close(vmf.predictive_circular_variance(k, big), 1 - vmf.mean_resultant_length(k))
+    assert float(vmf.predictive_circular_variance(torch.tensor(0.0), torch.tensor(10.0))) == pytest.approx(1.0)
+    v = vmf.predictive_circular_variance(torch.tensor(1e4, dtype=torch.float64), torch.tensor(3e6, dtype=torch.float64))
+    assert float(v) == pytest.approx(1e-4 + 1 / 3e6, rel=1e-3)

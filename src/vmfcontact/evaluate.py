@@ -7,11 +7,19 @@ What it reports (per split ``test`` and ``ood``; the same keys as ``metrics.json
 module's own metric code, :class:`vmfcontact.lit.module.EvalMetrics`): ``one_minus_cos`` and
 ``angle_deg`` of the predicted baseline (``GraspOutput.direction``) on contacts matched to a ground-truth
 grasp (``objective.targets``), AUSC/AUSE in degrees ranked by aleatoric (``-kappa``), epistemic
-(``-log_evidence``) and total (``-posterior_kappa``) uncertainty, ``score_ap``, ``width_mae`` (m) and the
-mean ``log_evidence``. ``ood_detection``: AUROC and AUPR of the epistemic score ``-log m`` separating OOD
-(positive) from test scenes, per contact (contacts on object points only) and per scene (``-`` the mean
-log-evidence of the scene's object contacts). Without a flow (cosine, NLL) the epistemic, total and OOD
-fields are null. Sparsification curves go to ``sparsification_<split>.png`` beside ``eval.json``.
+(``-log_evidence``) and total (``GraspOutput.total_uncertainty``) uncertainty, with ``gap_<kind>``: the part
+of the random-to-oracle AUSC gap each ranking closes (1 = oracle, 0 = random), ``score_ap``, ``width_mae``
+(m) and the mean ``log_evidence``.
+
+``ood_detection``: AUROC and AUPR of uncertainty scores separating OOD (positive) from test objects, per
+contact (contacts on object points only), per object and per scene (means; :mod:`vmfcontact.metrics.ood`):
+at the top level the epistemic score ``-log m``; under ``aleatoric`` (``-log kappa``) and ``total`` (log
+total uncertainty) the same for the other two. Without a flow (cosine, NLL) the epistemic fields are null.
+
+``ood_dir`` may list several sets (``ood_dir=[data/blobs,data/egad]``, e.g. mesh folders training never
+saw, generated with ``python -m vmfcontact.generate objects=dir objects.path=...``): ``ood`` and
+``ood_detection`` are the first set's, ``ood_sets`` holds every set's (by folder name). Pictures beside
+``eval.json``: ``sparsification_<split>.png`` and ``log_evidence.png`` (ID vs each OOD set, per contact).
 
 The test split is the one :class:`SceneDataModule` makes from ``data_dir`` with the checkpoint's stored
 ``split_seed`` and fractions; evaluation uses no rotation or jitter and a fixed seed for point sampling.
@@ -30,12 +38,12 @@ import torch
 from omegaconf import OmegaConf
 from torch import Tensor
 from torch.utils.data import DataLoader
-from torchmetrics.classification import BinaryAUROC, BinaryAveragePrecision
 
 from vmfcontact.cli import parse_key_values
 from vmfcontact.data.datamodule import SceneDataModule, SceneDataset, collate_scenes
 from vmfcontact.lit.module import EvalMetrics
 from vmfcontact.metrics import plot_sparsification
+from vmfcontact.metrics.ood import GROUPINGS, ContactScores, detect, ood_detection, plot_score_histogram
 from vmfcontact.nn.model import VmfContact
 from vmfcontact.objective import GraspObjective
 from vmfcontact.train import build_model
@@ -45,8 +53,14 @@ __all__ = ["load_checkpoint", "evaluate_split", "ood_detection", "evaluate", "ma
 # encoder class -> the config option name used in run directories and Table I
 ENCODER_NAMES = {"PointNet2Encoder": "pointnet2", "PointNeXtEncoder": "pointnext", "SPoTrEncoder": "spotr"}
 # every per-split key eval.json carries (null where it does not apply)
-METRIC_KEYS = ("one_minus_cos", "angle_deg", "ausc_al", "ause_al", "ausc_ep", "ause_ep", "ausc_total", "ause_total",
-               "score_ap", "width_mae", "log_evidence")  # fmt: skip
+METRIC_KEYS = ("one_minus_cos", "angle_deg", "ausc_al", "ause_al", "gap_al", "ausc_ep", "ause_ep", "gap_ep",
+               "ausc_total", "ause_total", "gap_total", "score_ap", "width_mae", "log_evidence")  # fmt: skip
+# OOD scores per contact (higher = more likely OOD), by name
+OOD_SCORES = {
+    "epistemic": lambda o: -o.log_evidence,
+    "aleatoric": lambda o: -o.kappa.log(),
+    "total": lambda o: o.total_uncertainty.log(),
+}
 
 
 def _finite_or_none(v: Any) -> Any:
@@ -84,49 +98,37 @@ def load_checkpoint(path: str | Path) -> tuple[VmfContact, GraspObjective, dict[
 @torch.no_grad()
 def evaluate_split(
     model: VmfContact, objective: GraspObjective, loader: DataLoader
-) -> tuple[dict[str, float | None], dict[str, dict[str, Tensor]], Tensor, Tensor]:
+) -> tuple[dict[str, float | None], dict[str, dict[str, Tensor]], ContactScores]:
     """Metrics of one set of scenes.
 
     Returns (metrics by :data:`METRIC_KEYS` plus ``num_scenes`` and ``num_matched``; None where undefined, e.g.
-    errors and ``score_ap`` without matched contacts; sparsification curves by kind, per-contact log-evidence of
-    contacts on object points ``(M,)``, per-scene mean log-evidence ``(S,)``); the last two are empty without a flow.
+    errors and ``score_ap`` without matched contacts; sparsification curves by kind; the :data:`OOD_SCORES` of
+    every contact on an object point, with its scene and object; ``epistemic`` only with a flow).
     """
     with_flow = model.flow is not None
     metrics = EvalMetrics(with_flow, None)
-    contact_ev: list[Tensor] = []
-    scene_ev: list[Tensor] = []
-    num_scenes = num_matched = 0
+    scores = ContactScores()
+    num_matched = 0
     for batch in loader:
-        out = model(batch["points"], batch["normals"])
+        out = model(batch["points"], batch["normals"], use_folding=False)
         t = objective.targets(out, batch)
         metrics.update(out, t, objective.score_target(t))
-        num_scenes += len(batch["points"])
         num_matched += int(t.matched.sum())
-        if with_flow:
-            on_object = torch.gather(batch["point_object_ids"], 1, out.index) >= 0  # (B, N')
-            for ev, obj in zip(out.log_evidence, on_object):
-                sel = ev[obj] if obj.any() else ev  # a scene with no object contact: all of them
-                contact_ev.append(ev[obj])
-                scene_ev.append(sel.mean().reshape(1))
+        names = [n for n in OOD_SCORES if with_flow or n != "epistemic"]
+        scores.add({n: OOD_SCORES[n](out) for n in names}, torch.gather(batch["point_object_ids"], 1, out.index))
     vals, curves = metrics.compute()
     res: dict[str, float | None] = {k: _finite_or_none(vals.get(k)) for k in METRIC_KEYS}
-    res["num_scenes"], res["num_matched"] = num_scenes, num_matched
-    cat = lambda xs: torch.cat(xs) if xs else torch.zeros(0)  # noqa: E731
-    return res, curves, cat(contact_ev), cat(scene_ev)
+    res["num_scenes"], res["num_matched"] = scores.num_scenes, num_matched
+    return res, curves, scores
 
 
-def ood_detection(id_score: Tensor, ood_score: Tensor) -> dict[str, float | int | None]:
-    """AUROC and AUPR (average precision) of a score separating OOD (positive) from ID samples (1-D each).
-
-    Higher score = more likely OOD. Null when either set is empty.
-    """
-    res: dict[str, float | int | None] = {"auroc": None, "aupr": None, "num_id": len(id_score), "num_ood": len(ood_score)}
-    if len(id_score) == 0 or len(ood_score) == 0:
-        return res
-    score = torch.cat([id_score, ood_score]).float()
-    label = torch.cat([torch.zeros(len(id_score)), torch.ones(len(ood_score))]).long()
-    res["auroc"] = float(BinaryAUROC()(score, label))
-    res["aupr"] = float(BinaryAveragePrecision()(score, label))
+def _detection(id_scores: ContactScores, ood_scores: ContactScores) -> dict[str, Any]:
+    """eval.json's ``ood_detection``: the epistemic score at the top level, the others by name."""
+    null = {g: {"auroc": None, "aupr": None} for g in GROUPINGS}
+    res: dict[str, Any] = {"score": "-log_evidence"}
+    res.update(detect(id_scores, ood_scores, "epistemic") if "epistemic" in id_scores.scores else null)
+    for name in ("aleatoric", "total"):
+        res[name] = detect(id_scores, ood_scores, name)
     return res
 
 
@@ -135,6 +137,21 @@ def _atomic_json(path: Path, obj: Any) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(obj, indent=2, sort_keys=True))
     os.replace(tmp, path)
+
+
+def _as_list(dirs: str | Path | list[str | Path]) -> list[Path]:
+    """Directories from a list, a path or a comma-separated string (``"[a,b]"`` too)."""
+    if isinstance(dirs, (str, Path)):
+        dirs = [x for x in str(dirs).strip("[]").split(",") if x.strip()]
+    return [Path(str(d).strip()) for d in dirs]
+
+
+def _set_names(dirs: list[Path]) -> list[str]:
+    """Unique names of OOD sets: the folder names (``ood`` for the first when names repeat)."""
+    names = [d.name or str(d) for d in dirs]
+    if len(set(names)) < len(names) or "test" in names:
+        names = ["ood"] + [f"ood{i}" for i in range(1, len(dirs))]
+    return names
 
 
 def _loader(files: list[Path], data_cfg: dict[str, Any], batch_size: int) -> DataLoader:
@@ -162,14 +179,15 @@ def evaluate(
     ckpt: str | Path | None = None,
     run_dir: str | Path | None = None,
     data_dir: str | Path | None = None,
-    ood_dir: str | Path | None = None,
+    ood_dir: str | Path | list[str | Path] | None = None,
     batch_size: int | None = None,
     out: str | Path | None = None,
     seed: int = 0,
 ) -> dict[str, Any]:
     """Evaluate ``ckpt`` (default ``<run_dir>/checkpoints/last.ckpt``); write and return ``eval.json``'s content.
 
-    data_dir / ood_dir default to the checkpoint's ``data`` config (no OOD set: OOD fields null);
+    data_dir / ood_dir default to the checkpoint's ``data`` config (no OOD set: OOD fields null); ood_dir may
+    be a list of directories (or one string of comma-separated ones);
     out defaults to ``<run_dir>/eval.json`` (run_dir: the checkpoint's run directory).
     """
     if ckpt is None and run_dir is None:
@@ -186,50 +204,60 @@ def evaluate(
     ood_dir = ood_dir if ood_dir is not None else data_cfg.get("ood_dir")
     if data_dir is None or not Path(data_dir).is_dir():
         raise FileNotFoundError(f"data directory {data_dir} does not exist (pass data_dir=DIR)")
-    if ood_dir is not None and not Path(ood_dir).is_dir():
-        raise FileNotFoundError(f"OOD directory {ood_dir} does not exist (pass ood_dir=DIR)")
-    dm = SceneDataModule(str(data_dir), str(ood_dir) if ood_dir else None,
+    ood_dirs = [] if ood_dir is None else _as_list(ood_dir)
+    for d in ood_dirs:
+        if not Path(d).is_dir():
+            raise FileNotFoundError(f"OOD directory {d} does not exist (pass ood_dir=DIR)")
+    names = _set_names(ood_dirs)
+    dm = SceneDataModule(str(data_dir), str(ood_dirs[0]) if ood_dirs else None,
                          val_fraction=data_cfg.get("val_fraction", 0.1), test_fraction=data_cfg.get("test_fraction", 0.1),
                          split_seed=data_cfg.get("split_seed", 0))  # fmt: skip
     dm.setup("test")
     bs = int(batch_size or data_cfg.get("batch_size", 8))
     out_path = Path(out) if out is not None else run_dir / "eval.json"
 
-    torch.manual_seed(seed)  # the point subsets of each cloud
     result: dict[str, Any] = {
         "config": {**_run_info(run_dir, cfg, objective), "checkpoint": str(ckpt), "global_step": step,
-                   "data_dir": str(data_dir), "ood_dir": str(ood_dir) if ood_dir else None,
+                   "data_dir": str(data_dir), "ood_dir": str(ood_dirs[0]) if ood_dirs else None,
+                   "ood_dirs": [str(d) for d in ood_dirs],
                    "num_points": int(data_cfg.get("num_points", 20000)), "batch_size": bs, "seed": seed},
         "plots": {},
     }  # fmt: skip
-    evidence: dict[str, tuple[Tensor, Tensor]] = {}
-    for split in ("test", "ood"):
-        if split not in dm.splits:
-            result[split] = None
-            continue
-        vals, curves, contact_ev, scene_ev = evaluate_split(model, objective, _loader(dm.splits[split], data_cfg, bs))
-        result[split] = vals
-        evidence[split] = (contact_ev, scene_ev)
-        if curves and len(curves["al"]["curve"]) and not torch.isnan(curves["al"]["curve"]).all():
-            png = out_path.parent / f"sparsification_{split}.png"
-            fig = plot_sparsification(curves, png, title=f"{split} sparsification", ylabel="angular error (deg)")
-            import matplotlib.pyplot as plt
+    sets = {"test": dm.splits["test"]}
+    for name, d in zip(names, ood_dirs):
+        sets[name] = dm.splits["ood"] if d == ood_dirs[0] else sorted(Path(d).glob("scene_*.npz"))
+    from matplotlib import pyplot as plt  # after the plot helpers chose the headless backend
 
+    scores: dict[str, ContactScores] = {}
+    vals_by: dict[str, dict[str, Any]] = {}
+    for split, files in sets.items():
+        torch.manual_seed(seed)  # the point subsets of each cloud: a set's numbers do not depend on the others
+        vals_by[split], curves, scores[split] = evaluate_split(model, objective, _loader(files, data_cfg, bs))
+        if curves and len(curves["al"]["curve"]) and not torch.isnan(curves["al"]["curve"]).all():
+            tag = "ood" if split == (names[0] if names else None) else split
+            png = out_path.parent / f"sparsification_{tag}.png"
+            fig = plot_sparsification(curves, png, title=f"{split} sparsification", ylabel="angular error (deg)")
             plt.close(fig)
-            result["plots"][split] = png.name
-    null = {"auroc": None, "aupr": None}
-    if model.flow is not None and "test" in evidence and "ood" in evidence:
-        (id_c, id_s), (ood_c, ood_s) = evidence["test"], evidence["ood"]
-        per_contact, per_scene = ood_detection(-id_c, -ood_c), ood_detection(-id_s, -ood_s)
-        result["ood_detection"] = {"score": "-log_evidence", "per_contact": per_contact, "per_scene": per_scene}
-    else:
-        result["ood_detection"] = {"score": "-log_evidence", "per_contact": dict(null), "per_scene": dict(null)}
+            result["plots"][tag] = png.name
+    first = names[0] if names else None
+    result["test"], result["ood"] = vals_by["test"], (vals_by[first] if first else None)
+    result["ood_sets"] = {n: {"dir": str(d), "metrics": vals_by[n], "ood_detection": _detection(scores["test"], scores[n])}
+                          for n, d in zip(names, ood_dirs)}  # fmt: skip
+    null = {g: {"auroc": None, "aupr": None} for g in GROUPINGS}
+    result["ood_detection"] = result["ood_sets"][first]["ood_detection"] if first else {"score": "-log_evidence", **null}
+    if model.flow is not None and names:
+        png = out_path.parent / "log_evidence.png"
+        ood_ev = {n: -scores[n].grouped("epistemic")["per_contact"] for n in names}
+        fig = plot_score_histogram(-scores["test"].grouped("epistemic")["per_contact"], ood_ev, png,
+                                   title="log evidence of object contacts")  # fmt: skip
+        plt.close(fig)
+        result["plots"]["log_evidence"] = png.name
     _atomic_json(out_path, result)
     return result
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
-    """CLI: ``python -m vmfcontact.evaluate ckpt=PATH|run_dir=DIR [data_dir= ood_dir= batch_size= out= seed=]``."""
+    """CLI: ``python -m vmfcontact.evaluate ckpt=PATH|run_dir=DIR [data_dir= ood_dir=DIR[,DIR...] batch_size= out= seed=]``."""
     a = parse_key_values(sys.argv[1:] if argv is None else argv, ("ckpt", "run_dir", "data_dir", "ood_dir", "batch_size", "out", "seed"))
     try:
         res = evaluate(a.get("ckpt"), a.get("run_dir"), a.get("data_dir"), a.get("ood_dir"),
@@ -241,10 +269,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for split in ("test", "ood"):
         if res[split]:
             print(f"  {split}: " + ", ".join(f"{k}={v:.4g}" for k, v in res[split].items() if isinstance(v, float)))
-    for kind in ("per_contact", "per_scene"):
-        d = res["ood_detection"][kind]
-        if d.get("auroc") is not None:
-            print(f"  OOD {kind}: AUROC={d['auroc']:.3f} AUPR={d['aupr']:.3f}")
+    for name, st in res["ood_sets"].items():
+        det = st["ood_detection"]
+        for score, d in (("epistemic", det), ("aleatoric", det["aleatoric"]), ("total", det["total"])):
+            cells = [f"{g[4:]} {d[g]['auroc']:.3f}" for g in GROUPINGS if d[g].get("auroc") is not None]
+            if cells:
+                print(f"  OOD {name} AUROC by {score}: " + ", ".join(cells))
     return res
 
 

@@ -38,6 +38,7 @@ import numpy as np
 import torch
 
 from vmfcontact.cli import parse_key_values
+from vmfcontact.distributions import vmf
 from vmfcontact.geometry import contact_grasp_to_pose
 from vmfcontact.geometry.collision import swept_hand_collisions
 from vmfcontact.geometry.normals import estimate_normals
@@ -100,9 +101,22 @@ class Grasps:
         return Grasps(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
 
     @property
+    def total_uncertainty(self) -> np.ndarray:
+        """Total uncertainty of the baseline ``(G,)`` in [0, 1]: ``1 - A3(kappa) A3(k')``, the circular variance
+        of the predictive (likelihood kappa and posterior k' combined, ``vmf.predictive_circular_variance``).
+        A missing (NaN) kappa or k' is left out of the product; NaN when both are."""
+        k, kp = np.asarray(self.kappa, np.float64), np.asarray(self.posterior_kappa, np.float64)
+        known = lambda x: torch.from_numpy(np.where(np.isfinite(x), x, 1e300))  # noqa: E731  (A3 -> 1: no term)
+        out = vmf.predictive_circular_variance(known(k), known(kp)).numpy()
+        out[~np.isfinite(k) & ~np.isfinite(kp)] = np.nan
+        return out
+
+    @property
     def certainty(self) -> np.ndarray:
-        """Total certainty ``(G,)``: the posterior concentration k' where there is a flow, else kappa."""
-        return np.where(np.isfinite(self.posterior_kappa), self.posterior_kappa, self.kappa)
+        """Total certainty ``(G,)``: ``1 / total_uncertainty``, a concentration (``~ 1 / (1/kappa + 1/k')`` for
+        large values: the likelihood's and the posterior's concentrations combined like resistors in parallel)."""
+        with np.errstate(divide="ignore"):
+            return 1.0 / self.total_uncertainty
 
     @property
     def evidence(self) -> np.ndarray:

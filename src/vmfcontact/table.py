@@ -48,12 +48,17 @@ COLUMNS = (
     Column("ause_al", "AUSE AL↓", False, ("nll", "bayes"), 2),
     Column("ausc_ep", "AUSC EP↓", False, ("bayes",), 2),
     Column("ause_ep", "AUSE EP↓", False, ("bayes",), 2),
+    Column("gap_al", "gap AL↑", True, ("nll", "bayes"), 2),
+    Column("gap_ep", "gap EP↑", True, ("bayes",), 2),
     Column("ood_auroc_contact", "OOD AUROC contact↑", True, ("bayes",), 3),
     Column("ood_aupr_contact", "OOD AUPR contact↑", True, ("bayes",), 3),
+    Column("ood_auroc_object", "OOD AUROC object↑", True, ("bayes",), 3),
     Column("ood_auroc_scene", "OOD AUROC scene↑", True, ("bayes",), 3),
     Column("ood_aupr_scene", "OOD AUPR scene↑", True, ("bayes",), 3),
 )
 PAPER_KEYS = ("one_minus_cos", "ausc_al", "ause_al", "ausc_ep", "ause_ep")
+# the part of the random-to-oracle AUSC gap each ranking closes (metrics.sparsification's gap_closed)
+GAP_KEYS = ("gap_al", "gap_ep")
 
 # Table I of the paper (/work/shared/paper/vmf-contact.tex, \label{test}: "Baseline prediction results and
 # uncertainty error"): (encoder, recon, loss) -> (1-cos, AUSC AL, AUSE AL, AUSC EP, AUSE EP); None = "/".
@@ -160,9 +165,9 @@ def read_run(d: str | Path) -> RunRow:
         row.encoder, row.loss = c.get("encoder", row.encoder), c.get("loss", row.loss)
         row.recon = c["recon"] if isinstance(c.get("recon"), bool) else row.recon
         test = data.get("test") or {}
-        row.values = {k: _num(test.get(k)) for k in PAPER_KEYS}
+        row.values = {k: _num(test.get(k)) for k in PAPER_KEYS + GAP_KEYS}
         ood = data.get("ood_detection") or {}
-        for kind, suffix in (("per_contact", "contact"), ("per_scene", "scene")):
+        for kind, suffix in (("per_contact", "contact"), ("per_object", "object"), ("per_scene", "scene")):
             for metric in ("auroc", "aupr"):
                 row.values[f"ood_{metric}_{suffix}"] = _num((ood.get(kind) or {}).get(metric))
         row.source, row.error, row.mtime = name, None, p.stat().st_mtime

@@ -29,6 +29,7 @@ from vmfcontact.geometry import orthonormal_basis
 __all__ = [
     "log_normalizer",
     "mean_resultant_length",
+    "predictive_circular_variance",
     "entropy",
     "log_prob",
     "expected_log_likelihood",
@@ -149,6 +150,21 @@ def mean_resultant_length(kappa: Tensor | float) -> Tensor:
     """
     kappa = _concentration("kappa", kappa)
     return _a3(_work(kappa)).to(kappa.dtype)
+
+
+def predictive_circular_variance(kappa: Tensor | float, kappa_post: Tensor | float) -> Tensor:
+    """Total uncertainty of a direction: ``1 - A3(k) A3(k')``, the circular variance of the predictive.
+
+    The predictive draws a mean ``mu' ~ vMF(mu, k')`` (the posterior: epistemic) and then ``x ~ vMF(mu', k)``
+    (the likelihood: aleatoric). Both are rotationally symmetric, so ``E[x] = A3(k) E[mu'] = A3(k) A3(k') mu``
+    exactly, and ``1 - |E[x]|`` is in ``[0, 1]``: 0 when both are certain, 1 when either is uniform. For
+    large concentrations it is ``~ 1/k + 1/k'``: the two variances add. kappa, kappa_post ``(...)`` >= 0
+    (broadcast); evaluated in float64 (``1 - A3`` is ~1/k, below float32's resolution of 1 for k > 1e7).
+    """
+    kappa = _concentration("kappa", kappa)
+    kappa_post = _concentration("kappa_post", kappa_post)
+    out = 1.0 - _a3(_work(kappa)) * _a3(_work(kappa_post))
+    return out.to(torch.promote_types(kappa.dtype, kappa_post.dtype))
 
 
 def entropy(kappa: Tensor | float) -> Tensor:

@@ -22,7 +22,7 @@ __all__ = ["VmfContactModule"]
 UNCERTAINTIES = {
     "al": lambda o: -o.kappa,  # aleatoric: likelihood concentration
     "ep": lambda o: -o.log_evidence,  # epistemic: evidence
-    "total": lambda o: -o.posterior_kappa,  # total: posterior concentration
+    "total": lambda o: o.total_uncertainty,  # total: the predictive's circular variance (both combined)
 }
 
 
@@ -68,6 +68,7 @@ class EvalMetrics(torch.nn.Module):
         for k in self.kinds:
             r = self.sparsification[k].compute()
             vals[f"ausc_{k}"], vals[f"ause_{k}"] = float(r["ausc"]), float(r["ause"])
+            vals[f"gap_{k}"] = float(r["gap_closed"])  # part of the random-to-oracle gap the ranking closes
             curves[k] = r
         return vals, curves
 

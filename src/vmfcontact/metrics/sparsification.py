@@ -2,7 +2,10 @@
 
 Sort samples by uncertainty, remove the most uncertain fraction f, and average the error of the rest:
 ``S(f)``. The oracle ``O(f)`` removes by true error. ``AUSC = int S df`` and ``AUSE = int (S - O) df``
-(trapezoid over the fraction grid). Defaults follow the vMF-Contact authors: fractions 0, 0.05, ..., 0.95,
+(trapezoid over the fraction grid). ``gap_closed = (R - AUSC) / (R - (AUSC - AUSE))`` is the part of the gap
+between a random ranking (a flat curve at the mean error: ``R = mean error x (f_last - f_first)``) and the
+oracle that the ranking closes: 1 for the oracle, 0 for a random or constant uncertainty, negative for a
+ranking worse than random. Defaults follow the vMF-Contact authors: fractions 0, 0.05, ..., 0.95,
 no normalisation, errors in degrees (see :func:`angular_error_deg`).
 
 Conventions made explicit here:
@@ -61,8 +64,9 @@ def sparsification(
     """Sparsification curve, oracle, AUSC and AUSE of finite 1-D ``error`` ranked by ``uncertainty``.
 
     Higher uncertainty = less trustworthy. ``normalize=True`` divides curve and oracle by the full-set
-    mean error. Returns float64 tensors: ``ausc``, ``ause`` (scalars), ``fractions``, ``curve``,
-    ``oracle`` (each ``(F,)``); NaN everywhere when there are no samples.
+    mean error. Returns float64 tensors: ``ausc``, ``ause``, ``ausc_random``, ``gap_closed`` (scalars; see the
+    module docstring), ``fractions``, ``curve``, ``oracle`` (each ``(F,)``); NaN everywhere when there are no
+    samples, and ``gap_closed`` NaN when the oracle is no better than random (all errors equal).
     """
     f = _check_fractions(default_fractions() if fractions is None else fractions)
     e = error.detach().flatten().to(torch.float64)
@@ -70,7 +74,8 @@ def sparsification(
     n = e.numel()
     if n == 0:
         nan = torch.full_like(f, math.nan)
-        return {"ausc": nan[0], "ause": nan[0], "fractions": f, "curve": nan, "oracle": nan.clone()}
+        return {"ausc": nan[0], "ause": nan[0], "ausc_random": nan[0], "gap_closed": nan[0], "fractions": f,
+                "curve": nan, "oracle": nan.clone()}  # fmt: skip
     f = f.to(e.device)
     n_keep = n - torch.floor(f * n + 1e-9).long()
     order = torch.argsort(u, stable=True)
@@ -82,9 +87,15 @@ def sparsification(
     if normalize:
         scale = e.mean()
         curve, oracle = curve / scale, oracle / scale
+    ausc, ause = torch.trapezoid(curve, f), torch.trapezoid(curve - oracle, f)
+    random = (torch.ones_like(e[0]) if normalize else e.mean()) * (f[-1] - f[0])  # a flat curve at the mean
+    span = random - (ausc - ause)  # random minus oracle
+    gap = (random - ausc) / span if float(span) > 1e-12 * max(1.0, float(random)) else torch.full_like(ausc, math.nan)
     return {
-        "ausc": torch.trapezoid(curve, f),
-        "ause": torch.trapezoid(curve - oracle, f),
+        "ausc": ausc,
+        "ause": ause,
+        "ausc_random": random,
+        "gap_closed": gap,
         "fractions": f,
         "curve": curve,
         "oracle": oracle,

@@ -72,6 +72,15 @@ class GraspOutput:
         return vmf.posterior_update(self.prior_direction, k0, mean, self.log_evidence.exp(), exact=self.exact_posterior)
 
     @property
+    def total_uncertainty(self) -> Tensor:
+        """Total uncertainty of the baseline ``(B, N')`` in [0, 1]: ``1 - A3(kappa) A3(k')``, the circular
+        variance of the predictive (:func:`vmf.predictive_circular_variance`); without a posterior, the
+        likelihood's alone (``1 - A3(kappa)``)."""
+        if self.posterior_kappa is None:
+            return 1.0 - vmf.mean_resultant_length(self.kappa)
+        return vmf.predictive_circular_variance(self.kappa, self.posterior_kappa)
+
+    @property
     def score(self) -> Tensor:
         """Grasp score in [0, 1], ``(B, N')``."""
         return torch.sigmoid(self.score_logit)

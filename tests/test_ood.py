@@ -1,0 +1,77 @@
+"""OOD detection metrics: grouping by object and scene against a brute-force loop, AUROC against a pair count."""
+
+import itertools
+
+import numpy as np
+import pytest
+import torch
+
+from vmfcontact.metrics.ood import ContactScores, detect, ood_detection, plot_score_histogram
+
+
+def _auroc_pairs(id_s, ood_s):
+    """P(score_ood > score_id) + 0.5 P(tie), by enumerating every pair."""
+    wins = [1.0 if b > a else 0.5 if b == a else 0.0 for a, b in itertools.product(id_s, ood_s)]
+    return float(np.mean(wins))
+
+
+def _random_scores(rng, batches, n=40, objects=4):
+    cs = ContactScores()
+    raw = []  # (scene, object, score) of every contact on an object
+    scene = 0
+    for b in batches:
+        ids = torch.from_numpy(rng.integers(-1, objects, size=(b, n)))
+        s = torch.from_numpy(rng.normal(size=(b, n))).float()
+        cs.add({"x": s, "neg": -s}, ids)
+        for i in range(b):
+            raw += [(scene, int(o), float(v)) for o, v in zip(ids[i], s[i]) if o >= 0]
+            scene += 1
+    return cs, raw
+
+
+def test_grouped_means_equal_a_loop():
+    rng = np.random.default_rng(0)
+    cs, raw = _random_scores(rng, [3, 2, 4])
+    g = cs.grouped("x")
+    assert cs.num_scenes == 9 and len(g["per_contact"]) == len(raw)
+    np.testing.assert_allclose(g["per_contact"].numpy(), [v for *_, v in raw], rtol=1e-6)
+    keys = sorted({(sc, o) for sc, o, _ in raw})
+    want_obj = [np.mean([v for sc, o, v in raw if (sc, o) == k]) for k in keys]
+    np.testing.assert_allclose(g["per_object"].numpy(), want_obj, rtol=1e-5)
+    want_scene = [np.mean([v for sc, _, v in raw if sc == k]) for k in sorted({sc for sc, *_ in raw})]
+    np.testing.assert_allclose(g["per_scene"].numpy(), want_scene, rtol=1e-5)
+
+
+def test_detect_matches_pair_count_and_flips_with_the_sign():
+    rng = np.random.default_rng(1)
+    a, _ = _random_scores(rng, [3, 3])
+    b, _ = _random_scores(rng, [2, 2])
+    d = detect(a, b, "x")
+    for grouping in ("per_contact", "per_object", "per_scene"):
+        want = _auroc_pairs(a.grouped("x")[grouping].tolist(), b.grouped("x")[grouping].tolist())
+        assert d[grouping]["auroc"] == pytest.approx(want, abs=1e-6), grouping
+        assert detect(a, b, "neg")[grouping]["auroc"] == pytest.approx(1 - want, abs=1e-6)
+    assert d["per_scene"]["num_id"] == 6 and d["per_scene"]["num_ood"] == 4
+
+
+def test_ood_detection_scores():
+    perfect = ood_detection(torch.tensor([0.1, 0.2, 0.3]), torch.tensor([0.5, 0.9]))
+    assert perfect["auroc"] == pytest.approx(1.0) and perfect["aupr"] == pytest.approx(1.0)
+    reversed_ = ood_detection(torch.tensor([0.5, 0.9]), torch.tensor([0.1, 0.2, 0.3]))
+    assert reversed_["auroc"] == pytest.approx(0.0)
+    assert ood_detection(torch.tensor([0.1]), torch.zeros(0))["auroc"] is None
+
+
+def test_contacts_off_objects_are_dropped_and_empty_sets_are_null():
+    cs = ContactScores()
+    cs.add({"x": torch.tensor([[1.0, 2.0, 3.0]])}, torch.tensor([[-1, -1, -1]]))
+    assert len(cs.grouped("x")["per_contact"]) == 0 and len(cs.grouped("x")["per_scene"]) == 0
+    other, _ = _random_scores(np.random.default_rng(2), [2])
+    assert detect(cs, other, "x")["per_scene"]["auroc"] is None
+
+
+def test_histogram_png(tmp_path):
+    g = torch.Generator().manual_seed(0)
+    fig = plot_score_histogram(torch.randn(500, generator=g), {"blobs": torch.randn(300, generator=g) - 1}, tmp_path / "h.png")
+    assert len(fig.axes[0].patches) >= 2  # one histogram per set
+    assert (tmp_path / "h.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and not list(tmp_path.glob("*.tmp*"))
