@@ -133,10 +133,33 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     _atomic_json(out_dir / "metrics.json", result)
     OmegaConf.save(cfg, out_dir / "config.yaml")
     print(summary(result, out_dir))
+    if cfg.get("run_test", True) and trainer.is_global_zero:
+        evaluation_pictures(ckpt_dir / "last.ckpt", out_dir, trainer.logger)
     if int(cfg.clearing.rounds) > 0:
         result["clearing"] = clearing_check(ckpt_dir / "last.ckpt", cfg.clearing, out_dir)
         _atomic_json(out_dir / "metrics.json", result)
     return result
+
+
+def evaluation_pictures(ckpt: Path, out_dir: Path, logger: Any) -> dict[str, Any]:
+    """``vmfcontact.evaluate`` of the final checkpoint (``<out_dir>/eval.json``: per-object and per-scene OOD
+    AUROC, the gap fractions, the sparsification and log-evidence PNGs), its pictures also as wandb panels
+    (``eval/<name>``) when the run logs to wandb. Returns eval.json's content."""
+    from vmfcontact.evaluate import evaluate
+    from vmfcontact.lit.module import _wandb_run
+
+    res = evaluate(ckpt=ckpt, run_dir=out_dir)
+    for name, d in res["ood_sets"].items():
+        det = d["ood_detection"]
+        cells = [f"{g[4:]} {det[g]['auroc']:.3f}" for g in ("per_contact", "per_object", "per_scene") if det[g].get("auroc") is not None]
+        if cells:
+            print(f"[vmfcontact] OOD AUROC ({name}, -log evidence): " + ", ".join(cells), flush=True)
+    run = _wandb_run(logger)
+    if run is not None:
+        import wandb
+
+        run.log({f"eval/{Path(png).stem}": wandb.Image(str(out_dir / png)) for png in res["plots"].values()})
+    return res
 
 
 def clearing_check(ckpt: Path, clear_cfg: Any, out_dir: Path) -> dict[str, Any]:
