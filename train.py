@@ -15,7 +15,12 @@ def main(cfg: DictConfig) -> None:
             "vmfcontact: training is not available in this version yet (it lands with the training issue).\n"
             "Check the installed stack with: python -m vmfcontact.selfcheck"
         )
-    run(cfg)
+    # expected failures (a bad option, a missing or corrupt scene file or checkpoint, an unwritable run
+    # directory, a diverged loss) end in one line naming the key or file and exit status 1
+    try:
+        run(cfg)
+    except (OSError, ValueError, FloatingPointError) as e:  # ValueError: TrainConfigError, SceneFileError, CheckpointError
+        sys.exit(f"[vmfcontact.train] error: {e}")
     return None
 
 

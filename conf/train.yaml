@@ -16,7 +16,8 @@ recon: false               # FoldingNet reconstruction head (a plain boolean: re
 seed: 0
 max_steps: 20000
 pretrain_steps: 4000       # encoder + heads only; then flow and reconstruction join (paper)
-ckpt_path: null            # resume: "last" (this run directory's last.ckpt) or a path
+ckpt_path: null            # resume: "last" (this run directory's last.ckpt; warns and starts at 0 when absent) or a path
+checkpoint_every: 500      # steps between checkpoints (last.ckpt, written atomically); capped at max_steps
 run_test: true             # after training: test (in-distribution) and ood sets -> metrics.json
 clearing:                  # after training: a short simulated clearing run, model next to the oracle (rounds: 0 = off)
   rounds: 0

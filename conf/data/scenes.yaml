@@ -13,3 +13,5 @@ jitter: 0.001              # m
 split_seed: 0
 min_height: 0.01           # m: sample only points this far above the table (null: all, table included)
 generate: null             # {num_scenes, objects, seed, ood_objects, extra}: make missing data on the fly
+sample_seed: ${seed}       # item randomness and training order drawn from (seed, epoch, index): exact resume (null: torch's RNG)
+on_bad_file: raise         # a bad scene file found by the up-front check: raise | skip (with a warning naming it)

@@ -56,19 +56,23 @@ def _finite_or_none(v: Any) -> Any:
 def load_checkpoint(path: str | Path) -> tuple[VmfContact, GraspObjective, dict[str, Any], int]:
     """The model (eval mode, CPU), objective, composed config and global step stored in a Lightning checkpoint.
 
-    Raises FileNotFoundError / ValueError naming ``path`` when it is missing, unreadable or not a vmfcontact checkpoint.
+    Raises FileNotFoundError / ValueError naming ``path`` when it is missing, unreadable, unsafe (a pickled
+    object, a ``_target_`` outside :data:`vmfcontact.checkpoint.MODEL_TARGETS`) or not a vmfcontact checkpoint.
     """
+    from vmfcontact.checkpoint import check_model_config, read_checkpoint
+
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {path} does not exist")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:  # truncated or foreign files raise many different errors
-        raise ValueError(f"cannot read checkpoint {path}: {type(e).__name__}: {e}") from e
-    if not isinstance(ckpt, dict) or "vmfcontact_config" not in ckpt or "state_dict" not in ckpt:
+    ckpt = read_checkpoint(path)  # weights_only: a pickled object is refused, never constructed
+    if "vmfcontact_config" not in ckpt or "state_dict" not in ckpt:
         raise ValueError(f"checkpoint {path} has no 'vmfcontact_config'/'state_dict' (not written by vmfcontact.train)")
     cfg = ckpt["vmfcontact_config"]
-    model, objective = build_model(OmegaConf.create(cfg))
+    check_model_config(cfg, path)  # only this package's model classes are instantiated
+    try:
+        model, objective = build_model(OmegaConf.create(cfg))
+    except Exception as e:  # a stored config of another version: wrong or missing arguments
+        raise ValueError(f"checkpoint {path}: its stored config does not build a model: {type(e).__name__}: {str(e)[:200]}") from e
     state = {k[len("model.") :]: v for k, v in ckpt["state_dict"].items() if k.startswith("model.")}
     try:
         model.load_state_dict(state, strict=True)
@@ -234,7 +238,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     try:
         res = evaluate(a.get("ckpt"), a.get("run_dir"), a.get("data_dir"), a.get("ood_dir"),
                        int(a["batch_size"]) if "batch_size" in a else None, a.get("out"), int(a.get("seed", 0)))  # fmt: skip
-    except (FileNotFoundError, ValueError) as e:
+    except (OSError, ValueError) as e:  # FileNotFoundError, PermissionError, CheckpointError, SceneFileError
         raise SystemExit(f"[vmfcontact.evaluate] error: {e}") from e
     c = res["config"]
     print(f"[vmfcontact.evaluate] {c['encoder']} loss={c['loss']} recon={c['recon']} (step {c['global_step']})")

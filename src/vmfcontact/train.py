@@ -9,21 +9,31 @@ import json
 import math
 import netrc
 import os
+import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
 import hydra
 import lightning as L
+import torch
 from hydra.core.hydra_config import HydraConfig
+from hydra.errors import InstantiationException
 from lightning.pytorch.callbacks import ModelCheckpoint
 from omegaconf import DictConfig, OmegaConf
 
 from vmfcontact import CONF_DIR
+from vmfcontact.checkpoint import AtomicCheckpointIO, CheckpointError, read_checkpoint, remove_stale_temporaries
 from vmfcontact.lit import VmfContactModule
 from vmfcontact.nn.model import VmfContact
 
-__all__ = ["run", "build_model", "compose_config", "wandb_offline_default"]
+__all__ = ["run", "build_model", "compose_config", "wandb_offline_default", "check_run_config", "resume_checkpoint",
+           "TrainConfigError"]
+
+
+class TrainConfigError(ValueError):
+    """A training option or input that cannot work; the message names the key or file."""
 
 
 def wandb_offline_default() -> bool:
@@ -78,10 +88,76 @@ def _logger(cfg: DictConfig):
     return hydra.utils.instantiate(lcfg)
 
 
+def _atomic_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
+    try:
+        tmp.write_text(text)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def _atomic_json(path: Path, obj: Any) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True, default=float))
-    tmp.replace(path)
+    _atomic_text(path, json.dumps(obj, indent=2, sort_keys=True, default=float))
+
+
+def _positive_int(cfg: DictConfig, key: str, minimum: int = 1) -> int:
+    v = OmegaConf.select(cfg, key)
+    if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
+        raise TrainConfigError(f"{key} must be an integer >= {minimum}, got {v!r}")
+    return v
+
+
+def check_run_config(cfg: DictConfig, out_dir: Path) -> None:
+    """Refuse options that cannot work before anything is built (one message naming the key)."""
+    max_steps = _positive_int(cfg, "max_steps")
+    _positive_int(cfg, "pretrain_steps", 0)
+    every = cfg.get("checkpoint_every")
+    if every is not None:
+        _positive_int(cfg, "checkpoint_every")
+    _positive_int(cfg, "data.batch_size")
+    _positive_int(cfg, "data.num_points")
+    if OmegaConf.select(cfg, "trainer.max_steps") not in (None, max_steps):
+        raise TrainConfigError(f"trainer.max_steps ({cfg.trainer.max_steps}) differs from max_steps ({max_steps}): set max_steps only")
+    ckpt = cfg.get("ckpt_path")
+    if ckpt not in (None, "last") and not Path(str(ckpt)).is_file():
+        raise TrainConfigError(f"ckpt_path={ckpt}: no such checkpoint file (ckpt_path=last resumes this run directory's last.ckpt)")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        probe = out_dir / f".write-test-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise TrainConfigError(f"run directory {out_dir} is not writable ({e.strerror or e})") from e
+
+
+def resume_checkpoint(ckpt_path: Any, ckpt_dir: Path, module: L.LightningModule) -> str | None:
+    """The checkpoint to resume from (None: start at step 0), checked to hold this model's weights.
+
+    ``last`` without a ``last.ckpt`` warns and starts fresh; an explicit path must exist. Raises
+    :class:`CheckpointError` naming the file when it is unreadable, unsafe or of another model.
+    """
+    if ckpt_path is None:
+        return None
+    if ckpt_path == "last":
+        last = ckpt_dir / "last.ckpt"
+        if not last.is_file():
+            print(f"[vmfcontact] warning: ckpt_path=last but {last} does not exist; training starts at step 0", file=sys.stderr, flush=True)
+            return None
+        ckpt_path = last
+    path = Path(str(ckpt_path))
+    ckpt = read_checkpoint(path)
+    if "state_dict" not in ckpt or "loops" not in ckpt:
+        raise CheckpointError(f"checkpoint {path} is not a resumable training checkpoint (no state_dict/loops)")
+    want = {k: tuple(v.shape) for k, v in module.state_dict().items()}
+    have = {k: tuple(v.shape) for k, v in ckpt["state_dict"].items() if isinstance(v, torch.Tensor)}
+    missing, extra = sorted(set(want) - set(have)), sorted(set(have) - set(want))
+    shape = sorted(k for k in set(want) & set(have) if want[k] != have[k])
+    if missing or extra or shape:
+        what = "; ".join(f"{name} {keys[:2]}{' ...' if len(keys) > 2 else ''}" for name, keys in
+                         (("missing", missing), ("unexpected", extra), ("shape differs", shape)) if keys)  # fmt: skip
+        raise CheckpointError(f"checkpoint {path} is of another model or config ({what})")
+    return str(path)
 
 
 def _clean(d: dict[str, float]) -> dict[str, float | None]:
@@ -92,7 +168,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     """Train (or resume) one configuration; returns what it writes to ``<run dir>/metrics.json``."""
     t0 = time.time()
     out_dir = Path(HydraConfig.get().runtime.output_dir) if HydraConfig.initialized() else Path(cfg.get("out_dir", "."))
-    out_dir.mkdir(parents=True, exist_ok=True)
+    check_run_config(cfg, out_dir)
     L.seed_everything(cfg.seed, workers=True)
     model, objective = build_model(cfg)
     module = VmfContactModule(
@@ -101,14 +177,22 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         plot_dir=str(out_dir),
     )  # fmt: skip
     module.run_config = OmegaConf.to_container(cfg, resolve=True)
-    datamodule = hydra.utils.instantiate(cfg.data, _convert_="all")
+    try:
+        datamodule = hydra.utils.instantiate(cfg.data, _convert_="all")
+    except InstantiationException as e:
+        raise TrainConfigError(str(e.__cause__ or e).splitlines()[0]) from e
+    datamodule.prepare_data()
+    datamodule.setup("fit")  # finds missing or bad scene files now, not mid-training
     ckpt_dir = out_dir / "checkpoints"
-    checkpoint = ModelCheckpoint(dirpath=ckpt_dir, save_last=True, save_top_k=0, every_n_train_steps=max(1, min(500, cfg.max_steps)))
-    trainer = hydra.utils.instantiate(cfg.trainer, logger=_logger(cfg), callbacks=[checkpoint])
-    ckpt_path = cfg.get("ckpt_path")
-    if ckpt_path == "last":
-        ckpt_path = str(ckpt_dir / "last.ckpt") if (ckpt_dir / "last.ckpt").exists() else None
-    trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
+    for stale in remove_stale_temporaries(ckpt_dir):
+        print(f"[vmfcontact] removed {stale}, left by a run killed while writing a checkpoint", file=sys.stderr)
+    ckpt_path = resume_checkpoint(cfg.get("ckpt_path"), ckpt_dir, module)
+    every = min(int(cfg.get("checkpoint_every") or 500), int(cfg.max_steps))
+    checkpoint = ModelCheckpoint(dirpath=ckpt_dir, save_last=True, save_top_k=0, every_n_train_steps=every)
+    trainer = hydra.utils.instantiate(cfg.trainer, logger=_logger(cfg), callbacks=[checkpoint], plugins=[AtomicCheckpointIO()])
+    if getattr(datamodule, "sample_seed", None) is not None:  # ResumableSampler resumes mid-epoch (Lightning can't tell)
+        warnings.filterwarnings("ignore", message="You're resuming from a checkpoint that ended before the epoch ended")
+    trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path, weights_only=True)
     trainer.validate(module, datamodule=datamodule, verbose=False)
     if cfg.get("run_test", True):
         trainer.test(module, datamodule=datamodule, verbose=False)
@@ -131,7 +215,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         **{split: _clean(vals) for split, vals in module.final_metrics.items()},
     }
     _atomic_json(out_dir / "metrics.json", result)
-    OmegaConf.save(cfg, out_dir / "config.yaml")
+    _atomic_text(out_dir / "config.yaml", OmegaConf.to_yaml(cfg))
     print(summary(result, out_dir))
     if int(cfg.clearing.rounds) > 0:
         result["clearing"] = clearing_check(ckpt_dir / "last.ckpt", cfg.clearing, out_dir)

@@ -12,6 +12,12 @@ are sampled, so the contact candidates land on objects and not on the ~75% of th
 ``point_object_ids`` (-1: background)
 come along. Ground-truth surfaces are subsampled to
 ``num_gt_points``. Grasps are padded per batch with a mask.
+
+Reproducibility. With ``sample_seed`` set, every random choice of an item (point subset, rotation, jitter)
+is drawn from ``(sample_seed, epoch, index)`` alone, and the training order of epoch ``e`` is a permutation
+drawn from ``(sample_seed, e)`` (:class:`ResumableSampler`), which starts at the trainer's global step: a
+run resumed from a checkpoint sees exactly the batches an uninterrupted run would, with any number of
+workers. Evaluation items use ``(sample_seed, index)``: the same points every epoch.
 """
 
 from __future__ import annotations
@@ -26,11 +32,12 @@ import lightning as L
 import numpy as np
 import torch
 from torch import Tensor
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import DataLoader, Dataset, Sampler
 
 from vmfcontact.data.scene import SceneFileError, load_scene
 
-__all__ = ["SceneDataset", "SceneDataModule", "collate_scenes", "scene_files", "ensure_dataset"]
+__all__ = ["SceneDataset", "SceneDataModule", "ResumableSampler", "collate_scenes", "scene_files", "ensure_dataset",
+           "check_scene_files"]
 
 GRASP_KEYS = ("grasp_contacts", "grasp_baselines", "grasp_approaches", "grasp_widths")
 
@@ -41,6 +48,9 @@ def scene_files(directory: str | Path) -> list[Path]:
     if not d.is_dir():
         raise FileNotFoundError(f"scene directory {d} does not exist (generate one: python -m vmfcontact.generate out_dir={d})")
     files = sorted(d.glob("scene_*.npz"))
+    for f in [f for f in files if not _is_scene_name(f)]:
+        print(f"[vmfcontact] warning: ignoring {f}: not a scene file name (scene_<index>_v<view>.npz)", file=sys.stderr)
+    files = [f for f in files if _is_scene_name(f)]
     if not files:
         raise FileNotFoundError(f"no scene files (scene_*.npz) in {d}")
     return files
@@ -48,6 +58,62 @@ def scene_files(directory: str | Path) -> list[Path]:
 
 def _scene_index(path: Path) -> int:
     return int(path.stem.split("_")[1])
+
+
+def _is_scene_name(path: Path) -> bool:
+    """``scene_<digits>[_v<digits>].npz`` (not e.g. ``scene_copy.npz``)."""
+    parts = path.stem.split("_")
+    return len(parts) in (2, 3) and parts[1].isdigit() and (len(parts) == 2 or (parts[2][:1] == "v" and parts[2][1:].isdigit()))
+
+
+def check_scene_files(files: Sequence[Path], on_error: str = "raise") -> tuple[list[Path], list[str]]:
+    """Load every file once (validated) before training; returns (good files, problems).
+
+    ``on_error``: ``raise`` (a ``SceneFileError`` naming the first bad file and how many are bad) or ``skip``
+    (a warning naming each bad file; the rest are kept).
+    """
+    good, bad = [], []
+    for f in files:
+        try:
+            if len(load_scene(f).points) == 0:
+                raise SceneFileError(f"{f}: the point cloud is empty")
+            good.append(f)
+        except SceneFileError as e:
+            bad.append(str(e))
+    if bad and on_error == "raise":
+        more = f" (and {len(bad) - 1} more bad file(s))" if len(bad) > 1 else ""
+        raise SceneFileError(f"{bad[0]}{more}; regenerate (python -m vmfcontact.generate) or set data.on_bad_file=skip")
+    for b in bad:
+        print(f"[vmfcontact] warning: skipping bad scene file: {b}", file=sys.stderr, flush=True)
+    return good, bad
+
+
+class ResumableSampler(Sampler):
+    """Training order: epoch ``e`` is the permutation of ``range(n)`` drawn from ``(seed, e)``; yields
+    ``(index, epoch)`` keys for :class:`SceneDataset`.
+
+    ``start_step`` (a callable, evaluated when an epoch's iterator is made; e.g. the trainer's global step)
+    places the stream: step ``s`` is batch ``s % B`` of epoch ``s // B`` (``B`` batches of ``batch_size`` per
+    epoch, the last one possibly short), so a resumed run continues mid-epoch where it stopped.
+    """
+
+    def __init__(self, n: int, batch_size: int, seed: int, start_step: Any = None) -> None:
+        self.n, self.batch_size, self.seed = int(n), int(batch_size), int(seed)
+        self.batches_per_epoch = max(1, math.ceil(self.n / self.batch_size))
+        self.start_step = start_step or (lambda: 0)
+
+    def __len__(self) -> int:
+        return self.n
+
+    def permutation(self, epoch: int) -> np.ndarray:
+        """The order of epoch ``epoch`` ``(n,)``."""
+        return np.random.default_rng([self.seed, epoch]).permutation(self.n)
+
+    def __iter__(self):
+        step = int(self.start_step())
+        epoch, batch = divmod(step, self.batches_per_epoch)
+        for i in self.permutation(epoch)[batch * self.batch_size :]:
+            yield (int(i), epoch)
 
 
 def ensure_dataset(directory: str | Path, num_scenes: int, objects: str, seed: int, extra: Sequence[str] = ()) -> Path:
@@ -76,29 +142,44 @@ class SceneDataset(Dataset):
         rotate: random rotation about the vertical. jitter: std (metres) of Gaussian point jitter, clipped at 3 std.
         min_height: metres; sample only points above it (None: every point). A view with fewer than
         ``MIN_ABOVE`` such points (an empty table) falls back to every point.
+        seed: None: item randomness follows torch's global RNG; else it is drawn from ``(seed, index)``, or
+        ``(seed, epoch, index)`` for a key ``(index, epoch)`` (see :class:`ResumableSampler`).
     """
 
     MIN_ABOVE = 32
 
     def __init__(
         self, files: Sequence[str | Path], num_points: int = 20000, num_gt_points: int = 8192,
-        rotate: bool = False, jitter: float = 0.0, min_height: float | None = None,
+        rotate: bool = False, jitter: float = 0.0, min_height: float | None = None, seed: int | None = None,
     ) -> None:  # fmt: skip
         self.files = [Path(f) for f in files]
         self.num_points, self.num_gt_points = int(num_points), int(num_gt_points)
         self.rotate, self.jitter = bool(rotate), float(jitter)
         self.min_height = None if min_height is None else float(min_height)
+        self.seed = None if seed is None else int(seed)
 
     def __len__(self) -> int:
         return len(self.files)
 
-    def __getitem__(self, i: int) -> dict[str, Tensor]:
+    def _rng(self, key: int | tuple[int, int]) -> tuple[int, np.random.Generator]:
+        if isinstance(key, tuple):
+            i, epoch = int(key[0]), int(key[1])
+            words = [epoch, i]
+        else:
+            i = int(key)
+            words = [i]
+        if self.seed is None:
+            return i, np.random.default_rng(int(torch.randint(0, 2**62, ()).item()))  # follows torch/Lightning seeding
+        return i, np.random.default_rng([self.seed, *words])
+
+    def __getitem__(self, key: int | tuple[int, int]) -> dict[str, Tensor]:
+        """Item ``key`` (an index, or ``(index, epoch)``)."""
+        i, rng = self._rng(key)
         path = self.files[i]
         scene = load_scene(path)
         p = len(scene.points)
         if p == 0:
             raise SceneFileError(f"{path}: the point cloud is empty; cannot sample {self.num_points} points")
-        rng = np.random.default_rng(int(torch.randint(0, 2**62, ()).item()))  # follows torch/Lightning seeding
         pool = np.arange(p)
         if self.min_height is not None:
             above = np.flatnonzero(scene.points[:, 2] > self.min_height)
@@ -160,6 +241,9 @@ class SceneDataModule(L.LightningDataModule):
     ``test_dataloader`` returns ``[in-distribution, out-of-distribution]`` loaders (the second only when
     ``ood_dir`` is set). ``generate`` (a dict: ``num_scenes``, ``objects``, ``seed``, ``ood_objects``,
     ``extra``) makes missing data on the fly with the generator CLI (used by ``experiment=smoke``).
+    ``sample_seed``: reproducible, resumable sampling (see the module docstring; None: torch's global RNG and a
+    shuffling loader). Scene files of the splits a stage uses are loaded once up front: a bad one raises
+    (``on_bad_file=raise``) or is skipped with a warning naming it (``skip``).
     """
 
     def __init__(
@@ -177,8 +261,24 @@ class SceneDataModule(L.LightningDataModule):
         split_seed: int = 0,
         generate: dict | None = None,
         min_height: float | None = None,
+        sample_seed: int | None = None,
+        on_bad_file: str = "raise",
     ) -> None:
         super().__init__()
+        for key, v in (("batch_size", batch_size), ("num_points", num_points), ("num_gt_points", num_gt_points)):
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"data.{key} must be a positive integer, got {v!r}")
+        if isinstance(num_workers, bool) or not isinstance(num_workers, int) or num_workers < 0:
+            raise ValueError(f"data.num_workers must be an integer >= 0, got {num_workers!r}")
+        for key, v in (("val_fraction", val_fraction), ("test_fraction", test_fraction)):
+            if not 0 <= float(v) < 1:
+                raise ValueError(f"data.{key} must be in [0, 1), got {v!r}")
+        if on_bad_file not in ("raise", "skip"):
+            raise ValueError(f"data.on_bad_file must be raise or skip, got {on_bad_file!r}")
+        if not data_dir:
+            raise ValueError("data.data_dir is not set")
+        self.sample_seed, self.on_bad_file = sample_seed, on_bad_file
+        self._checked: dict[Path, bool] = {}
         self.data_dir, self.ood_dir = data_dir, ood_dir
         self.num_points, self.num_gt_points, self.batch_size = num_points, num_gt_points, batch_size
         self.val_fraction, self.test_fraction = val_fraction, test_fraction
@@ -214,12 +314,32 @@ class SceneDataModule(L.LightningDataModule):
         }
         if self.ood_dir:
             self.splits["ood"] = scene_files(self.ood_dir)
+        needed = {"fit": ("train", "val"), "validate": ("val",), "test": ("test", "ood")}.get(stage or "", tuple(self.splits))
+        for split in needed:
+            if split in self.splits:
+                self.splits[split] = self._good(self.splits[split])
+        if "train" in needed and not self.splits["train"]:
+            raise ValueError(f"no usable training scene files in {self.data_dir}")
+
+    def _good(self, files: list[Path]) -> list[Path]:
+        todo = [f for f in files if f not in self._checked]
+        good, _ = check_scene_files(todo, self.on_bad_file)
+        self._checked.update({f: f in set(good) for f in todo})
+        return [f for f in files if self._checked[f]]
+
+    def _start_step(self) -> int:
+        trainer = getattr(self, "trainer", None)
+        return int(trainer.global_step) if trainer is not None else 0
 
     def _loader(self, split: str, train: bool) -> DataLoader:
-        ds = SceneDataset(self.splits[split], self.num_points, self.num_gt_points,
-                          rotate=self.rotate and train, jitter=self.jitter if train else 0.0, min_height=self.min_height)  # fmt: skip
-        return DataLoader(ds, batch_size=self.batch_size, shuffle=train, num_workers=self.num_workers,
-                          collate_fn=collate_scenes, drop_last=False, persistent_workers=self.num_workers > 0)  # fmt: skip
+        ds = SceneDataset(self.splits[split], self.num_points, self.num_gt_points, rotate=self.rotate and train,
+                          jitter=self.jitter if train else 0.0, min_height=self.min_height, seed=self.sample_seed)  # fmt: skip
+        sampler = None
+        if train and self.sample_seed is not None:
+            sampler = ResumableSampler(len(ds), self.batch_size, self.sample_seed, self._start_step)
+        return DataLoader(ds, batch_size=self.batch_size, shuffle=train and sampler is None, sampler=sampler,
+                          num_workers=self.num_workers, collate_fn=collate_scenes, drop_last=False,
+                          persistent_workers=self.num_workers > 0)  # fmt: skip
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", True)

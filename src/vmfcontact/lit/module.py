@@ -12,6 +12,7 @@ from torch import Tensor
 from torchmetrics import MeanMetric
 from torchmetrics.classification import BinaryAveragePrecision
 
+from vmfcontact.checkpoint import rng_state, set_rng_state
 from vmfcontact.metrics import Sparsification, angular_error_deg, plot_sparsification
 from vmfcontact.nn.model import GraspOutput, VmfContact
 from vmfcontact.objective import GraspObjective
@@ -119,6 +120,8 @@ class VmfContactModule(L.LightningModule):
         self.final_metrics: dict[str, dict[str, float]] = {}
         self.run_config: dict | None = None  # the composed Hydra config, stored in checkpoints
         self.start_step = 0  # the step training (re)started from
+        self._eval_rng: dict[str, Any] | None = None  # training's RNG states while evaluating
+        self._resume_rng: dict[str, Any] | None = None  # RNG states of a loaded checkpoint, applied at train start
         self.save_hyperparameters(ignore=["model", "objective"])
 
     # ------------------------------------------------------------------------------------ forward
@@ -137,6 +140,37 @@ class VmfContactModule(L.LightningModule):
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         if self.run_config is not None:
             checkpoint["vmfcontact_config"] = self.run_config
+        # the global RNG states as training left them (evaluation runs on a fork, see _fork_rng)
+        checkpoint["vmfcontact_rng"] = rng_state() if self._eval_rng is None else self._eval_rng
+
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        self._resume_rng = checkpoint.get("vmfcontact_rng")
+
+    # evaluation (validation, test, the sanity check) draws from a fixed seed and leaves training's RNG untouched,
+    # so evaluating does not change the training that follows and a resumed run matches an uninterrupted one
+    EVAL_SEED = 12345
+
+    def _fork_rng(self) -> None:
+        if self._eval_rng is None:
+            self._eval_rng = rng_state()
+            torch.manual_seed(self.EVAL_SEED)
+
+    def _join_rng(self) -> None:
+        if self._eval_rng is not None:
+            set_rng_state(self._eval_rng)
+            self._eval_rng = None
+
+    def on_validation_start(self) -> None:
+        self._fork_rng()
+
+    def on_validation_end(self) -> None:
+        self._join_rng()
+
+    def on_test_start(self) -> None:
+        self._fork_rng()
+
+    def on_test_end(self) -> None:
+        self._join_rng()
 
     # ----------------------------------------------------------------------------------- training
     def training_step(self, batch: dict[str, Tensor], batch_idx: int) -> Tensor:
@@ -164,8 +198,13 @@ class VmfContactModule(L.LightningModule):
 
     def on_train_start(self) -> None:
         self.start_step = int(self.global_step)
+        if self._resume_rng is not None:  # resumed: continue the RNG streams where the checkpoint left them
+            set_rng_state(self._resume_rng)
+            self._resume_rng = None
 
-    def on_train_batch_end(self, outputs: Any, batch: Any, batch_idx: int) -> None:
+    def optimizer_step(self, *args: Any, **kwargs: Any) -> None:
+        """The optimiser step, then the flow's Lipschitz power iterations (before any checkpoint of this step)."""
+        super().optimizer_step(*args, **kwargs)
         if self.model.flow is not None:
             self.model.flow.update_lipschitz(self.lipschitz_iterations)
 

@@ -1,0 +1,159 @@
+"""Checkpoints that load without running code, written atomically, with the RNG state needed for exact resume.
+
+* :func:`read_checkpoint` reads with ``torch.load(weights_only=True)``: tensors, numbers, strings and plain
+  containers only; a pickled object of any other type is refused and never constructed.
+* :func:`check_model_config` refuses a stored config whose ``_target_`` (at any depth of the parts that are
+  instantiated: ``encoder``, ``loss``, ``flow``, ``model``) is not one of this package's model classes
+  (:data:`MODEL_TARGETS`), any other Hydra special key, and any ``${...}`` interpolation (resolvers run code).
+* :class:`AtomicCheckpointIO` writes ``<name>.tmp-<pid>`` beside the target, fsyncs and renames: a run killed
+  mid-write leaves the previous checkpoint intact and its temporary file in the run directory.
+* :func:`rng_state` / :func:`set_rng_state`: Python, NumPy and torch global RNG states as plain data.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import random
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from lightning.pytorch.plugins.io import TorchCheckpointIO
+
+__all__ = ["CheckpointError", "MODEL_TARGETS", "read_checkpoint", "check_model_config", "AtomicCheckpointIO",
+           "rng_state", "set_rng_state", "remove_stale_temporaries"]  # fmt: skip
+
+# the only classes a stored config may name (those the conf/ groups encoder, loss, flow and model use)
+MODEL_TARGETS = frozenset({
+    "vmfcontact.nn.encoders.PointNet2Encoder",
+    "vmfcontact.nn.encoders.PointNeXtEncoder",
+    "vmfcontact.nn.encoders.SPoTrEncoder",
+    "vmfcontact.nn.flow.DensityFlow",
+    "vmfcontact.nn.heads.ContactHeads",
+    "vmfcontact.nn.folding.FoldingHead",
+    "vmfcontact.objective.GraspObjective",
+})  # fmt: skip
+MODEL_SECTIONS = ("encoder", "loss", "flow", "model")
+# Hydra keys other than _target_ that change what instantiate does (_args_ feeds positional arguments,
+# _partial_/_convert_/_recursive_ are harmless only with an allowed target; refused to keep the check simple)
+_SPECIAL = ("_args_", "_partial_", "_convert_", "_recursive_")
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that is missing, unreadable, unsafe or not one of vmfcontact's; the message names the file."""
+
+
+def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+    """The checkpoint dict at ``path``, loaded with ``weights_only=True`` onto the CPU.
+
+    Raises :class:`CheckpointError` naming the file when it is missing, truncated, not a dict, or holds a
+    pickled object that is not plain data (refused: nothing of it is constructed or run).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path} does not exist")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        first = str(e).strip().splitlines()
+        detail = next((ln.strip() for ln in first if "GLOBAL" in ln or "Unsupported" in ln), first[0] if first else "")
+        raise CheckpointError(f"checkpoint {path} refused: it holds pickled objects that are not plain data "
+                              f"(weights_only load: {detail[:200]})") from e  # fmt: skip
+    except Exception as e:  # truncated or foreign files raise many different errors
+        raise CheckpointError(f"cannot read checkpoint {path}: {type(e).__name__}: {str(e).strip()[:200]}") from e
+    if not isinstance(ckpt, dict):
+        raise CheckpointError(f"checkpoint {path} holds a {type(ckpt).__name__}, not a checkpoint dict")
+    return ckpt
+
+
+def _walk(node: Any, key: str):
+    if isinstance(node, Mapping):
+        for k, v in node.items():
+            yield from _walk(v, f"{key}.{k}")
+        yield key, node
+    elif isinstance(node, Sequence) and not isinstance(node, (str, bytes)):
+        for i, v in enumerate(node):
+            yield from _walk(v, f"{key}[{i}]")
+    else:
+        yield key, node
+
+
+def check_model_config(cfg: Any, source: str | os.PathLike = "config") -> None:
+    """Refuse a stored config that would make ``build_model`` instantiate anything but :data:`MODEL_TARGETS`.
+
+    Raises :class:`CheckpointError` naming ``source`` and the key (e.g. ``loss._target_``).
+    """
+    if not isinstance(cfg, Mapping):
+        raise CheckpointError(f"{source}: the stored config is a {type(cfg).__name__}, not a mapping")
+    for key, value in _walk(cfg, ""):
+        key = key.lstrip(".")
+        if isinstance(value, str) and "${" in value:
+            raise CheckpointError(f"{source}: refused config key {key}: interpolation {value[:80]!r} (stored configs are resolved)")
+    for section in MODEL_SECTIONS:
+        for key, node in _walk(cfg.get(section), section):
+            if not isinstance(node, Mapping):
+                continue
+            for special in _SPECIAL:
+                if special in node:
+                    raise CheckpointError(f"{source}: refused config key {key}.{special} (not allowed in a stored config)")
+            if "_target_" in node and node["_target_"] not in MODEL_TARGETS:
+                raise CheckpointError(f"{source}: refused config key {key}._target_ = {str(node['_target_'])[:120]!r}: "
+                                      "not one of vmfcontact's model classes")  # fmt: skip
+        # keys outside the model sections are never instantiated by load_checkpoint
+
+
+def remove_stale_temporaries(directory: str | os.PathLike) -> list[Path]:
+    """Delete ``*.tmp-<pid>`` files a killed run left in ``directory``; returns them."""
+    d = Path(directory)
+    stale = sorted(d.glob("*.tmp-*")) if d.is_dir() else []
+    for p in stale:
+        p.unlink(missing_ok=True)
+    return stale
+
+
+class AtomicCheckpointIO(TorchCheckpointIO):
+    """Lightning checkpoint IO that never leaves a partial checkpoint: temporary file beside it, fsync, rename."""
+
+    def save_checkpoint(self, checkpoint: dict[str, Any], path: str | os.PathLike, storage_options: Any = None) -> None:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
+        try:
+            with open(tmp, "wb") as f:
+                torch.save(checkpoint, f)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
+
+    def load_checkpoint(self, path: str | os.PathLike, map_location: Any = None, weights_only: bool | None = None) -> dict[str, Any]:
+        return read_checkpoint(path)
+
+
+def rng_state() -> dict[str, Any]:
+    """Python, NumPy and torch (CPU, and CUDA when initialised) global RNG states, as tensors and plain data."""
+    kind, keys, pos, has_gauss, gauss = np.random.get_state()
+    state: dict[str, Any] = {
+        "python": random.getstate(),
+        "numpy": {"kind": kind, "keys": torch.from_numpy(keys.astype(np.int64)), "pos": int(pos),
+                  "has_gauss": int(has_gauss), "gauss": float(gauss)},  # fmt: skip
+        "torch": torch.get_rng_state(),
+    }
+    if torch.cuda.is_available() and torch.cuda.is_initialized():
+        state["cuda"] = torch.cuda.get_rng_state_all()
+    return state
+
+
+def set_rng_state(state: Mapping[str, Any]) -> None:
+    """Restore what :func:`rng_state` returned."""
+    v, internal, gauss = state["python"]
+    random.setstate((v, tuple(internal), gauss))
+    n = state["numpy"]
+    np.random.set_state((n["kind"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["gauss"]))
+    torch.set_rng_state(state["torch"])
+    if "cuda" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda"])
