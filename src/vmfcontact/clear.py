@@ -54,8 +54,16 @@ def run(cfg: dict[str, Any]) -> dict[str, Any]:
 
     if cfg["scene"] not in ("pile", "packed"):
         raise ValueError(f"scene must be 'pile' or 'packed', got {cfg['scene']!r}")
-    if int(cfg["rounds"]) < 1:
-        raise ValueError(f"rounds must be >= 1, got {cfg['rounds']}")
+    from vmfcontact.cli import check_output_path
+
+    for key in ("rounds", "objects_per_round"):
+        v = cfg[key]
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise ValueError(f"{key} must be an integer >= 1, got {v!r}")
+    if cfg.get("out"):  # checked before the rounds run: nothing is half-written
+        check_output_path(cfg["out"], "out", (".json",))
+    if cfg.get("frames"):
+        check_output_path(cfg["frames"], "frames", (".gif", ".png"))
     sim = GenConfig.from_dict({**cfg["sim"], "scene": {**cfg["sim"]["scene"], "layout": cfg["scene"]}})
     protocol = ClearingConfig(objects_per_round=int(cfg["objects_per_round"]), sim=sim, **cfg["protocol"])
     policy = make_policy(cfg)
@@ -107,7 +115,7 @@ def main() -> None:
     def _main(cfg: DictConfig) -> None:
         try:
             run(OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True))
-        except (FileNotFoundError, ValueError) as e:
+        except (OSError, ValueError) as e:  # also CheckpointError, MeshError, an unwritable out
             raise SystemExit(f"[vmfcontact.clear] error: {e}") from e
 
     _main()

@@ -103,23 +103,63 @@ def scene_status(out_dir: Path, index: int, num_views: int, seed: int | None = N
     return "ok", ""
 
 
+class GenerateError(ValueError):
+    """An option, input or output directory the generator cannot use; the message names the key or file."""
+
+
+def _read_manifest(path: Path) -> dict[str, Any]:
+    try:
+        m = json.loads(path.read_text())
+        if not isinstance(m, dict):
+            raise ValueError(f"a {type(m).__name__}, not an object")
+        if "seed" in m and "sim" in m and "start_index" in m and "num_scenes" in m:
+            return m
+        raise ValueError("keys seed/start_index/num_scenes/sim missing")
+    except (ValueError, OSError) as e:  # JSONDecodeError is a ValueError
+        raise GenerateError(f"{path} is corrupt ({e}); delete it (the scene files are kept and re-checked)") from e
+
+
+def _int_option(cfg: dict[str, Any], key: str, minimum: int) -> int:
+    v = cfg[key]
+    if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
+        raise GenerateError(f"{key} must be an integer >= {minimum}, got {v!r}")
+    return v
+
+
+def _writable_dir(d: Path, key: str) -> None:
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        probe = d / f".write-test-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise GenerateError(f"{key}={d} is not a writable directory ({e.strerror or e})") from e
+
+
 def validate_dir(directory: str | os.PathLike) -> int:
     """Check every scene file in a directory (and completeness against ``dataset.json``); prints a report,
-    returns the number of problems."""
+    returns the number of problems. A missing directory or one without scene files raises ``GenerateError``;
+    a view with no points counts as invalid."""
     directory = Path(directory)
+    if not directory.is_dir():
+        raise GenerateError(f"validate={directory}: no such directory")
     files = sorted(directory.glob("scene_*.npz"))
+    manifest = directory / "dataset.json"
+    if not files and not manifest.exists():
+        raise GenerateError(f"validate={directory}: no scene files (scene_*.npz) and no dataset.json")
     bad, grasps, points = [], [], []
     for f in files:
         try:
             d = load_scene(f)
+            if len(d.points) == 0:
+                raise SceneFileError(f"{f}: the view has no points")
             grasps.append(len(d.grasp_widths))
             points.append(len(d.points))
         except SceneFileError as e:
             bad.append(str(e))
     missing: list[str] = []
-    manifest = directory / "dataset.json"
     if manifest.exists():
-        m = json.loads(manifest.read_text())
+        m = _read_manifest(manifest)
         for i in range(m["start_index"], m["start_index"] + m["num_scenes"]):
             for v in range(m["sim"]["num_views"]):
                 if not (directory / scene_filename(i, v)).exists():
@@ -145,11 +185,17 @@ def run(cfg: dict[str, Any]) -> dict[str, Any]:
 
     unknown = set(cfg) - _TOP_KEYS
     if unknown:
-        raise ValueError(f"unknown option(s) {sorted(unknown)}; allowed: {sorted(_TOP_KEYS)}")
+        raise GenerateError(f"unknown option(s) {sorted(unknown)}; allowed: {sorted(_TOP_KEYS)}")
+    for key, minimum in (("num_scenes", 1), ("start_index", 0), ("seed", 0), ("workers", 1)):
+        _int_option(cfg, key, minimum)
+    if not cfg.get("out_dir"):
+        raise GenerateError("out_dir is not set (out_dir=DIR)")
     sim = GenConfig.from_dict(cfg["sim"])  # fails early, with a clear message, on unknown options
-    objects = load_object_set(cfg["objects"])
     out_dir = Path(cfg["out_dir"])
-    out_dir.mkdir(parents=True, exist_ok=True)
+    _writable_dir(out_dir, "out_dir")
+    mpath = out_dir / "dataset.json"
+    old = _read_manifest(mpath) if mpath.exists() else None
+    objects = load_object_set(cfg["objects"])
     for stale in out_dir.glob(".scene_*.tmp-*"):  # left by a killed run
         stale.unlink()
     seed, start, n = int(cfg["seed"]), int(cfg["start_index"]), int(cfg["num_scenes"])
@@ -161,9 +207,7 @@ def run(cfg: dict[str, Any]) -> dict[str, Any]:
         "sim": sim.to_dict(),
         "rejected_meshes": objects.rejected,
     }
-    mpath = out_dir / "dataset.json"
-    if mpath.exists():
-        old = json.loads(mpath.read_text())
+    if old is not None:
         if old.get("seed") != seed or old.get("sim") != json.loads(json.dumps(sim.to_dict())):
             print(
                 f"warning: {mpath} was written with a different seed or sim config; existing files with "
@@ -249,9 +293,16 @@ def main() -> None:
 
     @hydra.main(config_path=CONF_DIR, config_name="generate", version_base="1.3")
     def _main(cfg: DictConfig) -> None:
-        if cfg.get("validate"):
-            sys.exit(1 if validate_dir(cfg.validate) else 0)
-        run(OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True))
+        # expected failures (bad options, no usable objects, unwritable out_dir, corrupt dataset.json, a
+        # simulator error) end in one line and exit status 1, not a traceback
+        try:
+            if cfg.get("validate") is not None:
+                if not str(cfg.validate).strip():
+                    raise GenerateError("validate= needs a directory (validate=DIR)")
+                sys.exit(1 if validate_dir(cfg.validate) else 0)
+            run(OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True))
+        except (OSError, ValueError, RuntimeError) as e:  # GenerateError, MeshError, SceneFileError are ValueErrors
+            sys.exit(f"[vmfcontact.generate] error: {e}")
 
     _main()
 

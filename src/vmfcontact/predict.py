@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from vmfcontact.cli import parse_key_values
+from vmfcontact.cli import check_device, check_output_path, parse_float, parse_floats, parse_int, parse_key_values
 from vmfcontact.geometry import contact_grasp_to_pose
 from vmfcontact.geometry.collision import swept_hand_collisions
 from vmfcontact.geometry.normals import estimate_normals
@@ -356,10 +356,17 @@ def load_cloud(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | None, 
     if ext in (".ply", ".pcd"):
         import open3d as o3d
 
+        from vmfcontact.cloud_io import check_cloud_file
+
+        announced = check_cloud_file(path)  # open3d pads a truncated file with zeros
         pc = o3d.io.read_point_cloud(str(path), format="auto", print_progress=False)
         pts = np.asarray(pc.points)
         if len(pts) == 0:
             raise ValueError(f"{path}: no points read (empty or not a valid {ext} file)")
+        if len(pts) != announced:
+            raise ValueError(f"{path}: the header announces {announced} points, {len(pts)} were read")
+        if not np.isfinite(pts).all():
+            raise ValueError(f"{path}: {int((~np.isfinite(pts)).any(1).sum())} point(s) with NaN or infinite coordinates")
         return pts, (np.asarray(pc.normals) if pc.has_normals() else None), None
     try:
         if ext == ".npy":
@@ -406,6 +413,21 @@ _ARGS = {"ckpt", "input", "out", "render", "top", "min_score", "sort", "device",
          "collision_check", "table_height"}  # fmt: skip
 
 
+def _read_pose(path: str) -> np.ndarray:
+    """A camera pose file (.npy, 4x4 camera to world, finite); ``ValueError`` naming the file."""
+    try:
+        pose = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"camera_pose={path}: no such file") from None
+    except (OSError, ValueError, EOFError) as e:
+        raise ValueError(f"camera_pose={path}: not a .npy array ({type(e).__name__}: {e})") from None
+    if not isinstance(pose, np.ndarray) or pose.shape != (4, 4):
+        raise ValueError(f"camera_pose={path}: expected a 4x4 array, got shape {getattr(pose, 'shape', None)}")
+    if not np.isfinite(pose).all():
+        raise ValueError(f"camera_pose={path}: the pose has NaN or infinite entries")
+    return pose.astype(np.float64)
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """CLI (see the module docstring). Prints the top grasps; returns a summary dict."""
     a = parse_key_values(sys.argv[1:] if argv is None else argv, _ARGS, ("ckpt", "input"),
@@ -414,22 +436,28 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         sort = a.get("sort", "score")
         if sort not in RANKINGS:
             raise ValueError(f"sort must be one of {RANKINGS}, got {sort!r}")
-        top, min_score, seed = int(a.get("top", 20)), float(a.get("min_score", 0.0)), int(a.get("seed", 0))
-        viewpoint = [float(v) for v in a["viewpoint"].split(",")] if "viewpoint" in a else None
-        camera_pose = np.load(a["camera_pose"]) if "camera_pose" in a else None
+        top = parse_int(a.get("top", "20"), "top", 0)
+        min_score, seed = parse_float(a.get("min_score", "0"), "min_score"), parse_int(a.get("seed", "0"), "seed")
+        viewpoint = parse_floats(a["viewpoint"], "viewpoint", 3) if "viewpoint" in a else None
+        camera_pose = _read_pose(a["camera_pose"]) if "camera_pose" in a else None
         check = a.get("collision_check", "true").lower()
         if check not in ("true", "false"):
             raise ValueError(f"collision_check must be true or false, got {a['collision_check']!r}")
-        table_height = None if a.get("table_height", "fit") == "fit" else float(a["table_height"])
+        table_height = None if a.get("table_height", "fit") == "fit" else parse_float(a["table_height"], "table_height")
+        device = check_device(a.get("device", "cpu"))
+        if "out" in a:  # outputs are checked before any work: nothing is half-written
+            check_output_path(a["out"], "out", (".npz",))
+        if "render" in a:
+            check_output_path(a["render"], "render", (".png", ".jpg", ".pdf", ".svg"))
         points, normals, scene = load_cloud(a["input"])
         if scene is not None and camera_pose is None and viewpoint is None:
             viewpoint = scene.camera_pose[:3, 3]  # a scene file is in world coordinates; its camera is known
-        predictor = GraspPredictor.from_checkpoint(a["ckpt"], device=a.get("device", "cpu"))
+        predictor = GraspPredictor.from_checkpoint(a["ckpt"], device=device)
         if scene is not None and "table_height" not in a:
             table_height = 0.0  # a scene file's world frame has its table at z = 0
         grasps = predictor.predict(points, normals, camera_pose=camera_pose, viewpoint=viewpoint, seed=seed,
                                    table_height=table_height, collision_check=check == "true")  # fmt: skip
-    except (FileNotFoundError, ValueError) as e:
+    except (OSError, ValueError) as e:
         raise SystemExit(f"[vmfcontact.predict] error: {e}") from e
     shown = grasps.threshold(min_score=min_score).ranked(sort)[:top]
     print(f"[vmfcontact.predict] {len(points)} points -> {len(grasps)} grasps; {len(shown)} best by {sort} "
@@ -440,9 +468,6 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         print(f"  {i:4d}  {shown.scores[i]:.3f}  {1000 * shown.widths[i]:8.1f}  {shown.kappa[i]:5.1f}  "
               f"{shown.log_evidence[i]:5.1f}  {shown.posterior_kappa[i]:10.1f}  ({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f})")  # fmt: skip
     summary: dict[str, Any] = {"num_points": len(points), "num_grasps": len(grasps), "shown": len(shown)}
-    if "out" in a:
-        summary["out"] = str(grasps.ranked(sort).save(a["out"]))
-        print(f"  all grasps (ranked by {sort}): {summary['out']}")
     if scene is not None:
         m = match_to_ground_truth(shown, scene.grasp_contacts, scene.grasp_baselines)
         summary["match"] = {k: v for k, v in m.items() if not isinstance(v, np.ndarray)}
@@ -452,13 +477,19 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             print(f"  nearest ground-truth grasp of the {len(shown)} shown: median distance "
                   f"{1000 * m['median_distance']:.1f} mm, median baseline error {m['median_angle_deg']:.1f} deg, "
                   f"{100 * m['within_radius']:.0f}% within 2 cm")  # fmt: skip
-    if "render" in a:
-        from vmfcontact.viz import render_grasps
+    try:  # the picture first: the grasps file is written only when everything else worked
+        if "render" in a:
+            from vmfcontact.viz import render_grasps
 
-        gt = None if scene is None else (scene.grasp_contacts, scene.grasp_baselines, scene.grasp_approaches, scene.grasp_widths)
-        world = points if camera_pose is None else points @ camera_pose[:3, :3].T + camera_pose[:3, 3]
-        summary["render"] = str(render_grasps(world, shown, a["render"], gt=gt, title=Path(a["input"]).name))
-        print(f"  picture: {summary['render']}")
+            gt = None if scene is None else (scene.grasp_contacts, scene.grasp_baselines, scene.grasp_approaches, scene.grasp_widths)
+            world = points if camera_pose is None else points @ camera_pose[:3, :3].T + camera_pose[:3, 3]
+            summary["render"] = str(render_grasps(world, shown, a["render"], gt=gt, title=Path(a["input"]).name))
+            print(f"  picture: {summary['render']}")
+        if "out" in a:
+            summary["out"] = str(grasps.ranked(sort).save(a["out"]))
+            print(f"  all grasps (ranked by {sort}): {summary['out']}")
+    except (OSError, ValueError) as e:
+        raise SystemExit(f"[vmfcontact.predict] error: {e}") from e
     return summary
 
 

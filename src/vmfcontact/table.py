@@ -259,9 +259,12 @@ def to_csv(t: dict[str, Any]) -> str:
 
 def _atomic_write(path: Path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def write_table(runs_dir: str | Path, out: str | Path | None = None) -> tuple[str, dict[str, Any]]:
@@ -288,8 +291,15 @@ def main(argv: list[str] | None = None) -> str:
     if "runs_dir" not in args:
         raise SystemExit("usage: python -m vmfcontact.table runs_dir=DIR [out=DIR]")
     try:
+        if "out" in args:
+            out = Path(args["out"])
+            if out.exists() and not out.is_dir():
+                raise ValueError(f"out={out} is a file; give a directory for table.md and table.csv")
+            from vmfcontact.cli import check_output_path
+
+            check_output_path(out / "table.md", "out")
         md, _ = write_table(args["runs_dir"], args.get("out"))
-    except FileNotFoundError as e:
+    except (OSError, ValueError) as e:
         raise SystemExit(f"[vmfcontact.table] error: {e}") from e
     print(md)
     return md

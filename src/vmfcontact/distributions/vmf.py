@@ -219,7 +219,8 @@ def posterior_update(
       at all) ``mu_post = mu0`` and ``kappa_post = 0``.
     * ``exact=False``: the paper's form ``mu_post = eta / (k0 + m)``, ``kappa_post = k0 + m``.
       ``mu_post`` is *not* unit unless mu is parallel to mu0; both forms share ``kappa_post mu_post = eta``
-      and ``kappa_post`` differs by at most ``2 min(k0, m)``. Where ``k0 + m = 0``, ``mu_post = mu0``.
+      and ``kappa_post`` differs by at most ``2 min(k0, m)``. Where ``k0 + m`` is 0 or denormal (below the
+      dtype's smallest normal number), ``mu_post = mu0``.
     """
     mu0 = _direction("mu0", mu0)
     mu = _direction("mu", mu)
@@ -235,7 +236,8 @@ def posterior_update(
         mu_post = torch.where(empty, mu0.expand_as(eta), eta * safe2.rsqrt())
         return mu_post, kappa_post
     total = (kappa0 + evidence).unsqueeze(-1).expand(eta.shape[:-1] + (1,))
-    empty = total <= 0
+    # below the smallest normal number the division's gradient (-eta / total^2) overflows to inf/NaN
+    empty = total <= torch.finfo(total.dtype).tiny
     safe = torch.where(empty, torch.ones_like(total), total)
     mu_post = torch.where(empty, mu0.expand_as(eta), eta / safe)
     return mu_post, total.squeeze(-1)

@@ -43,6 +43,15 @@ class CameraConfig:
             raise ValueError(f"camera.renderer must be auto, egl or tiny, got {self.renderer!r}")
         if self.noise not in ("dex", "none"):
             raise ValueError(f"camera.noise must be 'dex' or 'none', got {self.noise!r}")
+        for key in ("width", "height"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"sim.camera.{key} must be a positive integer (pixels), got {v!r}")
+        for key in ("fx", "fy", "near", "far"):
+            if not (isinstance(getattr(self, key), (int, float)) and getattr(self, key) > 0):
+                raise ValueError(f"sim.camera.{key} must be > 0, got {getattr(self, key)!r}")
+        if self.near >= self.far:
+            raise ValueError(f"sim.camera.near ({self.near}) must be below sim.camera.far ({self.far})")
 
 
 def intrinsics(cfg: CameraConfig) -> np.ndarray:

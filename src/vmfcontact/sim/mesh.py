@@ -160,12 +160,38 @@ def load_mesh(path: str | os.PathLike, scale: float | tuple[float, float, float]
     return mesh
 
 
+def mesh_cache_dir() -> Path:
+    """The per-user mesh cache: ``$VMFCONTACT_CACHE_DIR/meshes``, else ``$XDG_CACHE_HOME`` or ``~/.cache``
+    ``/vmfcontact/meshes``; where that cannot be made, ``<tmp>/vmfcontact-meshes-<uid>`` (mode 0700, refused
+    when another user owns it). Never a shared, world-writable folder."""
+    root = os.environ.get("VMFCONTACT_CACHE_DIR")
+    if root:
+        base = Path(root)
+    else:
+        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "vmfcontact"
+    d = base / "meshes"
+    try:
+        d.mkdir(parents=True, exist_ok=True, mode=0o700)
+        if os.access(d, os.W_OK | os.X_OK):
+            return d
+    except OSError:
+        pass
+    uid = os.getuid() if hasattr(os, "getuid") else os.getpid()
+    d = Path(tempfile.gettempdir()) / f"vmfcontact-meshes-{uid}"
+    d.mkdir(mode=0o700, exist_ok=True)
+    st = d.stat()
+    if hasattr(os, "getuid") and (st.st_uid != os.getuid() or st.st_mode & 0o022):
+        raise MeshError(f"mesh cache {d} belongs to another user or is writable by others; set VMFCONTACT_CACHE_DIR")
+    return d
+
+
 def write_obj(mesh: Mesh, directory: str | os.PathLike | None = None) -> str:
-    """Write the pieces as one OBJ (one "o" per hull) into a cache directory; returns its path.
+    """Write the pieces as one OBJ (one "o" per hull) into a cache directory (default :func:`mesh_cache_dir`);
+    returns its path.
 
     The name is the content hash, the write atomic, so concurrent workers can share the cache.
     """
-    directory = Path(directory or Path(tempfile.gettempdir()) / "vmfcontact-meshes")
+    directory = Path(directory) if directory else mesh_cache_dir()
     directory.mkdir(parents=True, exist_ok=True)
     out = directory / f"{mesh.digest()}.obj"
     if out.exists():

@@ -89,9 +89,12 @@ def spec_from_urdf(urdf: str | os.PathLike, scale: float = 1.0) -> ObjectSpec:
     if mesh_el is None or not mesh_el.get("filename"):
         raise MeshError(f"{urdf}: URDF has no mesh geometry")
     fname = mesh_el.get("filename").replace("package://", "")
-    own = [float(x) for x in mesh_el.get("scale", "1 1 1").split()]
     mass_el = root.find(".//inertial/mass")
-    mass = float(mass_el.get("value", 0.1)) if mass_el is not None else 0.1
+    try:
+        own = [float(x) for x in mesh_el.get("scale", "1 1 1").split()]
+        mass = float(mass_el.get("value", 0.1)) if mass_el is not None else 0.1
+    except ValueError as e:
+        raise MeshError(f"{urdf}: bad number in the URDF's mesh scale or inertial mass ({e})") from e
     mass = float(np.clip(mass, 0.02, 1.0)) if np.isfinite(mass) else 0.1
     return ObjectSpec(
         name=root.get("name", urdf.stem),
