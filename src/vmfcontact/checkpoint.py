@@ -37,9 +37,8 @@ MODEL_TARGETS = frozenset({
     "vmfcontact.objective.GraspObjective",
 })  # fmt: skip
 MODEL_SECTIONS = ("encoder", "loss", "flow", "model")
-# Hydra keys other than _target_ that change what instantiate does (_args_ feeds positional arguments,
-# _partial_/_convert_/_recursive_ are harmless only with an allowed target; refused to keep the check simple)
-_SPECIAL = ("_args_", "_partial_", "_convert_", "_recursive_")
+# Hydra keys other than _target_: _args_ (positional arguments) is refused; the flags are allowed with plain values
+_FLAGS = {"_convert_": ("none", "partial", "object", "all"), "_recursive_": (True, False), "_partial_": (True, False)}
 
 
 class CheckpointError(ValueError):
@@ -96,9 +95,11 @@ def check_model_config(cfg: Any, source: str | os.PathLike = "config") -> None:
         for key, node in _walk(cfg.get(section), section):
             if not isinstance(node, Mapping):
                 continue
-            for special in _SPECIAL:
-                if special in node:
-                    raise CheckpointError(f"{source}: refused config key {key}.{special} (not allowed in a stored config)")
+            if "_args_" in node:
+                raise CheckpointError(f"{source}: refused config key {key}._args_ (not allowed in a stored config)")
+            for flag, allowed in _FLAGS.items():
+                if flag in node and node[flag] not in allowed:
+                    raise CheckpointError(f"{source}: refused config key {key}.{flag} = {node[flag]!r} (allowed: {allowed})")
             if "_target_" in node and node["_target_"] not in MODEL_TARGETS:
                 raise CheckpointError(f"{source}: refused config key {key}._target_ = {str(node['_target_'])[:120]!r}: "
                                       "not one of vmfcontact's model classes")  # fmt: skip
