@@ -7,7 +7,7 @@ import os
 from collections.abc import Iterable
 from pathlib import Path
 
-__all__ = ["parse_key_values", "check_output_path", "parse_floats", "parse_int", "parse_float", "check_device"]
+__all__ = ["parse_key_values", "check_output_path", "check_writable_dir", "parse_floats", "parse_int", "parse_float", "check_device"]
 
 
 def check_output_path(path: str | os.PathLike, key: str, suffixes: Iterable[str] = ()) -> Path:
@@ -27,6 +27,19 @@ def check_output_path(path: str | os.PathLike, key: str, suffixes: Iterable[str]
     if path.exists() and not os.access(path, os.W_OK):
         raise ValueError(f"{key}={path}: the file exists and is not writable")
     return path
+
+
+def check_writable_dir(d: str | os.PathLike, key: str, error: type[Exception] = ValueError) -> Path:
+    """Make folder ``d`` (parents too) and prove it writable with a probe file; ``error`` naming ``key`` otherwise."""
+    d = Path(d)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        probe = d / f".write-test-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise error(f"{key}={d} is not a writable directory ({e.strerror or e})") from e
+    return d
 
 
 def parse_int(value: str, key: str, minimum: int | None = None) -> int:

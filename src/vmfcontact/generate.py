@@ -23,6 +23,7 @@ import numpy as np
 from .data.scene import SceneFileError, load_scene, save_scene, scene_filename
 
 from . import CONF_DIR
+from .cli import check_writable_dir
 
 _TOP_KEYS = {
     "objects",
@@ -126,16 +127,6 @@ def _int_option(cfg: dict[str, Any], key: str, minimum: int) -> int:
     return v
 
 
-def _writable_dir(d: Path, key: str) -> None:
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-        probe = d / f".write-test-{os.getpid()}"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as e:
-        raise GenerateError(f"{key}={d} is not a writable directory ({e.strerror or e})") from e
-
-
 def validate_dir(directory: str | os.PathLike) -> int:
     """Check every scene file in a directory (and completeness against ``dataset.json``); prints a report,
     returns the number of problems. A missing directory or one without scene files raises ``GenerateError``;
@@ -192,7 +183,7 @@ def run(cfg: dict[str, Any]) -> dict[str, Any]:
         raise GenerateError("out_dir is not set (out_dir=DIR)")
     sim = GenConfig.from_dict(cfg["sim"])  # fails early, with a clear message, on unknown options
     out_dir = Path(cfg["out_dir"])
-    _writable_dir(out_dir, "out_dir")
+    check_writable_dir(out_dir, "out_dir", GenerateError)
     mpath = out_dir / "dataset.json"
     old = _read_manifest(mpath) if mpath.exists() else None
     objects = load_object_set(cfg["objects"])

@@ -25,6 +25,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from vmfcontact import CONF_DIR
 from vmfcontact.checkpoint import AtomicCheckpointIO, CheckpointError, read_checkpoint, remove_stale_temporaries
+from vmfcontact.cli import check_writable_dir
 from vmfcontact.lit import VmfContactModule
 from vmfcontact.nn.model import VmfContact
 
@@ -122,13 +123,7 @@ def check_run_config(cfg: DictConfig, out_dir: Path) -> None:
     ckpt = cfg.get("ckpt_path")
     if ckpt not in (None, "last") and not Path(str(ckpt)).is_file():
         raise TrainConfigError(f"ckpt_path={ckpt}: no such checkpoint file (ckpt_path=last resumes this run directory's last.ckpt)")
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        probe = out_dir / f".write-test-{os.getpid()}"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as e:
-        raise TrainConfigError(f"run directory {out_dir} is not writable ({e.strerror or e})") from e
+    check_writable_dir(out_dir, "run directory (hydra.run.dir)", TrainConfigError)
 
 
 def resume_checkpoint(ckpt_path: Any, ckpt_dir: Path, module: L.LightningModule) -> str | None:
