@@ -12,7 +12,7 @@ policy: model                 # model | oracle (ground-truth grasps of the live 
 scene: pile                   # pile | packed
 rounds: 10
 objects_per_round: 5
-sort: score                   # model grasps ranked by score | uncertainty (total: posterior concentration)
+sort: score                   # model grasps ranked by score | uncertainty (total: likelihood and posterior) | expected (score x P(error < 15 deg))
 top_k: 10                     # the grasp is drawn at random among the top_k best (paper)
 pool: 50                      # sort=uncertainty ranks only the `pool` best-scoring grasps (null: all; see ModelPolicy)
 collision_check: true         # drop model grasps whose swept hand hits the observed cloud (false: the paper's protocol)

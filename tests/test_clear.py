@@ -152,7 +152,7 @@ def test_cli_writes_json_and_frames_and_rejects_bad_options(tmp_path):
     assert "| oracle | everyday | packed | 1 |" in r.stdout
     assert gif.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     for bad, msg in (("policy=greedy", "policy must be one of"), ("scene=heap", "scene must be 'pile' or 'packed'"),
-                     ("sort=entropy", "sort must be 'score' or 'uncertainty'"), ("colour=red", "colour")):  # fmt: skip
+                     ("sort=entropy", "sort must be one of"), ("colour=red", "colour")):  # fmt: skip
         extra = ["ckpt=missing.ckpt"] if bad.startswith("sort") else []
         r = subprocess.run([sys.executable, "-m", "vmfcontact.clear", "rounds=1", bad, *extra], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and msg in r.stdout + r.stderr, (bad, r.stderr[-500:])

@@ -291,3 +291,15 @@ def test_the_model_sees_only_points_above_the_table(predictor, scene):
     assert (scene.points[g.point_index, 2] > predictor.min_height).all()
     fitted = predictor.predict(scene.points, scene.normals, seed=2)  # the table found by RANSAC instead
     assert (scene.points[fitted.point_index, 2] > predictor.min_height - 0.003).all()
+
+
+def test_expected_success_discounts_the_score_by_the_direction_certainty():
+    g = _toy([0.9, 0.6, 0.6], certainty=[1.0, 1e4, 50.0])
+    c = 1 - np.cos(np.deg2rad(15.0))
+    k = g.certainty
+    want = g.scores * (1 - np.exp(-k * c)) / (1 - np.exp(-2 * k))
+    np.testing.assert_allclose(g.expected_success, want, rtol=1e-12)
+    # an uncertain high score loses to a certain lower one; without any concentration the score alone
+    np.testing.assert_array_equal(g.order("expected"), [1, 2, 0])
+    g.posterior_kappa[:] = np.nan
+    np.testing.assert_array_equal(g.expected_success, g.scores)

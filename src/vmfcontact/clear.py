@@ -36,7 +36,7 @@ def make_policy(cfg: dict[str, Any]):
     from vmfcontact.predict import RANKINGS, GraspPredictor
 
     if cfg["sort"] not in RANKINGS:  # before the (slow) checkpoint load; ModelPolicy checks it too
-        raise ValueError(f"sort must be 'score' or 'uncertainty', got {cfg['sort']!r}")
+        raise ValueError(f"sort must be one of {RANKINGS}, got {cfg['sort']!r}")
     if not cfg.get("ckpt"):
         raise ValueError("policy=model needs ckpt=PATH (a checkpoint written by train.py)")
 

@@ -47,7 +47,8 @@ from vmfcontact.geometry.support import fit_support_plane, height_above
 __all__ = ["Grasps", "GraspPredictor", "load_cloud", "match_to_ground_truth", "main", "CLOUD_EXTENSIONS"]
 
 CLOUD_EXTENSIONS = (".ply", ".pcd", ".npy", ".npz")
-RANKINGS = ("score", "uncertainty")
+RANKINGS = ("score", "uncertainty", "expected")
+EXPECTED_TOLERANCE_DEG = 15.0  # sort=expected: the baseline error a grasp is taken to tolerate
 PREGRASP_CLEARANCE = 0.02  # m: the hand opens to width + this (clipped to the hand's opening) before closing, as in clearing
 
 
@@ -124,12 +125,24 @@ class Grasps:
         return np.exp(self.log_evidence)
 
     def order(self, by: str = "score") -> np.ndarray:
-        """Indices best first: by ``score`` (descending) or by ``uncertainty`` (lowest total uncertainty,
-        i.e. highest :attr:`certainty`, first). Ties keep the input order."""
+        """Indices best first: by ``score`` (descending), by ``uncertainty`` (lowest total uncertainty, i.e.
+        highest :attr:`certainty`, first) or by ``expected`` (:attr:`expected_success`). Ties keep the input order."""
         if by not in RANKINGS:
             raise ValueError(f"unknown ranking {by!r}; use one of {RANKINGS}")
-        key = self.scores if by == "score" else self.certainty
+        key = {"score": self.scores, "uncertainty": self.certainty, "expected": self.expected_success}[by]
         return np.argsort(-key, kind="stable")
+
+    @property
+    def expected_success(self) -> np.ndarray:
+        """``score x P(baseline error < 15 deg)`` ``(G,)``: the score discounted by the chance that the direction
+        is off by more than a grasp tolerates, under a vMF with the total :attr:`certainty` as concentration
+        (``P(angle < t) = (1 - exp(-k (1 - cos t))) / (1 - exp(-2 k))`` on S²). Without any concentration
+        (NaN) the score alone."""
+        k = np.asarray(self.certainty, np.float64)
+        c = 1.0 - np.cos(np.deg2rad(EXPECTED_TOLERANCE_DEG))
+        with np.errstate(over="ignore", invalid="ignore"):
+            p = -np.expm1(-k * c) / -np.expm1(-2.0 * k)
+        return self.scores * np.where(np.isfinite(k) & (k > 0), p, 1.0)
 
     def ranked(self, by: str = "score") -> Grasps:
         """These grasps sorted best first (see :meth:`order`)."""

@@ -75,10 +75,14 @@ class ContactScores:
             self.scores.setdefault(name, []).append(s.detach().float().cpu()[on_object])
 
     def grouped(self, name: str) -> dict[str, Tensor]:
-        """The score ``name`` per contact, per object and per scene (means), as in the module docstring."""
+        """The score ``name`` per contact, per object and per scene (means), as in the module docstring.
+
+        Non-finite scores are left out (a group with none left is dropped)."""
         s = torch.cat(self.scores[name]) if self.scores.get(name) else torch.zeros(0)
         scene = torch.cat(self.scene) if self.scene else torch.zeros(0, dtype=torch.long)
         obj = torch.cat(self.obj) if self.obj else torch.zeros(0, dtype=torch.long)
+        ok = torch.isfinite(s)  # NaN = no score for that contact (e.g. an error where nothing matched)
+        s, scene, obj = s[ok], scene[ok], obj[ok]
         per_object = _group_means(s, scene * (int(obj.max()) + 1 if len(obj) else 1) + obj)
         return {"per_contact": s, "per_object": per_object, "per_scene": _group_means(s, scene)}
 

@@ -77,14 +77,14 @@ class GraspPolicy(Protocol):
 
 
 class ModelPolicy:
-    """A trained model: grasps with score >= ``min_score``, ranked by ``sort`` (score | uncertainty), one
+    """A trained model: grasps with score >= ``min_score``, ranked by ``sort`` (score | uncertainty |
+    expected: ``Grasps.order``), one
     drawn at random among the ``top_k`` best (the paper's rule).
 
     ``pool``: with ``sort="uncertainty"``, only the ``pool`` best-scoring grasps are ranked by total certainty
     (None: all of them). Without it the most certain grasps are floor contacts: the floor is the most
-    familiar surface (the highest evidence) and its normal agrees with the likelihood, so k' is largest there
-    while the score says no grasp is possible (measured before the model saw only points above the table:
-    0% success; now `results/table2/README.md`).
+    familiar surface and its normal agrees with the likelihood, so it is the most certain while the score says
+    no grasp is possible (measured before the model saw only points above the table: 0% success).
 
     ``collision_check``: drop grasps whose swept hand hits the observed cloud (``GraspPredictor.predict``);
     the table's height is known here (z = 0), as on a calibrated robot.
@@ -97,7 +97,7 @@ class ModelPolicy:
         from vmfcontact.predict import RANKINGS
 
         if sort not in RANKINGS:
-            raise ValueError(f"sort must be 'score' or 'uncertainty', got {sort!r}")
+            raise ValueError(f"sort must be one of {RANKINGS}, got {sort!r}")
         if pool is not None and pool < top_k:
             raise ValueError(f"pool ({pool}) must be None or >= top_k ({top_k})")
         self.predictor, self.sort, self.top_k, self.min_score = predictor, sort, int(top_k), float(min_score)

@@ -1,0 +1,154 @@
+"""What could this model's uncertainty achieve? Ceilings of a trained checkpoint, side by side.
+
+    python benchmarks/uncertainty_ceiling.py --ckpt results/cpu_runs/cpu/checkpoints/last.ckpt \
+        --ood data/cache/cpu_blobs data/cache/cpu_egad
+
+**Sparsification.** On the test split's matched contacts: the gap fraction (``metrics.sparsification``'s
+``gap_closed``) of the aleatoric, epistemic and total rankings, and the same for a *calibrated* model with the
+same concentrations: errors drawn from ``vMF(mu, kappa)`` with this model's kappa, ranked by that kappa (mean
+of 5 draws). A perfectly calibrated likelihood with this spread of kappa closes that much of the gap and no
+more; a higher fraction needs a more discriminative kappa, not a better ranking rule.
+
+**OOD detection.** The flow's evidence can only separate unfamiliar objects if the features it models do. This prints, for the
+held-out test scenes of the checkpoint's ``data_dir`` against each OOD folder, the AUROC (OOD positive) per
+contact and per scene (mean over the scene's object contacts) of:
+
+* ``flow -log m``: the model's own evidence (what ``vmfcontact.evaluate`` reports);
+* ``kNN <layer>``: the mean distance to the 10 nearest training contacts (standardised features, ``--train``
+  training scenes), a non-parametric density estimate (a flow on the same features is not expected to do
+  better: it sees the same information through a smoother model). Layers: ``features`` (the
+  contact features the heads and the flow see), ``stage<i>`` (the encoder's set-abstraction stages, taken at
+  each contact's nearest stage point), ``surface`` (:func:`vmfcontact.geometry.descriptors.local_shape_descriptor`
+  of the input cloud: a parameter-free description of the local geometry);
+* ``-log kappa`` (the likelihood's aleatoric concentration) and ``error`` (the true angular error of matched
+  contacts: the oracle of "the model finds these objects harder").
+
+Read it as a ceiling: if no kNN row separates, a density model on those features is unlikely to, whatever
+the flow.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+import torch
+from torch import Tensor
+
+from vmfcontact.data.datamodule import SceneDataModule
+from vmfcontact.evaluate import _loader, load_checkpoint
+from vmfcontact.geometry.descriptors import local_shape_descriptor
+from vmfcontact.distributions import vmf
+from vmfcontact.metrics import angular_error_deg, sparsification
+from vmfcontact.metrics.ood import ContactScores, detect
+from vmfcontact.ops import gather_points, knn
+
+torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1")))
+
+
+@torch.no_grad()
+def collect(model, objective, files: list[Path], data_cfg: dict, seed: int = 0) -> tuple[dict[str, Tensor], ContactScores]:
+    """Per-contact layers ``{name: (M, C)}`` of object contacts and the model's own scores."""
+    enc, stages = model.encoder, {}
+    hooks = []
+    for i, stage in enumerate(getattr(enc, "stages", [])):
+        hooks.append(stage[0].register_forward_hook(lambda m, a, o, i=i: stages.__setitem__(f"p{i}", o[0])))
+        hooks.append(stage[-1].register_forward_hook(
+            lambda m, a, o, i=i: stages.__setitem__(f"f{i}", o[1] if isinstance(o, tuple) else o)))  # fmt: skip
+    torch.manual_seed(seed)
+    layers: dict[str, list[Tensor]] = {}
+    scores = ContactScores()
+    for batch in _loader(files, data_cfg, 8):
+        out = model(batch["points"], batch["normals"], use_folding=False)
+        t = objective.targets(out, batch)
+        ids = torch.gather(batch["point_object_ids"], 1, out.index)
+        err = torch.where(t.matched, angular_error_deg(out.direction, t.baseline), torch.nan)
+        own = {"-log kappa": -out.kappa.log(), "error": err, "kappa": out.kappa, "total": out.total_uncertainty}
+        if out.log_evidence is not None:
+            own["flow -log m"] = -out.log_evidence
+        scores.add(own, ids)
+        on = ids >= 0
+        feats = {"features": out.features,
+                 "surface": local_shape_descriptor(batch["points"], batch["normals"], out.index, (0.005, 0.01, 0.02))}  # fmt: skip
+        for i in range(len(stages) // 2):
+            _, nearest = knn(stages[f"p{i}"], out.contacts, 1)
+            feats[f"stage{i}"] = gather_points(stages[f"f{i}"], nearest[..., 0])
+        for k, v in feats.items():
+            layers.setdefault(k, []).append(v[on])
+    for h in hooks:
+        h.remove()
+    return {k: torch.cat(v) for k, v in layers.items()}, scores
+
+
+def sparsification_ceiling(scores: ContactScores, draws: int = 5, seed: int = 0) -> None:
+    """Print the gap fractions of the model's rankings and of a calibrated model with the same kappa."""
+    cat = lambda name: torch.cat(scores.scores[name]).double()  # noqa: E731
+    err, kappa = cat("error"), cat("kappa")
+    ok = torch.isfinite(err)
+    err, kappa = err[ok], kappa[ok]
+    rows = [("aleatoric (-kappa)", -kappa), ("total", cat("total")[ok])]
+    if "flow -log m" in scores.scores:
+        rows.insert(1, ("epistemic (-log m)", cat("flow -log m")[ok]))
+    print(f"\n### Sparsification, test split ({len(err)} matched object contacts, mean error {float(err.mean()):.1f} deg)\n")
+    print("| ranking | AUSC | AUSE | gap closed |\n|---|---|---|---|")
+    for name, u in rows:
+        r = sparsification(err, u)
+        print(f"| {name} | {float(r['ausc']):.2f} | {float(r['ause']):.2f} | {float(r['gap_closed']):.3f} |")
+    g = torch.Generator().manual_seed(seed)
+    pole = torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64).expand(len(kappa), 3).contiguous()
+    sims = [angular_error_deg(vmf.sample(pole, kappa, 1, generator=g)[0], pole) for _ in range(draws)]
+    gaps = [float(sparsification(e, -kappa)["gap_closed"]) for e in sims]
+    mean_sim = float(torch.stack(sims).mean())
+    print(f"| calibrated kappa (errors ~ vMF(kappa), mean {mean_sim:.1f} deg) | | | {sum(gaps) / len(gaps):.3f} |")
+
+
+def knn_distance(train: Tensor, query: Tensor, k: int = 10, chunk: int = 2048) -> Tensor:
+    """Mean Euclidean distance ``(Q,)`` from each query row to its k nearest training rows (standardised)."""
+    mu, sd = train.mean(0), train.std(0) + 1e-6
+    a, q = (train - mu) / sd, (query - mu) / sd
+    return torch.cat([torch.cdist(q[i : i + chunk], a).topk(k, largest=False).values.mean(1) for i in range(0, len(q), chunk)])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--ckpt", required=True)
+    ap.add_argument("--ood", nargs="+", required=True, help="OOD scene folders")
+    ap.add_argument("--data-dir", default=None, help="default: the checkpoint's data.data_dir")
+    ap.add_argument("--train", type=int, default=160, help="training scene files for the kNN reference")
+    args = ap.parse_args()
+    model, objective, cfg, step = load_checkpoint(args.ckpt)
+    dc = dict(cfg["data"])
+    dm = SceneDataModule(args.data_dir or dc["data_dir"], None, val_fraction=dc.get("val_fraction", 0.1),
+                         test_fraction=dc.get("test_fraction", 0.1), split_seed=dc.get("split_seed", 0))  # fmt: skip
+    dm.setup("fit")
+    dm.setup("test")
+    ref, _ = collect(model, objective, dm.splits["train"][: args.train], dc)
+    test_layers, test_scores = collect(model, objective, dm.splits["test"], dc)
+    print(f"checkpoint {args.ckpt} (step {step}); kNN reference: {args.train} training scene files, "
+          f"{len(ref['features'])} object contacts; test: {len(dm.splits['test'])} files")  # fmt: skip
+    sparsification_ceiling(test_scores)
+    for s in (test_scores,):
+        for name in ("kappa", "total"):
+            del s.scores[name]
+    for d in args.ood:
+        files = sorted(Path(d).glob("scene_*.npz"))
+        ood_layers, ood_scores = collect(model, objective, files, dc)
+        for name in ("kappa", "total"):
+            del ood_scores.scores[name]
+        for scores, layers in ((test_scores, test_layers), (ood_scores, ood_layers)):
+            for name in ref:
+                dist = knn_distance(ref[name], layers[name])
+                scores.scores.setdefault(f"kNN {name} ({ref[name].shape[1]}-d)", []).append(dist)
+        # the kNN scores were added as one block each, in the order the contacts were collected
+        print(f"\n### {Path(d).name} ({len(files)} files) vs test\n\n| score | AUROC per contact | AUROC per scene |\n|---|---|---|")
+        for name in ood_scores.scores:
+            det = detect(test_scores, ood_scores, name)
+            print(f"| {name} | {det['per_contact']['auroc']:.3f} | {det['per_scene']['auroc']:.3f} |")
+        for s in (test_scores, ood_scores):  # drop this set's kNN scores before the next OOD folder
+            for name in [n for n in s.scores if n.startswith("kNN")]:
+                del s.scores[name]
+
+
+if __name__ == "__main__":
+    main()
