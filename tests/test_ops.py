@@ -113,7 +113,22 @@ def test_fps_auto_uses_torch_without_fpsample(generator, monkeypatch):
 
 
 # ----------------------------------------------------------------------------------------- ball query
-METHODS = ["dense", "sorted"]
+METHODS = ["dense", "sorted", "scan", "auto"]
+
+
+@pytest.mark.parametrize("first_block", [1, 7, 64, 10_000])
+@pytest.mark.parametrize("order", ["random", "sorted_x"])
+def test_ball_query_scan_blocks_match_reference(generator, first_block, order):
+    """The scanning query: any first block (many doubling rounds or one), random and spatially ordered
+    clouds, centres retiring at different rounds (k hits), and centres with no point inside."""
+    xyz = _cloud(generator, 2, 1500)
+    if order == "sorted_x":
+        xyz = torch.gather(xyz, 1, xyz[..., :1].argsort(1).expand(-1, -1, 3))
+    centers = ops.gather_points(xyz, ops.farthest_point_sample(xyz, 100))
+    centers = torch.cat([centers, centers[:, :5] + 5.0], 1)  # far away: the nearest point
+    for radius, k in ((0.03, 8), (0.1, 32), (0.5, 4)):
+        ref = ops.ball_query_reference(xyz, centers, radius, k)
+        assert torch.equal(ops.ball_query(xyz, centers, radius, k, method="scan", first_block=first_block), ref)
 
 
 @pytest.mark.parametrize("method", METHODS)

@@ -33,6 +33,12 @@ __all__ = [
 #: so ~16 MB a chunk (small chunks also stay in cache, which is faster on CPU).
 DEFAULT_CHUNK_ELEMS = 1 << 20
 
+#: ``N * M`` up to which the CPU ball query computes all distances at once (no per-block overhead).
+_SMALL_QUERY = 1 << 17
+
+#: Points in the first block of the scanning ball query (the blocks double after it).
+DEFAULT_FIRST_BLOCK = 256
+
 
 def square_distance(a: Tensor, b: Tensor) -> Tensor:
     """Squared Euclidean distances ``a (B, M, 3)``, ``b (B, N, 3)`` -> ``(B, M, N)`` (difference form)."""
@@ -188,13 +194,59 @@ def _ball_query_sorted(
             out[b].index_copy_(0, corder[s:e], rows)
 
 
+def _ball_query_scan(xyz: Tensor, centers: Tensor, r2: float, k: int, out: Tensor, first_block: int) -> None:
+    """Points scanned in index order, in blocks that double in size; a centre retires once it has ``k``
+    hits (the CPU path: on clouds in random or FPS order a centre finds its ``k`` hits in a small prefix).
+
+    Hits are recorded in index order, so the result is the reference's: the first ``k`` indices inside the
+    radius, padded with the first; a centre without any gets its nearest point (``argmin``, lowest index).
+    """
+    bsz, n = xyz.shape[:2]
+    m = centers.shape[1]
+    dev = xyz.device
+    for b in range(bsz):
+        p, c = xyz[b], centers[b]
+        rows_out = torch.zeros(m, k, dtype=torch.long, device=dev)
+        count = torch.zeros(m, dtype=torch.long, device=dev)
+        active = torch.arange(m, device=dev)
+        s, width = 0, max(1, int(first_block))
+        while s < n and active.numel():
+            e = min(n, s + width)
+            d = _square_distance_inplace(c.index_select(0, active).unsqueeze(0), p[s:e].unsqueeze(0))[0]
+            r, col = torch.nonzero(d < r2, as_tuple=True)  # row-major: each row's hits in index order
+            if r.numel():
+                hits = torch.bincount(r, minlength=active.numel())
+                start = torch.cumsum(hits, 0) - hits
+                cnt = count.index_select(0, active)
+                rank = torch.arange(r.numel(), device=dev) - start[r] + cnt[r]
+                keep = rank < k
+                rows_out[active[r[keep]], rank[keep]] = col[keep] + s
+                cnt = cnt + hits
+                count[active] = cnt
+                active = active[cnt < k]
+            s, width = e, width * 2
+        empty = count == 0
+        if bool(empty.any()):  # no point within the radius: the nearest point of the whole cloud
+            ce = c[empty]
+            dfull = _square_distance_inplace(ce.unsqueeze(0), p.unsqueeze(0))[0]
+            rows_out[empty, 0] = dfull.argmin(dim=-1)
+            count[empty] = 1
+        short = count < k
+        if bool(short.any()):  # pad with the first hit
+            slot = torch.arange(k, device=dev)
+            rs = rows_out[short]
+            rows_out[short] = torch.where(slot < count[short, None], rs, rs[:, :1])
+        out[b] = rows_out
+
+
 def ball_query(
     xyz: Tensor,
     centers: Tensor,
     radius: float,
     k: int,
     chunk_elems: int = DEFAULT_CHUNK_ELEMS,
-    method: Literal["auto", "dense", "sorted"] = "auto",
+    method: Literal["auto", "dense", "sorted", "scan"] = "auto",
+    first_block: int = DEFAULT_FIRST_BLOCK,
 ) -> Tensor:
     """Ball query: ``xyz (B, N, 3)``, ``centers (B, M, 3)`` -> indices ``(B, M, k)`` int64 into ``xyz``.
 
@@ -203,20 +255,26 @@ def ball_query(
     radius gets its nearest point (lowest index on ties) in all ``k`` slots. Same result as
     :func:`ball_query_reference` with either ``method``: ``"dense"`` computes all distances, a chunk of
     centres at a time (``chunk_elems`` distances); ``"sorted"`` sorts points and centres by x and only
-    compares each chunk of centres with the points in its x-window (several times faster on CPU).
-    ``"auto"``: sorted on CPU, dense on GPU.
+    compares each chunk of centres with the points in its x-window; ``"scan"`` goes through the points in
+    index order in blocks that double from ``first_block`` and retires each centre once it has ``k`` hits
+    (fastest on CPU for clouds in random or FPS order, as the encoders feed it: 2-4x ``"sorted"``; about 2x
+    slower than ``"sorted"`` on a spatially ordered cloud, e.g. pixels in scan order).
+    ``"auto"``: dense on GPU and for small CPU queries (``N * M <= 2**17``), else scan.
     """
     k = _check_query(xyz, centers, k)
     radius = _check_radius(radius)
-    if method not in ("auto", "dense", "sorted"):
-        raise ValueError(f"method must be 'auto', 'dense' or 'sorted', got {method!r}")
+    if method not in ("auto", "dense", "sorted", "scan"):
+        raise ValueError(f"method must be 'auto', 'dense', 'sorted' or 'scan', got {method!r}")
     if method == "auto":
-        method = "sorted" if xyz.device.type == "cpu" else "dense"
+        small = xyz.shape[1] * centers.shape[1] <= _SMALL_QUERY
+        method = "scan" if xyz.device.type == "cpu" and not small else "dense"
     out = torch.empty(xyz.shape[0], centers.shape[1], k, dtype=torch.long, device=xyz.device)
     if centers.shape[1] == 0:
         return out
     xyz, centers = xyz.detach(), centers.detach()
-    if method == "sorted":
+    if method == "scan":
+        _ball_query_scan(xyz, centers, radius**2, k, out, first_block)
+    elif method == "sorted":
         _ball_query_sorted(xyz, centers, radius, radius**2, k, out, chunk_elems)
     else:
         _ball_query_dense(xyz, centers, radius**2, k, out, chunk_elems)
