@@ -102,3 +102,25 @@ def test_chamfer_gradients_and_bad_shapes(generator):
     assert torch.isfinite(pred.grad).all() and pred.grad.abs().sum() > 0
     with pytest.raises(ValueError, match="expected"):
         losses.chamfer_distance(torch.zeros(3, 8, 2), torch.zeros(3, 5, 3))
+
+
+@pytest.mark.parametrize("point_reduction", ["mean", "sum"])
+def test_chamfer_matches_reference_values_and_gradients(point_reduction, generator):
+    """The no-autograd neighbour search + matched-pair recomputation equals the full-matrix reference:
+    values and gradients within float rounding, with ragged masks, empty patches and chunking."""
+    b, p, q = 9, 16, 24
+    pred = (0.01 * torch.randn(b, p, 3, generator=generator) + 0.3).requires_grad_()
+    target = 0.01 * torch.randn(b, q, 3, generator=generator) + 0.3
+    pm = torch.rand(b, p, generator=generator) > 0.2
+    tm = torch.rand(b, q, generator=generator) > 0.3
+    tm[0] = False  # no real target point
+    pm[1] = False  # no real pred point
+    w = torch.rand(b, generator=generator)
+    got = losses.chamfer_distance(pred, target, pm, tm, point_reduction, chunk_elements=3000)
+    (g_got,) = torch.autograd.grad((got * w).sum(), pred)
+    want = losses.chamfer_distance_reference(pred, target, pm, tm, point_reduction)
+    (g_want,) = torch.autograd.grad((want * w).sum(), pred)
+    torch.testing.assert_close(got, want, rtol=1e-6, atol=0)
+    torch.testing.assert_close(g_got, g_want, rtol=1e-5, atol=1e-12)
+    assert float(got[0]) == 0.0 and float(got[1]) == 0.0 and bool((got[2:] > 0).all())
+    assert bool((g_got[1] == 0).all()) and bool((g_got[2] != 0).any())

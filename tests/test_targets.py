@@ -1,5 +1,6 @@
 """Matching and patch targets against brute force."""
 
+import pytest
 import torch
 
 from vmfcontact.data.targets import match_grasps, surface_patches
@@ -73,3 +74,27 @@ def test_surface_patches(generator):
         got_d = (pts[0, m] - c[0, m]).norm(dim=-1)
         assert (got_d[mask[0, m]] <= 0.03 + 1e-6).all()
         assert int(mask[0, m].sum()) == min(10, len(want))
+
+
+@pytest.mark.parametrize("radius", [0.005, 0.02, 1.0])
+def test_surface_patches_kdtree_matches_reference(generator, radius):
+    """Same masked-in neighbour sets as the all-distances reference (and the same distances), for patches
+    with no, some and more than k surface points within the radius."""
+    from vmfcontact.data.targets import surface_patches_reference
+
+    gt = torch.rand(3, 2048, 3, generator=generator) * torch.tensor([0.3, 0.3, 0.1])
+    c = torch.cat([gt[:, :200] + 0.002 * torch.randn(3, 200, 3, generator=generator),
+                   torch.rand(3, 40, 3, generator=generator) + 1.0], 1)  # fmt: skip
+    pts, mask = surface_patches(c, gt, k=32, radius=radius, method="kdtree")
+    rpts, rmask = surface_patches_reference(c, gt, k=32, radius=radius)
+    assert pts.shape == rpts.shape and mask.shape == rmask.shape
+    assert torch.equal(mask.sum(-1), rmask.sum(-1))
+    assert 0 < int(mask.sum()) < mask.numel()
+    for b in range(3):
+        for m in range(c.shape[1]):
+            got = {tuple(p) for p in pts[b, m][mask[b, m]].tolist()}
+            want = {tuple(p) for p in rpts[b, m][rmask[b, m]].tolist()}
+            assert got == want
+    # nearest first, like the reference
+    d = (pts - c.unsqueeze(2)).norm(dim=-1).masked_fill(~mask, float("inf"))
+    assert bool((d[..., 1:] >= d[..., :-1]).all())

@@ -22,6 +22,7 @@ __all__ = [
     "width_loss",
     "score_loss",
     "chamfer_distance",
+    "chamfer_distance_reference",
 ]
 
 
@@ -109,6 +110,21 @@ def score_loss(logits: Tensor, target: Tensor, weight: Tensor | None = None, red
     return _reduce(F.binary_cross_entropy_with_logits(logits, target.to(logits.dtype), reduction="none"), weight, reduction)
 
 
+def _check_chamfer(pred: Tensor, target: Tensor, pred_mask: Tensor | None, target_mask: Tensor | None,
+                   point_reduction: str) -> tuple[Tensor, Tensor]:  # fmt: skip
+    if pred.ndim != 3 or target.ndim != 3 or pred.shape[-1] != 3 or target.shape[-1] != 3 or len(pred) != len(target):
+        raise ValueError(f"pred (B, P, 3) and target (B, Q, 3) expected, got {tuple(pred.shape)} and {tuple(target.shape)}")
+    if point_reduction not in ("mean", "sum"):
+        raise ValueError(f"point_reduction must be 'mean' or 'sum', got {point_reduction!r}")
+    b, p, _ = pred.shape
+    q = target.shape[1]
+    pm = torch.ones(b, p, dtype=torch.bool, device=pred.device) if pred_mask is None else pred_mask.bool()
+    tm = torch.ones(b, q, dtype=torch.bool, device=pred.device) if target_mask is None else target_mask.bool()
+    if pm.shape != (b, p) or tm.shape != (b, q):
+        raise ValueError(f"masks must be (B, P) and (B, Q), got {tuple(pm.shape)} and {tuple(tm.shape)}")
+    return pm, tm
+
+
 def chamfer_distance(
     pred: Tensor,
     target: Tensor,
@@ -125,18 +141,52 @@ def chamfer_distance(
     ``"sum"`` sums them (the paper's formula). Returns ``(B,)`` in square metres; a patch with no real
     point on either side scores 0 (weight it out with the masks' ``any(-1)``).
     Differences are formed directly (no ``|p|^2 + |q|^2 - 2pq`` expansion, which cancels in float32 for
-    millimetre gaps at tabletop coordinates), ``chunk_elements`` at a time over B.
+    millimetre gaps at tabletop coordinates). The nearest neighbours are found without autograd
+    (``chunk_elements`` distances at a time over B), then only the matched pairs are recomputed with
+    gradients: the value and gradient of :func:`chamfer_distance_reference`, without a backward pass
+    through the full distance matrix.
     """
-    if pred.ndim != 3 or target.ndim != 3 or pred.shape[-1] != 3 or target.shape[-1] != 3 or len(pred) != len(target):
-        raise ValueError(f"pred (B, P, 3) and target (B, Q, 3) expected, got {tuple(pred.shape)} and {tuple(target.shape)}")
-    if point_reduction not in ("mean", "sum"):
-        raise ValueError(f"point_reduction must be 'mean' or 'sum', got {point_reduction!r}")
+    pm, tm = _check_chamfer(pred, target, pred_mask, target_mask, point_reduction)
     b, p, _ = pred.shape
     q = target.shape[1]
-    pm = torch.ones(b, p, dtype=torch.bool, device=pred.device) if pred_mask is None else pred_mask.bool()
-    tm = torch.ones(b, q, dtype=torch.bool, device=pred.device) if target_mask is None else target_mask.bool()
-    if pm.shape != (b, p) or tm.shape != (b, q):
-        raise ValueError(f"masks must be (B, P) and (B, Q), got {tuple(pm.shape)} and {tuple(tm.shape)}")
+    if b == 0:
+        return pred.new_zeros(0)
+    nn_pt = torch.empty(b, p, dtype=torch.long, device=pred.device)  # nearest real target of each pred point
+    nn_tp = torch.empty(b, q, dtype=torch.long, device=pred.device)  # nearest real pred point of each target
+    step = max(1, chunk_elements // max(1, p * q * 3))
+    with torch.no_grad():
+        pd, td = pred.detach(), target.detach()
+        for s in range(0, b, step):
+            d = ((pd[s : s + step, :, None, :] - td[s : s + step, None, :, :]) ** 2).sum(-1)  # (b, P, Q)
+            big = torch.finfo(d.dtype).max
+            nn_pt[s : s + step] = d.masked_fill(~tm[s : s + step, None, :], big).argmin(dim=2)
+            nn_tp[s : s + step] = d.masked_fill_(~pm[s : s + step, :, None], big).argmin(dim=1)
+    d_pt = ((pred - torch.gather(target, 1, nn_pt[..., None].expand(b, p, 3))) ** 2).sum(-1)  # (B, P)
+    d_tp = ((torch.gather(pred, 1, nn_tp[..., None].expand(b, q, 3)) - target) ** 2).sum(-1)  # (B, Q)
+    valid = pm.any(-1) & tm.any(-1)
+    d_pt = torch.where(pm & valid[:, None], d_pt, torch.zeros_like(d_pt))
+    d_tp = torch.where(tm & valid[:, None], d_tp, torch.zeros_like(d_tp))
+    sp, st = d_pt.sum(-1), d_tp.sum(-1)
+    if point_reduction == "mean":
+        sp = sp / pm.sum(-1).clamp_min(1)
+        st = st / tm.sum(-1).clamp_min(1)
+    return sp + st
+
+
+def chamfer_distance_reference(
+    pred: Tensor,
+    target: Tensor,
+    pred_mask: Tensor | None = None,
+    target_mask: Tensor | None = None,
+    point_reduction: str = "mean",
+    chunk_elements: int = 1 << 24,
+) -> Tensor:
+    """Reference for :func:`chamfer_distance` (same arguments and result): the minima are taken on the full
+    distance matrix with autograd, ``chunk_elements`` at a time over B, so the backward pass goes through
+    all ``B x P x Q`` distances."""
+    pm, tm = _check_chamfer(pred, target, pred_mask, target_mask, point_reduction)
+    b, p, _ = pred.shape
+    q = target.shape[1]
     step = max(1, chunk_elements // max(1, p * q * 3))
     out = []
     for s in range(0, b, step):
