@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 __all__ = ["FoldingHead"]
@@ -39,7 +40,19 @@ class FoldingHead(nn.Module):
         return self.grid.shape[0]
 
     def forward(self, features: Tensor, contacts: Tensor) -> Tensor:
-        """features ``(B, N', C)``, contacts ``(B, N', 3)`` m -> patches ``(B, N', P, 3)`` m (world frame)."""
+        """features ``(B, N', C)``, contacts ``(B, N', 3)`` m -> patches ``(B, N', P, 3)`` m (world frame).
+
+        Each fold's first layer on ``[feature, grid or fold]`` is split into its per-contact part (once per
+        contact, not per patch point) and its per-point part, broadcast together: the result of
+        :meth:`forward_reference` within float rounding, without the ``(B, N', P, C)`` concatenation.
+        """
+        grid = self.grid.to(features.dtype)
+        x = _split_first_layer(self.fold1, features, grid)
+        x = _split_first_layer(self.fold2, features, x)
+        return contacts.unsqueeze(2) + self.radius * x
+
+    def forward_reference(self, features: Tensor, contacts: Tensor) -> Tensor:
+        """:meth:`forward` as written in FoldingNet: features repeated per patch point and concatenated."""
         b, n, c = features.shape
         p = self.num_points
         f = features.unsqueeze(2).expand(b, n, p, c)
@@ -47,3 +60,12 @@ class FoldingHead(nn.Module):
         x = self.fold1(torch.cat([f, grid], dim=-1))
         x = self.fold2(torch.cat([f, x], dim=-1))
         return contacts.unsqueeze(2) + self.radius * x
+
+
+def _split_first_layer(mlp: nn.Sequential, features: Tensor, extra: Tensor) -> Tensor:
+    """``mlp(cat([features expanded per point, extra], -1))`` for features ``(B, N, C)`` and extra ``(P, E)`` or
+    ``(B, N, P, E)``, with the first linear layer applied to each part separately -> ``(B, N, P, out)``."""
+    first = mlp[0]
+    c = features.shape[-1]
+    h = F.linear(features, first.weight[:, :c]).unsqueeze(2) + F.linear(extra, first.weight[:, c:], first.bias)
+    return mlp[1:](h)
