@@ -275,3 +275,16 @@ def test_the_model_sees_only_points_above_the_table(predictor, scene):
     assert (scene.points[g.point_index, 2] > predictor.min_height).all()
     fitted = predictor.predict(scene.points, scene.normals, seed=2)  # the table found by RANSAC instead
     assert (scene.points[fitted.point_index, 2] > predictor.min_height - 0.003).all()
+
+
+def test_normals_at_some_points_match_open3d_for_all(scene):
+    """The subset estimate (cKDTree + batched PCA) equals open3d's estimate for every point, at those points."""
+    pts = scene.points.astype(np.float64)
+    eye = scene.camera_pose[:3, 3]
+    at = np.random.default_rng(0).choice(len(pts), 500, replace=False)
+    full = estimate_normals(pts, eye, 30)
+    some = estimate_normals(pts, eye, 30, at=at)
+    assert some.shape == (500, 3)
+    cos = np.einsum("ij,ij->i", some, full[at])
+    assert np.quantile(cos, 0.99) > 1 - 1e-9 and (cos > 1 - 1e-6).mean() > 0.995
+    assert (np.einsum("ij,ij->i", some, eye - pts[at]) >= 0).all()

@@ -187,3 +187,40 @@ def _train_step(module, batch, step):
     out = model(batch["points"], batch["normals"], use_flow=use_flow, use_folding=False)
     flow_loss = -out.log_density.mean() if use_flow else None
     return (*objective(out, batch, step, flow_loss),) + (out,)
+
+
+def test_finite_gradient_check_is_exact(tmp_path):
+    """The fused check raises for a NaN or inf gradient, names the parameter, and lets huge finite ones pass
+    (whose L1 norm overflows: the exact per-parameter test decides)."""
+    from vmfcontact.lit import VmfContactModule
+
+    cfg = compose_cfg(["experiment=smoke", "encoder=pointnext", "loss=bayes", "logger=none"], tmp_path)
+    module = VmfContactModule(*build_model(cfg))
+    params = dict(module.named_parameters())
+    for p in params.values():
+        p.grad = torch.ones_like(p)
+    module.on_before_optimizer_step(None)
+    name = next(n for n, p in params.items() if p.numel() > 4)
+    params[name].grad.fill_(3e38)
+    module.on_before_optimizer_step(None)
+    for bad in (float("nan"), float("inf")):
+        params[name].grad.view(-1)[3] = bad
+        with pytest.raises(FloatingPointError, match=name.replace(".", r"\.")):
+            module.on_before_optimizer_step(None)
+
+
+def test_scene_cache_gives_the_same_items(smoke_data):
+    """The in-memory scene cache changes nothing in what the dataset returns (same seed, same item)."""
+    from vmfcontact.data.datamodule import SceneDataset, scene_files
+
+    files = scene_files(smoke_data["id"])[:2]
+    plain = SceneDataset(files, num_points=512, num_gt_points=256, rotate=True, jitter=0.001)
+    cached = SceneDataset(files, num_points=512, num_gt_points=256, rotate=True, jitter=0.001, cache=True)
+    for epoch in range(2):
+        for i in range(2):
+            torch.manual_seed(10 * epoch + i)
+            a = plain[i]
+            torch.manual_seed(10 * epoch + i)
+            b = cached[i]
+            assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    assert sorted(cached.cache) == [0, 1]

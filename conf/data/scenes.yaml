@@ -13,3 +13,4 @@ jitter: 0.001              # m
 split_seed: 0
 min_height: 0.01           # m: sample only points this far above the table (null: all, table included)
 generate: null             # {num_scenes, objects, seed, ood_objects, extra}: make missing data on the fly
+cache_scenes: false        # keep scenes in memory after their first read (per process; ~the files' size): ~9 ms a view less

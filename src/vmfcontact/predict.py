@@ -269,15 +269,20 @@ class GraspPredictor:
             nrm = None if normals is None else nrm @ T[:3, :3].T
         else:
             eye = np.zeros(3) if viewpoint is None else np.asarray(viewpoint, dtype=np.float64)
-        if normals is None:
-            nrm = estimate_normals(pts, eye, min(self.normal_knn, len(pts)))
 
         rng = np.random.default_rng(seed)
         pool = self._above_table(pts, table_height, seed)
         pick = pool[rng.choice(len(pool), self.num_points, replace=len(pool) < self.num_points)]
         center = pts[pick].mean(0)
         xyz = torch.as_tensor(pts[pick] - center, dtype=torch.float32, device=self.device)[None]
-        n = torch.as_tensor(nrm[pick], dtype=torch.float32, device=self.device)[None]
+        if normals is None:  # estimated at the contact candidates only (the model uses no other normal)
+            knn = min(self.normal_knn, len(pts))
+
+            def n(index: torch.Tensor) -> torch.Tensor:
+                at = pick[index[0].cpu().numpy()]
+                return torch.as_tensor(estimate_normals(pts, eye, knn, at=at), dtype=torch.float32, device=self.device)[None]
+        else:
+            n = torch.as_tensor(nrm[pick], dtype=torch.float32, device=self.device)[None]
         out = self.model(xyz, n, use_folding=False)
         grasps = self._to_grasps(out, center, pick)
         return self._collision_free(grasps, out, pts) if collision_check else grasps

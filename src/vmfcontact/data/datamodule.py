@@ -28,7 +28,7 @@ import torch
 from torch import Tensor
 from torch.utils.data import DataLoader, Dataset
 
-from vmfcontact.data.scene import SceneFileError, load_scene
+from vmfcontact.data.scene import SceneData, SceneFileError, load_scene
 
 __all__ = ["SceneDataset", "SceneDataModule", "collate_scenes", "scene_files", "ensure_dataset"]
 
@@ -76,25 +76,32 @@ class SceneDataset(Dataset):
         rotate: random rotation about the vertical. jitter: std (metres) of Gaussian point jitter, clipped at 3 std.
         min_height: metres; sample only points above it (None: every point). A view with fewer than
         ``MIN_ABOVE`` such points (an empty table) falls back to every point.
+        cache: keep each scene in memory after its first read (per process, so per DataLoader worker;
+        about the files' size on disk): saves the read and validation of every later epoch (~9 ms a view).
     """
 
     MIN_ABOVE = 32
 
     def __init__(
         self, files: Sequence[str | Path], num_points: int = 20000, num_gt_points: int = 8192,
-        rotate: bool = False, jitter: float = 0.0, min_height: float | None = None,
+        rotate: bool = False, jitter: float = 0.0, min_height: float | None = None, cache: bool = False,
     ) -> None:  # fmt: skip
         self.files = [Path(f) for f in files]
         self.num_points, self.num_gt_points = int(num_points), int(num_gt_points)
         self.rotate, self.jitter = bool(rotate), float(jitter)
         self.min_height = None if min_height is None else float(min_height)
+        self.cache: dict[int, SceneData] | None = {} if cache else None
 
     def __len__(self) -> int:
         return len(self.files)
 
     def __getitem__(self, i: int) -> dict[str, Tensor]:
         path = self.files[i]
-        scene = load_scene(path)
+        scene = self.cache.get(i) if self.cache is not None else None
+        if scene is None:
+            scene = load_scene(path)
+            if self.cache is not None:
+                self.cache[i] = scene
         p = len(scene.points)
         if p == 0:
             raise SceneFileError(f"{path}: the point cloud is empty; cannot sample {self.num_points} points")
@@ -160,6 +167,7 @@ class SceneDataModule(L.LightningDataModule):
     ``test_dataloader`` returns ``[in-distribution, out-of-distribution]`` loaders (the second only when
     ``ood_dir`` is set). ``generate`` (a dict: ``num_scenes``, ``objects``, ``seed``, ``ood_objects``,
     ``extra``) makes missing data on the fly with the generator CLI (used by ``experiment=smoke``).
+    ``cache_scenes``: each split's dataset keeps its scenes in memory (see :class:`SceneDataset`).
     """
 
     def __init__(
@@ -177,6 +185,7 @@ class SceneDataModule(L.LightningDataModule):
         split_seed: int = 0,
         generate: dict | None = None,
         min_height: float | None = None,
+        cache_scenes: bool = False,
     ) -> None:
         super().__init__()
         self.data_dir, self.ood_dir = data_dir, ood_dir
@@ -184,7 +193,7 @@ class SceneDataModule(L.LightningDataModule):
         self.val_fraction, self.test_fraction = val_fraction, test_fraction
         self.num_workers, self.rotate, self.jitter, self.split_seed = num_workers, rotate, jitter, split_seed
         self.generate = dict(generate) if generate else None
-        self.min_height = min_height
+        self.min_height, self.cache_scenes = min_height, cache_scenes
         self.splits: dict[str, list[Path]] = {}
 
     def prepare_data(self) -> None:
@@ -217,7 +226,8 @@ class SceneDataModule(L.LightningDataModule):
 
     def _loader(self, split: str, train: bool) -> DataLoader:
         ds = SceneDataset(self.splits[split], self.num_points, self.num_gt_points,
-                          rotate=self.rotate and train, jitter=self.jitter if train else 0.0, min_height=self.min_height)  # fmt: skip
+                          rotate=self.rotate and train, jitter=self.jitter if train else 0.0, min_height=self.min_height,
+                          cache=self.cache_scenes)  # fmt: skip
         return DataLoader(ds, batch_size=self.batch_size, shuffle=train, num_workers=self.num_workers,
                           collate_fn=collate_scenes, drop_last=False, persistent_workers=self.num_workers > 0)  # fmt: skip
 

@@ -119,6 +119,7 @@ class VmfContactModule(L.LightningModule):
         self.final_metrics: dict[str, dict[str, float]] = {}
         self.run_config: dict | None = None  # the composed Hydra config, stored in checkpoints
         self.start_step = 0  # the step training (re)started from
+        self._pending_plots: list[tuple[Path, dict, str]] = []  # validation PNGs, written at the end of fit
         self.save_hyperparameters(ignore=["model", "objective"])
 
     # ------------------------------------------------------------------------------------ forward
@@ -155,6 +156,9 @@ class VmfContactModule(L.LightningModule):
 
     def on_before_optimizer_step(self, optimizer: torch.optim.Optimizer) -> None:
         """Refuse to apply non-finite gradients (clipping would spread them into every weight)."""
+        grads = [p.grad for p in self.parameters() if p.grad is not None]
+        if not grads or bool(torch.isfinite(torch.stack(torch._foreach_norm(grads, 1.0))).all()):
+            return  # one fused test; an L1 norm overflowing on finite entries falls through to the exact test below
         bad = [n for n, p in self.named_parameters() if p.grad is not None and not torch.isfinite(p.grad).all()]
         if bad:
             raise FloatingPointError(
@@ -174,7 +178,7 @@ class VmfContactModule(L.LightningModule):
         groups = [{"params": g["backbone"] + g["reconstruction"], "lr": self.lr, "name": "backbone"}]
         if g["flow"]:
             groups.append({"params": g["flow"], "lr": self.flow_lr, "name": "flow"})
-        opt = torch.optim.AdamW(groups, weight_decay=self.weight_decay)
+        opt = torch.optim.AdamW(groups, weight_decay=self.weight_decay, foreach=True)
         if self.scheduler_name == "cosine":
             sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(1, self.max_steps), eta_min=0.0)
             return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
@@ -212,6 +216,17 @@ class VmfContactModule(L.LightningModule):
             return
         self._log_pictures(curves)
 
+    def on_fit_end(self) -> None:
+        self.write_pending_plots()
+
+    def on_exception(self, exception: BaseException) -> None:
+        self.write_pending_plots()
+
+    def write_pending_plots(self) -> None:
+        """Write the validation sparsification PNGs deferred by training (``plots/`` of the run directory)."""
+        while self._pending_plots:
+            _plot_file(*self._pending_plots.pop(0))
+
     def on_test_epoch_end(self) -> None:
         self._finish("test")
         if getattr(self.trainer, "test_dataloaders", None) and len(self.trainer.test_dataloaders) > 1:
@@ -222,13 +237,12 @@ class VmfContactModule(L.LightningModule):
             return
         out_dir = Path(self.plot_dir or (self.trainer.log_dir or "."))
         path = out_dir / "plots" / f"sparsification_step{self.global_step:07d}.png"
-        fig = plot_sparsification(curves, path, title=f"val sparsification (step {self.global_step})", ylabel="angular error (deg)")
-        import matplotlib.pyplot as plt
-
-        plt.close(fig)
+        title = f"val sparsification (step {self.global_step})"
         wandb_run = _wandb_run(self.logger)
-        if wandb_run is None:
+        if wandb_run is None:  # a file only: drawn after training, off the training loop (~0.1 s each)
+            self._pending_plots.append((path, {k: {n: v.detach().cpu() for n, v in r.items()} for k, r in curves.items()}, title))
             return
+        _plot_file(curves, path, title)
         import wandb
 
         logs: dict[str, Any] = {"val/sparsification": wandb.Image(str(path))}
@@ -237,6 +251,12 @@ class VmfContactModule(L.LightningModule):
             for i in range(min(self.num_logged_clouds, out.contacts.shape[0])):
                 logs[f"val/grasps_{i}"] = wandb.Object3D(_grasp_cloud(batch["points"][i], out, i))
         wandb_run.log(logs, step=self.global_step)
+
+
+def _plot_file(curves: dict[str, dict[str, Tensor]], path: Path, title: str) -> None:
+    import matplotlib.pyplot as plt
+
+    plt.close(plot_sparsification(curves, path, title=title, ylabel="angular error (deg)"))
 
 
 def _wandb_run(logger: Any):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -108,19 +109,28 @@ class VmfContact(nn.Module):
         self.prior_concentration = float(prior_concentration)
         self.exact_posterior = bool(exact_posterior)
 
-    def forward(self, xyz: Tensor, normals: Tensor, use_flow: bool = True, use_folding: bool = True) -> GraspOutput:
+    def forward(
+        self, xyz: Tensor, normals: Tensor | Callable[[Tensor], Tensor], use_flow: bool = True, use_folding: bool = True
+    ) -> GraspOutput:
         """xyz, normals ``(B, N, 3)`` (metres; unit normals towards the camera) -> :class:`GraspOutput`.
 
+        Only the contact candidates' normals are used: ``normals`` may also be a function of their indices
+        ``(B, N')`` into xyz returning their normals ``(B, N', 3)`` (e.g. estimated there only).
         ``use_flow`` / ``use_folding`` skip those parts (e.g. while pre-training); their fields are then None.
         """
-        if xyz.ndim != 3 or xyz.shape[-1] != 3 or normals.shape != xyz.shape:
-            raise ValueError(f"xyz and normals must both be (B, N, 3), got {tuple(xyz.shape)} and {tuple(normals.shape)}")
+        given = not callable(normals)
+        if xyz.ndim != 3 or xyz.shape[-1] != 3 or (given and normals.shape != xyz.shape):
+            shape = tuple(normals.shape) if given else "a function"
+            raise ValueError(f"xyz and normals must both be (B, N, 3), got {tuple(xyz.shape)} and {shape}")
         enc = self.encoder(xyz)
         feats = enc.features
         h = self.heads(feats)
         contacts = enc.xyz if h.offset is None else enc.xyz + h.offset
-        idx = enc.index.unsqueeze(-1).expand(-1, -1, 3)
-        prior_dir = -torch.nn.functional.normalize(torch.gather(normals, 1, idx), dim=-1, eps=1e-6)
+        if given:
+            at_contacts = torch.gather(normals, 1, enc.index.unsqueeze(-1).expand(-1, -1, 3))
+        else:
+            at_contacts = normals(enc.index).to(xyz)
+        prior_dir = -torch.nn.functional.normalize(at_contacts, dim=-1, eps=1e-6)
         bins = approach_bins(h.mean, self.heads.num_bins)
         best = h.approach_scores.argmax(-1)
         approach = torch.gather(bins, 2, best[..., None, None].expand(-1, -1, 1, 3)).squeeze(2)
