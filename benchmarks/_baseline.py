@@ -65,3 +65,26 @@ def load(commit: str, modules: tuple[str, ...] = ("predict", "train", "lit", "da
             del sys.modules[k]
         sys.modules.update(current)
     return ns
+
+
+def interleaved(fns: dict, rounds: int) -> dict[str, list[float]]:
+    """Seconds of each ``fns[name]()`` call, ``rounds`` rounds, the variants alternating within a round (so a
+    changing machine load hits them alike; take the median)."""
+    import time
+
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(rounds):
+        for k, fn in fns.items():
+            t = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - t)
+    return times
+
+
+def compose(overrides: list[str]):
+    """The training config of ``python train.py <overrides>`` (working tree's conf/), without Hydra's own."""
+    from hydra import compose as _compose
+    from hydra import initialize_config_dir
+
+    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+        return _compose("train", overrides=overrides)

@@ -152,3 +152,29 @@ def test_encoder_bad_configuration():
         SPoTrEncoder(blocks=[1, 1], strides=[4, 2, 2])
     with pytest.raises(ValueError, match="num_contacts"):
         SPoTrEncoder(num_contacts=0)
+
+
+@pytest.mark.parametrize("train", [True, False])
+def test_linear_bn_act_grouped_matches_concatenation(generator, train):
+    """The split first layer of the grouped MLPs (features projected before the gather) equals the layer
+    on the concatenation ``[dp, f_j]``: values, gradients, and the batch-norm statistics."""
+    from vmfcontact.nn.encoders.base import LinearBNAct
+    from vmfcontact.ops import gather_points
+
+    torch.manual_seed(0)
+    a, b = LinearBNAct(3 + 8, 16), LinearBNAct(3 + 8, 16)
+    b.load_state_dict(a.state_dict())
+    a.train(train), b.train(train)
+    feats = torch.randn(2, 50, 8, generator=generator, requires_grad=True)
+    index = torch.randint(0, 50, (2, 20, 6), generator=generator)
+    dp = torch.randn(2, 20, 6, 3, generator=generator)
+    got = a.forward_grouped(dp, feats, index)
+    want = b(torch.cat([dp, gather_points(feats, index)], -1))
+    torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-5)
+    assert float(got.abs().max()) > 0.1
+    w = torch.randn(got.shape, generator=generator)
+    ga = torch.autograd.grad((got * w).sum(), [feats, *a.parameters()])
+    gb = torch.autograd.grad((want * w).sum(), [feats, *b.parameters()])
+    for x, y in zip(ga, gb):
+        torch.testing.assert_close(x, y, rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(a.norm.running_mean, b.norm.running_mean)

@@ -12,9 +12,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
-from vmfcontact.ops import three_nn_interpolate
+from vmfcontact.ops import gather_points, three_nn_interpolate
 from vmfcontact.ops._checks import check_points
 
 __all__ = [
@@ -59,12 +60,26 @@ class LinearBNAct(nn.Module):
 
     def forward(self, x: Tensor) -> Tensor:
         shape = x.shape
-        y = self.linear(x.reshape(-1, shape[-1]))
+        return self._norm_act(self.linear(x.reshape(-1, shape[-1]))).reshape(*shape[:-1], self.linear.out_features)
+
+    def forward_grouped(self, dp: Tensor, features: Tensor, index: Tensor) -> Tensor:
+        """``self(cat([dp, group_points(features, index)], -1))`` with the linear layer split in two: its
+        feature part applied at the N points before the gather (not at every one of the ``M * k`` grouped
+        copies), its offset part to ``dp``. Same result within float rounding.
+
+        dp ``(B, M, k, 3)`` (normalised offsets), features ``(B, N, C)``, index ``(B, M, k)`` -> ``(B, M, k, C_out)``.
+        """
+        w = self.linear.weight
+        y = gather_points(F.linear(features, w[:, 3:]), index) + F.linear(dp, w[:, :3], self.linear.bias)
+        shape = y.shape
+        return self._norm_act(y.reshape(-1, shape[-1])).reshape(shape)
+
+    def _norm_act(self, y: Tensor) -> Tensor:
         if self.norm is not None:
             y = self.norm(y)
         if self.act is not None:
             y = self.act(y)
-        return y.reshape(*shape[:-1], y.shape[-1])
+        return y
 
 
 class SharedMLP(nn.Sequential):

@@ -59,7 +59,8 @@ class PointNeXtSetAbstraction(nn.Module):
         new_xyz = gather_points(xyz, fps_index)
         idx = ball_query(xyz, new_xyz, self.radius, self.nsample)
         dp = (gather_points(xyz, idx) - new_xyz.unsqueeze(2)) / self.radius
-        f = self.mlp(torch.cat([dp, gather_points(features, idx)], dim=-1)).amax(dim=2)
+        f = self.mlp[0].forward_grouped(dp, features, idx)  # = mlp[0](cat([dp, f_j])), without the copies
+        f = self.mlp[1:](f).amax(dim=2)
         if self.use_res:
             f = self.act(f + self.skip(gather_points(features, fps_index)))
         return new_xyz, f, fps_index
@@ -86,7 +87,7 @@ class InvResMLP(nn.Module):
     def forward(self, xyz: Tensor, features: Tensor, neighbours: Tensor | None = None) -> Tensor:
         idx = ball_query(xyz, xyz, self.radius, self.nsample) if neighbours is None else neighbours
         dp = (gather_points(xyz, idx) - xyz.unsqueeze(2)) / self.radius
-        f = self.local(torch.cat([dp, gather_points(features, idx)], dim=-1)).amax(dim=2)
+        f = self.local.forward_grouped(dp, features, idx).amax(dim=2)  # = local(cat([dp, f_j]))
         return self.act(self.pw(f) + features)
 
 
