@@ -13,6 +13,7 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from vmfcontact.distributions import vmf
+from vmfcontact.ops import square_distance
 
 __all__ = [
     "cosine_loss",
@@ -156,11 +157,16 @@ def chamfer_distance(
     step = max(1, chunk_elements // max(1, p * q * 3))
     with torch.no_grad():
         pd, td = pred.detach(), target.detach()
+        big = torch.finfo(pred.dtype).max
         for s in range(0, b, step):
-            d = ((pd[s : s + step, :, None, :] - td[s : s + step, None, :, :]) ** 2).sum(-1)  # (b, P, Q)
-            big = torch.finfo(d.dtype).max
-            nn_pt[s : s + step] = d.masked_fill(~tm[s : s + step, None, :], big).argmin(dim=2)
-            nn_tp[s : s + step] = d.masked_fill_(~pm[s : s + step, :, None], big).argmin(dim=1)
+            d = square_distance(pd[s : s + step], td[s : s + step])  # (b, P, Q), as dx*dx + dy*dy + dz*dz
+            dt = d.transpose(1, 2).contiguous()  # (b, Q, P): both minima along the contiguous dim
+            if target_mask is not None:
+                d.masked_fill_(~tm[s : s + step, None, :], big)
+            if pred_mask is not None:
+                dt.masked_fill_(~pm[s : s + step, None, :], big)
+            nn_pt[s : s + step] = d.argmin(dim=2)
+            nn_tp[s : s + step] = dt.argmin(dim=2)
     d_pt = ((pred - torch.gather(target, 1, nn_pt[..., None].expand(b, p, 3))) ** 2).sum(-1)  # (B, P)
     d_tp = ((torch.gather(pred, 1, nn_tp[..., None].expand(b, q, 3)) - target) ** 2).sum(-1)  # (B, Q)
     valid = pm.any(-1) & tm.any(-1)

@@ -60,7 +60,9 @@ class PointNeXtSetAbstraction(nn.Module):
         idx = ball_query(xyz, new_xyz, self.radius, self.nsample)
         dp = (gather_points(xyz, idx) - new_xyz.unsqueeze(2)) / self.radius
         f = self.mlp[0].forward_grouped(dp, features, idx)  # = mlp[0](cat([dp, f_j])), without the copies
-        f = self.mlp[1:](f).amax(dim=2)
+        for layer in list(self.mlp)[1:]:
+            f = layer(f)
+        f = f.amax(dim=2)
         if self.use_res:
             f = self.act(f + self.skip(gather_points(features, fps_index)))
         return new_xyz, f, fps_index
