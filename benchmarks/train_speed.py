@@ -99,7 +99,8 @@ def main() -> None:
         mod_old.train(), mod_new.train()
         l_old, p_old = mod_old._step(batch)[:2]
         l_new, p_new = mod_new._step(batch)[:2]
-        worst = max(abs(float(p_old[k]) - float(p_new[k])) / max(1e-12, abs(float(p_old[k]))) for k in p_old)
+        po, pn = {k: float(v.detach()) for k, v in p_old.items()}, {k: float(v.detach()) for k, v in p_new.items()}
+        worst = max(abs(po[k] - pn[k]) / max(1e-12, abs(po[k])) for k in po)
         print(f"[{phase}] loss before {float(l_old):.6f}, after {float(l_new):.6f}; parts {sorted(p_old)}; "
               f"largest relative difference of a part {worst:.1e}", flush=True)  # fmt: skip
         runs = {"before": _stepper(base, mod_old, files, cfg, False, 1), "after": _stepper(new_pkg, mod_new, files, cfg, True, 1)}

@@ -126,6 +126,18 @@ def _check_chamfer(pred: Tensor, target: Tensor, pred_mask: Tensor | None, targe
     return pm, tm
 
 
+def _chamfer_sides(d_pt: Tensor, d_tp: Tensor, pm: Tensor, tm: Tensor, point_reduction: str) -> Tensor:
+    """Both directions' nearest squared distances ``(b, P)``, ``(b, Q)`` -> ``(b,)``, masked and reduced."""
+    valid = pm.any(-1) & tm.any(-1)
+    d_pt = torch.where(pm & valid[:, None], d_pt, torch.zeros_like(d_pt))
+    d_tp = torch.where(tm & valid[:, None], d_tp, torch.zeros_like(d_tp))
+    sp, st = d_pt.sum(-1), d_tp.sum(-1)
+    if point_reduction == "mean":
+        sp = sp / pm.sum(-1).clamp_min(1)
+        st = st / tm.sum(-1).clamp_min(1)
+    return sp + st
+
+
 def chamfer_distance(
     pred: Tensor,
     target: Tensor,
@@ -169,14 +181,7 @@ def chamfer_distance(
             nn_tp[s : s + step] = dt.argmin(dim=2)
     d_pt = ((pred - torch.gather(target, 1, nn_pt[..., None].expand(b, p, 3))) ** 2).sum(-1)  # (B, P)
     d_tp = ((torch.gather(pred, 1, nn_tp[..., None].expand(b, q, 3)) - target) ** 2).sum(-1)  # (B, Q)
-    valid = pm.any(-1) & tm.any(-1)
-    d_pt = torch.where(pm & valid[:, None], d_pt, torch.zeros_like(d_pt))
-    d_tp = torch.where(tm & valid[:, None], d_tp, torch.zeros_like(d_tp))
-    sp, st = d_pt.sum(-1), d_tp.sum(-1)
-    if point_reduction == "mean":
-        sp = sp / pm.sum(-1).clamp_min(1)
-        st = st / tm.sum(-1).clamp_min(1)
-    return sp + st
+    return _chamfer_sides(d_pt, d_tp, pm, tm, point_reduction)
 
 
 def chamfer_distance_reference(
@@ -201,12 +206,5 @@ def chamfer_distance_reference(
         big = torch.finfo(d.dtype).max
         d_pt = d.masked_fill(~tmc[:, None, :], big).min(dim=2).values  # each pred point to its nearest target
         d_tp = d.masked_fill(~pmc[:, :, None], big).min(dim=1).values  # each target point to its nearest pred
-        valid = pmc.any(-1) & tmc.any(-1)
-        d_pt = torch.where(pmc & valid[:, None], d_pt, torch.zeros_like(d_pt))
-        d_tp = torch.where(tmc & valid[:, None], d_tp, torch.zeros_like(d_tp))
-        sp, st = d_pt.sum(-1), d_tp.sum(-1)
-        if point_reduction == "mean":
-            sp = sp / pmc.sum(-1).clamp_min(1)
-            st = st / tmc.sum(-1).clamp_min(1)
-        out.append(sp + st)
+        out.append(_chamfer_sides(d_pt, d_tp, pmc, tmc, point_reduction))
     return torch.cat(out) if out else pred.new_zeros(0)
