@@ -119,7 +119,7 @@ class VmfContactModule(L.LightningModule):
         self.final_metrics: dict[str, dict[str, float]] = {}
         self.run_config: dict | None = None  # the composed Hydra config, stored in checkpoints
         self.start_step = 0  # the step training (re)started from
-        self._pending_plots: list[tuple[Path, dict, str]] = []  # validation PNGs, written at the end of fit
+        self._pending_plots: list[tuple[dict, Path, str]] = []  # validation PNGs, written at the end of fit
         self.save_hyperparameters(ignore=["model", "objective"])
 
     # ------------------------------------------------------------------------------------ forward
@@ -240,7 +240,7 @@ class VmfContactModule(L.LightningModule):
         title = f"val sparsification (step {self.global_step})"
         wandb_run = _wandb_run(self.logger)
         if wandb_run is None:  # a file only: drawn after training, off the training loop (~0.1 s each)
-            self._pending_plots.append((path, {k: {n: v.detach().cpu() for n, v in r.items()} for k, r in curves.items()}, title))
+            self._pending_plots.append(({k: {n: v.detach().cpu() for n, v in r.items()} for k, r in curves.items()}, path, title))
             return
         _plot_file(curves, path, title)
         import wandb
