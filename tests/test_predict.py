@@ -303,3 +303,16 @@ def test_expected_success_discounts_the_score_by_the_direction_certainty():
     np.testing.assert_array_equal(g.order("expected"), [1, 2, 0])
     g.posterior_kappa[:] = np.nan
     np.testing.assert_array_equal(g.expected_success, g.scores)
+
+
+def test_normals_at_some_points_match_open3d_for_all(scene):
+    """The subset estimate (cKDTree + batched PCA) equals open3d's estimate for every point, at those points."""
+    pts = scene.points.astype(np.float64)
+    eye = scene.camera_pose[:3, 3]
+    at = np.random.default_rng(0).choice(len(pts), 500, replace=False)
+    full = estimate_normals(pts, eye, 30)
+    some = estimate_normals(pts, eye, 30, at=at)
+    assert some.shape == (500, 3)
+    cos = np.einsum("ij,ij->i", some, full[at])
+    assert np.quantile(cos, 0.99) > 1 - 1e-9 and (cos > 1 - 1e-6).mean() > 0.995
+    assert (np.einsum("ij,ij->i", some, eye - pts[at]) >= 0).all()

@@ -34,7 +34,7 @@ import torch
 from torch import Tensor
 from torch.utils.data import DataLoader, Dataset, Sampler
 
-from vmfcontact.data.scene import SceneFileError, load_scene
+from vmfcontact.data.scene import SceneData, SceneFileError, load_scene
 
 __all__ = ["SceneDataset", "SceneDataModule", "ResumableSampler", "collate_scenes", "scene_files", "ensure_dataset",
            "check_scene_files"]
@@ -144,6 +144,8 @@ class SceneDataset(Dataset):
         ``MIN_ABOVE`` such points (an empty table) falls back to every point.
         seed: None: item randomness follows torch's global RNG; else it is drawn from ``(seed, index)``, or
         ``(seed, epoch, index)`` for a key ``(index, epoch)`` (see :class:`ResumableSampler`).
+        cache: keep each scene in memory after its first read (per process, so per DataLoader worker;
+        about the files' size on disk): saves the read and validation of every later epoch (~9 ms a view).
     """
 
     MIN_ABOVE = 32
@@ -151,12 +153,14 @@ class SceneDataset(Dataset):
     def __init__(
         self, files: Sequence[str | Path], num_points: int = 20000, num_gt_points: int = 8192,
         rotate: bool = False, jitter: float = 0.0, min_height: float | None = None, seed: int | None = None,
+        cache: bool = False,
     ) -> None:  # fmt: skip
         self.files = [Path(f) for f in files]
         self.num_points, self.num_gt_points = int(num_points), int(num_gt_points)
         self.rotate, self.jitter = bool(rotate), float(jitter)
         self.min_height = None if min_height is None else float(min_height)
         self.seed = None if seed is None else int(seed)
+        self.cache: dict[int, SceneData] | None = {} if cache else None
 
     def __len__(self) -> int:
         return len(self.files)
@@ -176,7 +180,11 @@ class SceneDataset(Dataset):
         """Item ``key`` (an index, or ``(index, epoch)``)."""
         i, rng = self._rng(key)
         path = self.files[i]
-        scene = load_scene(path)
+        scene = self.cache.get(i) if self.cache is not None else None
+        if scene is None:
+            scene = load_scene(path)
+            if self.cache is not None:
+                self.cache[i] = scene
         p = len(scene.points)
         if p == 0:
             raise SceneFileError(f"{path}: the point cloud is empty; cannot sample {self.num_points} points")
@@ -244,6 +252,7 @@ class SceneDataModule(L.LightningDataModule):
     ``sample_seed``: reproducible, resumable sampling (see the module docstring; None: torch's global RNG and a
     shuffling loader). Scene files of the splits a stage uses are loaded once up front: a bad one raises
     (``on_bad_file=raise``) or is skipped with a warning naming it (``skip``).
+    ``cache_scenes``: each split's dataset keeps its scenes in memory (see :class:`SceneDataset`).
     """
 
     def __init__(
@@ -263,6 +272,7 @@ class SceneDataModule(L.LightningDataModule):
         min_height: float | None = None,
         sample_seed: int | None = None,
         on_bad_file: str = "raise",
+        cache_scenes: bool = False,
     ) -> None:
         super().__init__()
         for key, v in (("batch_size", batch_size), ("num_points", num_points), ("num_gt_points", num_gt_points)):
@@ -284,7 +294,7 @@ class SceneDataModule(L.LightningDataModule):
         self.val_fraction, self.test_fraction = val_fraction, test_fraction
         self.num_workers, self.rotate, self.jitter, self.split_seed = num_workers, rotate, jitter, split_seed
         self.generate = dict(generate) if generate else None
-        self.min_height = min_height
+        self.min_height, self.cache_scenes = min_height, cache_scenes
         self.splits: dict[str, list[Path]] = {}
 
     def prepare_data(self) -> None:
@@ -333,7 +343,8 @@ class SceneDataModule(L.LightningDataModule):
 
     def _loader(self, split: str, train: bool) -> DataLoader:
         ds = SceneDataset(self.splits[split], self.num_points, self.num_gt_points, rotate=self.rotate and train,
-                          jitter=self.jitter if train else 0.0, min_height=self.min_height, seed=self.sample_seed)  # fmt: skip
+                          jitter=self.jitter if train else 0.0, min_height=self.min_height, seed=self.sample_seed,
+                          cache=self.cache_scenes)  # fmt: skip
         sampler = None
         if train and self.sample_seed is not None:
             sampler = ResumableSampler(len(ds), self.batch_size, self.sample_seed, self._start_step)
