@@ -13,10 +13,10 @@ hits every variant alike; read the ratios, not the absolute seconds.
    a 5-member deterministic ensemble; ratios against the deterministic forward. "flow + posterior" is also
    timed alone on the same features (a sharper estimate of the overhead than the difference of two forwards).
    Each flow is first fitted for a few steps on that scene's features so no layer is at its identity init.
-2. The full-dimensional residual flow alone on one cloud's 2000 x 240 features (design.md's setup: 4 blocks
+2. The full-dimensional residual flow alone on one cloud's 2000 x 240 features (the paper's setup: 4 blocks
    LipschitzMLP [240, 512, 512, 240], 20-GMM; conf/flow/residual_truncated.yaml): normflows' own eval
    ``log_prob`` (>= 21 power-series terms with a fresh random probe each call), at its zero init (what
-   design.md timed) and after the fit, against the deterministic truncated series (K terms, P probes);
+   normflows' default) and after the fit, against the deterministic truncated series (K terms, P probes);
    error against the exact log-det (240 VJPs + slogdet) on a 256-point subsample.
 3. Quality on trained demo-scale models (the demo's widths and scenes: ID = everyday objects, OOD = blobs):
    AUSE of the epistemic ranking (-log m; degrees, lower is better), AUSE of the aleatoric one for
@@ -279,7 +279,7 @@ def table_full_dim_residual(args, fitted: DensityFlow | None) -> None:
     )
     print("|---|---|---|---|---|")
     print(
-        f"| normflows eval (>= 21 terms, random probe), zero init (design.md's setup) | {ref0:.2f} | 1x / - | - | - |"
+        f"| normflows eval (>= 21 terms, random probe), zero init (the paper's setup) | {ref0:.2f} | 1x / - | - | - |"
     )
     print(
         f"| normflows eval, fitted {args.paper_fit_steps} steps | {ref1:.2f} | - / 1x | {nf_err:.3g} | {same['normflows eval, fitted']} |"

@@ -1,7 +1,7 @@
 """The von Mises-Fisher distribution on the unit sphere S² (p = 3), numerically stable everywhere.
 
-``vMF(x | mu, k) = C3(k) exp(k mu.x)`` with ``C3(k) = k / (4 pi sinh k)``; see ``design.md`` section 1 for
-the forms used here and for where the paper's notation slips.
+``vMF(x | mu, k) = C3(k) exp(k mu.x)`` with ``C3(k) = k / (4 pi sinh k)`` (the paper writes its inverse as
+``Z``; its expected log-likelihood needs ``coth``, not artanh; its posterior mean is not a unit vector).
 
 Conventions shared by every function:
 

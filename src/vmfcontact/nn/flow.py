@@ -2,7 +2,7 @@
 
 Evaluating a flow's log-density is the hidden cost of "uncertainty in one forward pass". normflows' residual
 flow, in eval mode, sums at least 21 power-series terms of its log-det with a fresh random probe on every
-call (design.md section 5): seconds per cloud at the paper's 240-d features, and two calls disagree. This
+call: seconds per cloud at the paper's 240-d features, and two calls disagree. This
 module therefore makes the estimator an explicit, configured choice (``conf/flow/<option>.yaml``):
 
 * ``family="residual"`` (normflows ``Residual(LipschitzMLP)`` blocks, each followed by an ``AffineConstFlow``).

@@ -103,7 +103,7 @@ class ModelPolicy:
         self.predictor, self.sort, self.top_k, self.min_score = predictor, sort, int(top_k), float(min_score)
         self.pool = None if pool is None else int(pool)
         self.collision_check = bool(collision_check)
-        self.name = f"model[{sort}]" if sort == "score" or pool is None else f"model[{sort}|top{pool}]"
+        self.name = f"model[{sort}|top{pool}]" if sort == "uncertainty" and pool is not None else f"model[{sort}]"
         if not self.collision_check:
             self.name += "[no collision check]"
 
