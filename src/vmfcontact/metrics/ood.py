@@ -23,6 +23,8 @@ import torch
 from torch import Tensor
 from torchmetrics.classification import BinaryAUROC, BinaryAveragePrecision
 
+from vmfcontact.metrics.sparsification import finish_figure
+
 __all__ = ["ContactScores", "GROUPINGS", "ood_detection", "detect", "plot_score_histogram"]
 
 GROUPINGS = ("per_contact", "per_object", "per_scene")
@@ -116,16 +118,4 @@ def plot_score_histogram(
         if len(s):
             ax.hist(s.numpy(), bins=edges, density=True, histtype="stepfilled" if i == 0 else "step",
                     alpha=0.35 if i == 0 else 1.0, lw=1.5, color=f"C{i}", label=f"{label} (mean {float(s.mean()):.2f})")  # fmt: skip
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel("density")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    if path is not None:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp.png")
-        fig.savefig(tmp)
-        tmp.replace(path)
-    return fig
+    return finish_figure(fig, ax, xlabel, "density", title, path)

@@ -168,7 +168,13 @@ def plot_sparsification(
         name = f"{label} " if label else ""
         ax.plot(f, r["curve"].cpu().numpy(), "-o", ms=3, color=color, label=f"{name}AUSC {float(r['ausc']):.3g}")
         ax.plot(f, r["oracle"].cpu().numpy(), "--", color=color, alpha=0.6, label=f"{name}oracle (AUSE {float(r['ause']):.3g})")
-    ax.set_xlabel("fraction of samples removed")
+    return finish_figure(fig, ax, "fraction of samples removed", ylabel, title, path)
+
+
+def finish_figure(fig, ax, xlabel: str, ylabel: str, title: str, path: str | Path | None):
+    """Labels, grid, legend and layout of a one-axes metric figure; written atomically as a PNG when ``path``
+    is given (a temporary file beside it, then renamed). Returns the figure."""
+    ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(alpha=0.3)
