@@ -1,10 +1,9 @@
 """Local surface descriptors: what the surface looks like around each contact, independent of the task.
 
-The evidence flow needs inputs that change when the *geometry* is unfamiliar. The encoder's contact
-features are trained to predict grasps, and grasp-relevant features are, by design, invariant to much of the
-surface's shape: on the ``experiment=cpu`` model a k-NN density on them ranks procedural blobs as *more*
-familiar than held-out scenes of the training objects (per-scene AUROC 0.31), while the same k-NN on these
-descriptors separates them (0.94 per scene). The descriptor is classical, cheap and has no parameters:
+A description of the local geometry that no training has shaped, for asking what the input itself looks
+like near a contact (``benchmarks/uncertainty_ceiling.py`` compares a k-NN density on it with one on the
+network's features: on the ``experiment=cpu`` model and procedural blobs, per-scene OOD AUROC 0.71 against
+0.33 for the contact features). Classical, cheap, parameter-free:
 
 For each contact c and each radius r, over the contact's ``k`` nearest input points within r (c included):
 
