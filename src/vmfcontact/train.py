@@ -274,8 +274,8 @@ def clearing_check(ckpt: Path, clear_cfg: Any, out_dir: Path) -> dict[str, Any]:
 
 def summary(result: dict[str, Any], out_dir: Path) -> str:
     """A printed table of the final metrics and where the run's files are."""
-    keys = ["one_minus_cos", "angle_deg", "ausc_al", "ause_al", "ausc_ep", "ause_ep", "ausc_total", "ause_total",
-            "score_ap", "width_mae", "log_evidence"]  # fmt: skip
+    keys = ["one_minus_cos", "angle_deg", "ausc_al", "ause_al", "gap_al", "ausc_ep", "ause_ep", "gap_ep", "ausc_total",
+            "ause_total", "gap_total", "score_ap", "width_mae", "log_evidence"]  # fmt: skip
     splits = [s for s in ("val", "test", "ood") if s in result]
     lines = [f"\n[vmfcontact] {result['config']['encoder']} loss={result['config']['loss']} "
              f"recon={result['config']['recon']}: {result['global_step']} steps in {result['seconds']} s", ""]  # fmt: skip

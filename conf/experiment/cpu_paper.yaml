@@ -1,0 +1,25 @@
+# @package _global_
+# The experiment=cpu recipe with the paper's uncertainty configuration: the residual flow on the full
+# 48-d contact features (no projection), the Bayesian loss's gradient reaching the flow and the encoder
+# through the evidence (NatPN), and one loss for the likelihood's mean and concentration (mean_loss=joint).
+#   python train.py experiment=cpu_paper                                  # 7500 steps (not yet run here)
+#   python train.py experiment=cpu_paper max_steps=2000 pretrain_steps=700   # 29 min here, one thread, under load
+# Measured at 2000 steps against the default recipe at 2000 steps (experiment=table2 recon=false), same
+# data (results/cpu/README.md, "The paper's configuration"): per-scene OOD AUROC by evidence 0.92 vs 0.48
+# (blobs) and 0.62 vs 0.50 (EGAD), test baseline error 20.4 vs 22.2 deg, gap closed by the aleatoric
+# ranking 0.54 vs 0.40. Most test contacts reach the evidence clamp (log m = 30).
+defaults:
+  - cpu
+  - override /flow: residual_truncated
+  - _self_
+
+flow:
+  latent_dim: null
+  num_blocks: 4
+  hidden_dim: 512
+  n_modes: 20
+  detach_input: false
+  evidence_gradient: true
+
+loss:
+  mean_loss: joint
