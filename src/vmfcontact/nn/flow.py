@@ -162,9 +162,11 @@ class DensityFlow(nn.Module):
             the encoder (the encoder is trained by the prediction losses; the flow models what it produces).
         evidence_gradient: let the Bayesian loss's gradient reach the flow through the evidence (NatPN).
             Off by default: the flow is then a pure density estimator trained by its KL term. With it on,
-            the Bayesian gradient outweighs the KL term (weight 1e-4) on the flow's parameters and the flow
-            stops modelling the density: on real scenes its evidence ranked OOD objects *above* training
-            objects, while the KL-trained flow ranks them below (tests/test_train.py).
+            the Bayesian gradient outweighs the KL term (weight 1e-4) on the flow's parameters. Measured with
+            the current labels (``experiment=cpu_paper`` at 2000 steps, with ``detach_input=False``): its
+            evidence flags procedural blobs per scene (AUROC 0.92, against 0.48 for the default), mostly by
+            how many contacts reach the top of ``log_evidence_range``. With the earlier, broken labels it
+            had ranked OOD objects *above* training objects.
         family: the flow layers, one of :data:`FAMILIES`.
         estimator: the residual family's eval-mode log-det, one of :data:`ESTIMATORS` (other families: ``"exact"``).
         eval_terms: power-series terms K of ``estimator="truncated"``.
