@@ -110,7 +110,7 @@ def evaluate_split(
     every contact on an object point, with its scene and object; ``epistemic`` only with a flow).
     """
     with_flow = model.flow is not None
-    metrics = EvalMetrics(with_flow, None)
+    metrics = EvalMetrics(with_flow, None, sync=False)  # this process's data only, also under a DDP process group
     scores = ContactScores()
     num_matched = 0
     for batch in loader:

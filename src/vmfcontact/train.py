@@ -29,8 +29,8 @@ from vmfcontact.cli import check_writable_dir
 from vmfcontact.lit import VmfContactModule
 from vmfcontact.nn.model import VmfContact
 
-__all__ = ["run", "build_model", "compose_config", "wandb_offline_default", "check_run_config", "resume_checkpoint",
-           "TrainConfigError"]
+__all__ = ["run", "build_model", "compose_config", "wandb_offline_default", "check_run_config", "check_trainer_config",
+           "resume_checkpoint", "launch_rank", "TrainConfigError"]
 
 
 class TrainConfigError(ValueError):
@@ -155,6 +155,38 @@ def resume_checkpoint(ckpt_path: Any, ckpt_dir: Path, module: L.LightningModule)
     return str(path)
 
 
+PRECISIONS = ("32-true", "32", "16-mixed", "bf16-mixed", "16-true", "bf16-true", "64-true", "64", "transformer-engine")
+
+
+def launch_rank() -> int:
+    """This process's global rank as its launcher set it (Lightning's DDP children, torchrun, SLURM); 0 alone."""
+    for key in ("RANK", "SLURM_PROCID", "LOCAL_RANK"):
+        if os.environ.get(key, "").isdigit():
+            return int(os.environ[key])
+    return 0
+
+
+def check_trainer_config(cfg: DictConfig) -> None:
+    """Refuse, before anything is built, a trainer that asks for GPUs this torch cannot see, or an unknown precision."""
+    t = cfg.get("trainer") or {}
+    accel = str(t.get("accelerator", "auto")).lower()
+    if accel in ("gpu", "cuda"):
+        devices = t.get("devices", 1)
+        have = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if have == 0:
+            build = torch.__version__ + ("" if torch.version.cuda else " (a CPU-only build)")
+            raise TrainConfigError(
+                f"trainer.accelerator={accel} but torch {build} sees no CUDA GPU; use trainer=cpu, or install a CUDA "
+                "torch (TORCH_VARIANT=cu124 scripts/setup.sh) on a machine with a GPU"
+            )
+        want = len(devices) if isinstance(devices, (list, tuple)) or OmegaConf.is_list(devices) else devices
+        if isinstance(want, int) and not isinstance(want, bool) and want > have:
+            raise TrainConfigError(f"trainer.devices={want} but torch sees {have} CUDA GPU(s)")
+    precision = t.get("precision")
+    if precision is not None and str(precision) not in PRECISIONS:
+        raise TrainConfigError(f"trainer.precision={precision!r}: use one of 32-true, 16-mixed, bf16-mixed")
+
+
 def _clean(d: dict[str, float]) -> dict[str, float | None]:
     return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in d.items()}
 
@@ -164,6 +196,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     t0 = time.time()
     out_dir = Path(HydraConfig.get().runtime.output_dir) if HydraConfig.initialized() else Path(cfg.get("out_dir", "."))
     check_run_config(cfg, out_dir)
+    check_trainer_config(cfg)
     L.seed_everything(cfg.seed, workers=True)
     model, objective = build_model(cfg)
     module = VmfContactModule(
@@ -179,12 +212,14 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     datamodule.prepare_data()
     datamodule.setup("fit")  # finds missing or bad scene files now, not mid-training
     ckpt_dir = out_dir / "checkpoints"
-    for stale in remove_stale_temporaries(ckpt_dir):
+    for stale in (remove_stale_temporaries(ckpt_dir) if launch_rank() == 0 else ()):  # rank 0 owns the files
         print(f"[vmfcontact] removed {stale}, left by a run killed while writing a checkpoint", file=sys.stderr)
     ckpt_path = resume_checkpoint(cfg.get("ckpt_path"), ckpt_dir, module)
     every = min(int(cfg.get("checkpoint_every") or 500), int(cfg.max_steps))
     checkpoint = ModelCheckpoint(dirpath=ckpt_dir, save_last=True, save_top_k=0, every_n_train_steps=every)
     trainer = hydra.utils.instantiate(cfg.trainer, logger=_logger(cfg), callbacks=[checkpoint], plugins=[AtomicCheckpointIO()])
+    # the evaluation metrics are pooled over DDP ranks by torchmetrics before they are logged
+    warnings.filterwarnings("ignore", message=r"It is recommended to use `self.log\('(val|test|ood)/")
     if getattr(datamodule, "sample_seed", None) is not None:  # ResumableSampler resumes mid-epoch (Lightning can't tell)
         warnings.filterwarnings("ignore", message="You're resuming from a checkpoint that ended before the epoch ended")
     trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path, weights_only=True)
@@ -209,10 +244,12 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         "checkpoint": str(ckpt_dir / "last.ckpt"),
         **{split: _clean(vals) for split, vals in module.final_metrics.items()},
     }
+    if not trainer.is_global_zero:  # DDP: the metrics are pooled over ranks; rank zero writes the run's files
+        return result
     _atomic_json(out_dir / "metrics.json", result)
     _atomic_text(out_dir / "config.yaml", OmegaConf.to_yaml(cfg))
     print(summary(result, out_dir))
-    if cfg.get("run_test", True) and trainer.is_global_zero:
+    if cfg.get("run_test", True):
         evaluation_pictures(ckpt_dir / "last.ckpt", out_dir, trainer.logger)
     if int(cfg.clearing.rounds) > 0:
         result["clearing"] = clearing_check(ckpt_dir / "last.ckpt", cfg.clearing, out_dir)

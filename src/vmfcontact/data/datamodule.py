@@ -32,7 +32,7 @@ import lightning as L
 import numpy as np
 import torch
 from torch import Tensor
-from torch.utils.data import DataLoader, Dataset, Sampler
+from torch.utils.data import DataLoader, Dataset, DistributedSampler
 
 from vmfcontact.data.scene import SceneData, SceneFileError, load_scene
 
@@ -88,31 +88,54 @@ def check_scene_files(files: Sequence[Path], on_error: str = "raise") -> tuple[l
     return good, bad
 
 
-class ResumableSampler(Sampler):
+class ResumableSampler(DistributedSampler):
     """Training order: epoch ``e`` is the permutation of ``range(n)`` drawn from ``(seed, e)``; yields
     ``(index, epoch)`` keys for :class:`SceneDataset`.
 
     ``start_step`` (a callable, evaluated when an epoch's iterator is made; e.g. the trainer's global step)
     places the stream: step ``s`` is batch ``s % B`` of epoch ``s // B`` (``B`` batches of ``batch_size`` per
     epoch, the last one possibly short), so a resumed run continues mid-epoch where it stopped.
+
+    Under DDP (``num_replicas`` ranks, this one ``rank``) each rank takes every ``num_replicas``-th entry of
+    the permutation (padded by wrapping around to a multiple of ``num_replicas``, as ``DistributedSampler``
+    does), and ``B`` counts this rank's batches: the same step places every rank in the same epoch. A
+    ``DistributedSampler`` subclass so Lightning does not wrap it again (``set_epoch`` is not needed: the
+    epoch follows from the step).
     """
 
-    def __init__(self, n: int, batch_size: int, seed: int, start_step: Any = None) -> None:
+    def __init__(self, n: int, batch_size: int, seed: int, start_step: Any = None, num_replicas: int = 1, rank: int = 0) -> None:
+        if not 0 <= rank < num_replicas:
+            raise ValueError(f"rank {rank} outside 0..{num_replicas - 1}")
         self.n, self.batch_size, self.seed = int(n), int(batch_size), int(seed)
-        self.batches_per_epoch = max(1, math.ceil(self.n / self.batch_size))
+        self.num_replicas, self.rank = int(num_replicas), int(rank)
+        self.shuffle, self.drop_last, self.epoch = True, False, 0  # DistributedSampler's attributes
+        self.num_samples = math.ceil(self.n / self.num_replicas) if self.n else 0
+        self.total_size = self.num_samples * self.num_replicas
+        self.batches_per_epoch = max(1, math.ceil(self.num_samples / self.batch_size))
         self.start_step = start_step or (lambda: 0)
 
     def __len__(self) -> int:
-        return self.n
+        return self.num_samples
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch  # unused: the epoch is the step's
 
     def permutation(self, epoch: int) -> np.ndarray:
-        """The order of epoch ``epoch`` ``(n,)``."""
+        """The order of epoch ``epoch`` ``(n,)`` (all ranks)."""
         return np.random.default_rng([self.seed, epoch]).permutation(self.n)
+
+    def shard(self, epoch: int) -> np.ndarray:
+        """This rank's part of epoch ``epoch``'s order ``(num_samples,)``."""
+        perm = self.permutation(epoch)
+        if self.num_replicas == 1:
+            return perm
+        perm = np.resize(perm, self.total_size)  # wraps around
+        return perm[self.rank :: self.num_replicas]
 
     def __iter__(self):
         step = int(self.start_step())
         epoch, batch = divmod(step, self.batches_per_epoch)
-        for i in self.permutation(epoch)[batch * self.batch_size :]:
+        for i in self.shard(epoch)[batch * self.batch_size :]:
             yield (int(i), epoch)
 
 
@@ -127,6 +150,15 @@ def ensure_dataset(directory: str | Path, num_scenes: int, objects: str, seed: i
     print(f"[vmfcontact] generating {num_scenes} scenes into {d}: {' '.join(cmd[1:])}", flush=True)
     subprocess.run(cmd, check=True)
     return d
+
+
+def _world() -> tuple[int, int]:
+    """(world size, rank) of the initialised process group; (1, 0) without one."""
+    import torch.distributed as dist
+
+    if dist.is_available() and dist.is_initialized():
+        return dist.get_world_size(), dist.get_rank()
+    return 1, 0
 
 
 def _rotation_z(angle: float) -> np.ndarray:
@@ -347,7 +379,8 @@ class SceneDataModule(L.LightningDataModule):
                           cache=self.cache_scenes)  # fmt: skip
         sampler = None
         if train and self.sample_seed is not None:
-            sampler = ResumableSampler(len(ds), self.batch_size, self.sample_seed, self._start_step)
+            world, rank = _world()
+            sampler = ResumableSampler(len(ds), self.batch_size, self.sample_seed, self._start_step, world, rank)
         return DataLoader(ds, batch_size=self.batch_size, shuffle=train and sampler is None, sampler=sampler,
                           num_workers=self.num_workers, collate_fn=collate_scenes, drop_last=False,
                           persistent_workers=self.num_workers > 0)  # fmt: skip

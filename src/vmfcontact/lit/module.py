@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +18,21 @@ from vmfcontact.metrics import Sparsification, angular_error_deg, plot_sparsific
 from vmfcontact.nn.model import GraspOutput, VmfContact
 from vmfcontact.objective import GraspObjective
 
-__all__ = ["VmfContactModule"]
+__all__ = ["VmfContactModule", "EvalMetrics", "all_ranks_any"]
+
+
+def all_ranks_any(flag: Tensor) -> bool:
+    """``flag`` (a 0-d bool tensor) OR-ed over the DDP ranks (a collective: every rank must call it);
+    the flag itself without a process group. So an error seen on one rank is raised on all of them,
+    instead of leaving the others waiting in the next collective."""
+    if torch.distributed.is_available() and torch.distributed.is_initialized() and torch.distributed.get_world_size() > 1:
+        t = flag.detach().to(torch.int32).reshape(1)
+        if torch.distributed.get_backend() == "gloo":
+            t = t.cpu()
+        torch.distributed.all_reduce(t, op=torch.distributed.ReduceOp.MAX)
+        return bool(t.item())
+    return bool(flag)
+
 
 # uncertainty scores for sparsification (higher = less trustworthy), by name
 UNCERTAINTIES = {
@@ -28,17 +43,21 @@ UNCERTAINTIES = {
 
 
 class EvalMetrics(torch.nn.Module):
-    """Metrics of one evaluation set (val, test, ood)."""
+    """Metrics of one evaluation set (val, test, ood).
 
-    def __init__(self, with_flow: bool, fractions: list[float] | None) -> None:
+    ``sync``: pool the states over DDP ranks in ``compute()`` (a collective); False for a single process's
+    evaluation while a process group exists (e.g. rank zero's ``evaluate`` after a DDP run)."""
+
+    def __init__(self, with_flow: bool, fractions: list[float] | None, sync: bool = True) -> None:
         super().__init__()
-        self.one_minus_cos = MeanMetric()
-        self.angle_deg = MeanMetric()
-        self.width_mae = MeanMetric()
-        self.score_ap = BinaryAveragePrecision()
+        kw = {"sync_on_compute": sync}
+        self.one_minus_cos = MeanMetric(**kw)
+        self.angle_deg = MeanMetric(**kw)
+        self.width_mae = MeanMetric(**kw)
+        self.score_ap = BinaryAveragePrecision(**kw)
         self.kinds = ["al", "ep", "total"] if with_flow else ["al"]
-        self.sparsification = torch.nn.ModuleDict({k: Sparsification(fractions) for k in self.kinds})
-        self.log_evidence = MeanMetric() if with_flow else None
+        self.sparsification = torch.nn.ModuleDict({k: Sparsification(fractions, **kw) for k in self.kinds})
+        self.log_evidence = MeanMetric(**kw) if with_flow else None
 
     def update(self, out: GraspOutput, targets: Any, positives: Tensor | None = None) -> None:
         """positives ``(B, N')``: the grasp score's targets (``GraspObjective.score_target``; default: matched)."""
@@ -58,19 +77,27 @@ class EvalMetrics(torch.nn.Module):
             self.log_evidence.update(out.log_evidence.flatten())
 
     def compute(self) -> tuple[dict[str, float], dict[str, dict[str, Tensor]]]:
+        """The set's metrics, pooled over DDP ranks. Every metric is computed on every rank, in a fixed order
+        (each ``compute()`` is a collective under DDP), whatever the rank's own shard held: the decision
+        whether a value is defined is taken on the pooled states, so a rank without a matched contact stays
+        in step with the others."""
         vals: dict[str, float] = {}
         curves: dict[str, dict[str, Tensor]] = {}
-        for name, metric in (("one_minus_cos", self.one_minus_cos), ("angle_deg", self.angle_deg), ("width_mae", self.width_mae)):
-            vals[name] = float(metric.compute()) if metric.update_count else math.nan
-        # AP is undefined without a positive (matched) contact; one_minus_cos is updated exactly when there is one
-        vals["score_ap"] = float(self.score_ap.compute()) if self.one_minus_cos.update_count else math.nan
-        if self.log_evidence is not None:
-            vals["log_evidence"] = float(self.log_evidence.compute())
-        for k in self.kinds:
-            r = self.sparsification[k].compute()
-            vals[f"ausc_{k}"], vals[f"ause_{k}"] = float(r["ausc"]), float(r["ause"])
-            vals[f"gap_{k}"] = float(r["gap_closed"])  # part of the random-to-oracle gap the ranking closes
-            curves[k] = r
+        with warnings.catch_warnings():  # compute() before update() on a rank with an empty shard: expected
+            warnings.filterwarnings("ignore", message=".*compute.*before.*update.*")
+            warnings.filterwarnings("ignore", message=".*No positive samples.*")
+            for name, metric in (("one_minus_cos", self.one_minus_cos), ("angle_deg", self.angle_deg), ("width_mae", self.width_mae)):
+                vals[name] = float(metric.compute())  # NaN (0 / 0) when no rank had a matched contact
+            # AP is undefined without a positive (matched) contact; one_minus_cos is updated exactly when there is one
+            ap = float(self.score_ap.compute())
+            vals["score_ap"] = math.nan if math.isnan(vals["one_minus_cos"]) else ap
+            if self.log_evidence is not None:
+                vals["log_evidence"] = float(self.log_evidence.compute())
+            for k in self.kinds:
+                r = self.sparsification[k].compute()
+                vals[f"ausc_{k}"], vals[f"ause_{k}"] = float(r["ausc"]), float(r["ause"])
+                vals[f"gap_{k}"] = float(r["gap_closed"])  # part of the random-to-oracle gap the ranking closes
+                curves[k] = r
         return vals, curves
 
     def reset(self) -> None:
@@ -177,10 +204,11 @@ class VmfContactModule(L.LightningModule):
     # ----------------------------------------------------------------------------------- training
     def training_step(self, batch: dict[str, Tensor], batch_idx: int) -> Tensor:
         loss, parts, _, _ = self._step(batch)
-        if not torch.isfinite(loss):
+        if all_ranks_any(~torch.isfinite(loss)):  # every rank raises together (none waits in backward's all-reduce)
             bad = [k for k, v in parts.items() if not torch.isfinite(v)]
+            where = f" on this rank ({bad})" if bad else " on another DDP rank"
             raise FloatingPointError(
-                f"non-finite training loss at step {self.global_step} (batch {batch_idx}); non-finite terms: {bad}. "
+                f"non-finite training loss at step {self.global_step} (batch {batch_idx}){where}. "
                 "Check the input clouds for NaN/inf and lower the learning rate; nothing was applied from this batch."
             )
         bs = batch["points"].shape[0]
@@ -230,7 +258,8 @@ class VmfContactModule(L.LightningModule):
     # --------------------------------------------------------------------------------- evaluation
     def _eval_step(self, split: str, batch: dict[str, Tensor]) -> GraspOutput:
         loss, _, out, targets = self._step(batch)
-        self.log(f"{split}/loss", loss, batch_size=batch["points"].shape[0], add_dataloader_idx=False)
+        # synchronised: the plateau scheduler monitors val/loss, and every rank must step its learning rate alike
+        self.log(f"{split}/loss", loss, batch_size=batch["points"].shape[0], add_dataloader_idx=False, sync_dist=True)
         self.eval_metrics[split].update(out, targets, self.objective.score_target(targets))
         return out
 
@@ -245,7 +274,7 @@ class VmfContactModule(L.LightningModule):
     def _finish(self, split: str) -> dict[str, dict[str, Tensor]]:
         vals, curves = self.eval_metrics[split].compute()
         for k, v in vals.items():
-            self.log(f"{split}/{k}", v, sync_dist=False)
+            self.log(f"{split}/{k}", v, sync_dist=False)  # already pooled over the ranks by compute()
         self.final_metrics[split] = vals
         self.eval_metrics[split].reset()
         return curves
@@ -264,6 +293,9 @@ class VmfContactModule(L.LightningModule):
 
     def write_pending_plots(self) -> None:
         """Write the validation sparsification PNGs deferred by training (``plots/`` of the run directory)."""
+        if self._trainer is not None and not self.trainer.is_global_zero:
+            self._pending_plots.clear()  # rank zero draws them (the curves are pooled over ranks: the same)
+            return
         while self._pending_plots:
             _plot_file(*self._pending_plots.pop(0))
 
@@ -274,6 +306,8 @@ class VmfContactModule(L.LightningModule):
 
     def _log_pictures(self, curves: dict[str, dict[str, Tensor]]) -> None:
         if not curves or not len(curves["al"]["curve"]) or torch.isnan(curves["al"]["curve"]).all():
+            return
+        if not self.trainer.is_global_zero:  # one writer per file; the pooled curves are the same on every rank
             return
         out_dir = Path(self.plot_dir or (self.trainer.log_dir or "."))
         path = out_dir / "plots" / f"sparsification_step{self.global_step:07d}.png"

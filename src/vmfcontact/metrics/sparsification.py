@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import torch
 from torch import Tensor
@@ -133,6 +134,14 @@ class Sparsification(Metric):
         self.num_nonfinite += (~ok).sum()
         self.error.append(error[ok].to(torch.float64))
         self.uncertainty.append(uncertainty[ok].to(torch.float64))
+
+    def _sync_dist(self, *args: Any, **kwargs: Any) -> None:
+        # a rank without samples sends an empty float64 tensor: torchmetrics' own filler has the default dtype
+        # (float32), and gathering float32 next to float64 breaks the collective (gloo aborts, NCCL hangs)
+        for name in ("error", "uncertainty"):
+            if isinstance(getattr(self, name), list) and not getattr(self, name):
+                setattr(self, name, [torch.zeros(0, dtype=torch.float64, device=self.device)])
+        super()._sync_dist(*args, **kwargs)
 
     def compute(self) -> dict[str, Tensor]:  # type: ignore[override]
         e = dim_zero_cat(self.error) if len(self.error) else torch.zeros(0, dtype=torch.float64, device=self.device)
