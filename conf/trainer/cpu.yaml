@@ -3,6 +3,7 @@ accelerator: cpu
 devices: 1
 max_steps: ${max_steps}
 gradient_clip_val: 1.0
+precision: 32-true             # 32-true | bf16-mixed | 16-mixed (with a GradScaler; on CPU too, see vmfcontact.train)
 log_every_n_steps: 10
 val_check_interval: null        # null: every epoch
 check_val_every_n_epoch: 1

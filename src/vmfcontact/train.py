@@ -29,7 +29,7 @@ from vmfcontact.cli import check_writable_dir
 from vmfcontact.lit import VmfContactModule
 from vmfcontact.nn.model import VmfContact
 
-__all__ = ["run", "build_model", "compose_config", "wandb_offline_default", "check_run_config", "check_trainer_config",
+__all__ = ["run", "build_model", "compose_config", "wandb_offline_default", "check_run_config", "check_trainer_config", "precision_setup",
            "resume_checkpoint", "launch_rank", "TrainConfigError"]
 
 
@@ -187,6 +187,20 @@ def check_trainer_config(cfg: DictConfig) -> None:
         raise TrainConfigError(f"trainer.precision={precision!r}: use one of 32-true, 16-mixed, bf16-mixed")
 
 
+def precision_setup(trainer_cfg: Any) -> tuple[dict[str, Any], list[Any]]:
+    """Trainer keyword overrides and plugins for ``trainer.precision``.
+
+    Lightning turns ``16-mixed`` on CPU into ``bf16-mixed``; here it stays float16 autocast with a CPU
+    ``GradScaler`` (torch supports both), so a CPU run exercises what a GPU's ``16-mixed`` does
+    (overflow steps skipped by the scaler). Elsewhere Lightning's own handling (no overrides)."""
+    precision = str(trainer_cfg.get("precision", "32-true"))
+    if precision == "16-mixed" and str(trainer_cfg.get("accelerator", "auto")).lower() == "cpu":
+        from lightning.pytorch.plugins.precision import MixedPrecision
+
+        return {"precision": None}, [MixedPrecision("16-mixed", "cpu", scaler=torch.amp.GradScaler("cpu"))]
+    return {}, []
+
+
 def _clean(d: dict[str, float]) -> dict[str, float | None]:
     return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in d.items()}
 
@@ -217,7 +231,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     ckpt_path = resume_checkpoint(cfg.get("ckpt_path"), ckpt_dir, module)
     every = min(int(cfg.get("checkpoint_every") or 500), int(cfg.max_steps))
     checkpoint = ModelCheckpoint(dirpath=ckpt_dir, save_last=True, save_top_k=0, every_n_train_steps=every)
-    trainer = hydra.utils.instantiate(cfg.trainer, logger=_logger(cfg), callbacks=[checkpoint], plugins=[AtomicCheckpointIO()])
+    precision_kw, precision_plugins = precision_setup(cfg.trainer)
+    trainer = hydra.utils.instantiate(cfg.trainer, logger=_logger(cfg), callbacks=[checkpoint],
+                                      plugins=[AtomicCheckpointIO(), *precision_plugins], **precision_kw)  # fmt: skip
     # the evaluation metrics are pooled over DDP ranks by torchmetrics before they are logged
     warnings.filterwarnings("ignore", message=r"It is recommended to use `self.log\('(val|test|ood)/")
     if getattr(datamodule, "sample_seed", None) is not None:  # ResumableSampler resumes mid-epoch (Lightning can't tell)

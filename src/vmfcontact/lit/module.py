@@ -16,6 +16,7 @@ from torchmetrics.classification import BinaryAveragePrecision
 from vmfcontact.checkpoint import rng_state, set_rng_state
 from vmfcontact.metrics import Sparsification, angular_error_deg, plot_sparsification
 from vmfcontact.nn.model import GraspOutput, VmfContact
+from vmfcontact.nn.precision import float32_region
 from vmfcontact.objective import GraspObjective
 
 __all__ = ["VmfContactModule", "EvalMetrics", "all_ranks_any"]
@@ -151,6 +152,7 @@ class VmfContactModule(L.LightningModule):
         self._eval_rng: dict[str, Any] | None = None  # training's RNG states while evaluating
         self._resume_rng: dict[str, Any] | None = None  # RNG states of a loaded checkpoint, applied at train start
         self._pending_plots: list[tuple[dict, Path, str]] = []  # validation PNGs, written at the end of fit
+        self._scaler_skips = 0  # consecutive GradScaler overflow steps (16-mixed)
         self.save_hyperparameters(ignore=["model", "objective"])
 
     # ------------------------------------------------------------------------------------ forward
@@ -162,8 +164,10 @@ class VmfContactModule(L.LightningModule):
         use_flow = self.model.flow is not None and (not self.training or self.objective.flow_active(step))
         use_rec = self.model.folding is not None and self.objective.reconstruction_active(step)
         out = self.model(batch["points"], batch["normals"], use_flow=use_flow, use_folding=use_rec)
-        flow_loss = -out.log_density.mean() if use_flow and self.training else None
-        loss, parts, targets = self.objective(out, batch, step, flow_loss)
+        with float32_region(batch["points"]):  # the losses (vMF log-normalisers, Chamfer) in float32 under autocast
+            out = out.float32()
+            flow_loss = -out.log_density.mean() if use_flow and self.training else None
+            loss, parts, targets = self.objective(out, batch, step, flow_loss)
         return loss, parts, out, targets
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
@@ -217,17 +221,44 @@ class VmfContactModule(L.LightningModule):
             self.log(f"train/{k}", v, batch_size=bs)
         return loss
 
+    # consecutive steps GradScaler (16-mixed) may skip for non-finite gradients before the run is declared diverged:
+    # each skip halves the loss scale, so 30 skips take the default 2**16 to 2**-14 (an overflow is then not the cause)
+    MAX_SCALER_SKIPS = 30
+
+    def _grad_scaler(self) -> Any:
+        """The precision plugin's GradScaler (``16-mixed``), or None."""
+        trainer = self._trainer
+        plugin = getattr(getattr(trainer, "strategy", None), "precision_plugin", None) if trainer is not None else None
+        return getattr(plugin, "scaler", None)
+
     def on_before_optimizer_step(self, optimizer: torch.optim.Optimizer) -> None:
-        """Refuse to apply non-finite gradients (clipping would spread them into every weight)."""
+        """Refuse to apply non-finite gradients (clipping would spread them into every weight).
+
+        With a GradScaler (``16-mixed``) the gradients here are unscaled; non-finite ones are the overflow
+        steps the scaler expects: it skips that update and lowers its scale, so they are let through, unless
+        :attr:`MAX_SCALER_SKIPS` steps in a row overflow."""
         grads = [p.grad for p in self.parameters() if p.grad is not None]
         if not grads or bool(torch.isfinite(torch.stack(torch._foreach_norm(grads, 1.0))).all()):
+            self._scaler_skips = 0
             return  # one fused test; an L1 norm overflowing on finite entries falls through to the exact test below
         bad = [n for n, p in self.named_parameters() if p.grad is not None and not torch.isfinite(p.grad).all()]
-        if bad:
+        if not bad:
+            self._scaler_skips = 0
+            return
+        scaler = self._grad_scaler()
+        if scaler is not None:
+            self._scaler_skips += 1
+            if self._scaler_skips <= self.MAX_SCALER_SKIPS:
+                return  # GradScaler.step skips this update (its found-inf check) and lowers the scale
             raise FloatingPointError(
-                f"non-finite gradients at step {self.global_step} in {len(bad)} parameter(s), e.g. {bad[:3]}; "
-                "the update was not applied. Lower the learning rate (optim.lr / optim.flow_lr) or check the inputs."
+                f"non-finite gradients in {self._scaler_skips} consecutive steps up to step {self.global_step} under "
+                f"16-mixed (loss scale now {scaler.get_scale():.3g}), e.g. in {bad[:3]}; lower the learning rate or use "
+                "trainer.precision=bf16-mixed or 32-true."
             )
+        raise FloatingPointError(
+            f"non-finite gradients at step {self.global_step} in {len(bad)} parameter(s), e.g. {bad[:3]}; "
+            "the update was not applied. Lower the learning rate (optim.lr / optim.flow_lr) or check the inputs."
+        )
 
     def on_train_start(self) -> None:
         self.start_step = int(self.global_step)

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from typing import Any
+from dataclasses import dataclass, fields, replace
 
 import torch
 from torch import Tensor, nn
@@ -13,6 +14,7 @@ from vmfcontact.geometry import approach_bins
 from vmfcontact.nn.flow import DensityFlow
 from vmfcontact.nn.folding import FoldingHead
 from vmfcontact.nn.heads import ContactHeads
+from vmfcontact.nn.precision import float32_region, to_float32
 
 __all__ = ["VmfContact", "GraspOutput"]
 
@@ -54,6 +56,11 @@ class GraspOutput:
     posterior_direction: Tensor | None = None
     posterior_kappa: Tensor | None = None
     patches: Tensor | None = None
+
+    def float32(self) -> GraspOutput:
+        """This output with its half-precision tensors (e.g. ``patches`` under autocast) as float32."""
+        cast = {f.name: to_float32(v) for f in fields(self) if isinstance(v := getattr(self, f.name), Tensor)}
+        return replace(self, **cast)
 
     @property
     def direction(self) -> Tensor:
@@ -131,12 +138,21 @@ class VmfContact(nn.Module):
         if xyz.ndim != 3 or xyz.shape[-1] != 3 or (given and normals.shape != xyz.shape):
             shape = tuple(normals.shape) if given else "a function"
             raise ValueError(f"xyz and normals must both be (B, N, 3), got {tuple(xyz.shape)} and {shape}")
-        enc = self.encoder(xyz)
-        feats = enc.features
+        enc = self.encoder(xyz)  # may run in half precision under autocast
+        # heads (vMF concentration), flow and posterior in float32 (see vmfcontact.nn.precision)
+        with float32_region(xyz):
+            out = self._heads_and_evidence(xyz, normals, enc, use_flow)
+        if self.folding is not None and use_folding:
+            out.patches = self.folding(out.features, out.contacts)
+        return out
+
+    def _heads_and_evidence(self, xyz: Tensor, normals: Tensor | Callable[[Tensor], Tensor], enc: Any, use_flow: bool) -> GraspOutput:
+        given = not callable(normals)
+        feats = to_float32(enc.features)
         h = self.heads(feats)
         contacts = enc.xyz if h.offset is None else enc.xyz + h.offset
         if given:
-            at_contacts = torch.gather(normals, 1, enc.index.unsqueeze(-1).expand(-1, -1, 3))
+            at_contacts = to_float32(torch.gather(normals, 1, enc.index.unsqueeze(-1).expand(-1, -1, 3)))
         else:
             at_contacts = normals(enc.index).to(xyz)
         prior_dir = -torch.nn.functional.normalize(at_contacts, dim=-1, eps=1e-6)
@@ -144,7 +160,7 @@ class VmfContact(nn.Module):
         best = h.approach_scores.argmax(-1)
         approach = torch.gather(bins, 2, best[..., None, None].expand(-1, -1, 1, 3)).squeeze(2)
         out = GraspOutput(
-            contacts=contacts,
+            contacts=to_float32(contacts),
             index=enc.index,
             baseline=h.mean,
             kappa=h.kappa,
@@ -162,8 +178,6 @@ class VmfContact(nn.Module):
             out.log_density = self.flow.log_prob(feats)
             out.log_evidence = self.flow.evidence_from_log_prob(out.log_density)
             out.posterior_direction, out.posterior_kappa = out.posterior(h.mean)
-        if self.folding is not None and use_folding:
-            out.patches = self.folding(feats, contacts)
         return out
 
     def parameter_groups(self) -> dict[str, list[nn.Parameter]]:

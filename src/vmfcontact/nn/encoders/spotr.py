@@ -33,6 +33,7 @@ import torch
 from torch import Tensor, nn
 
 from vmfcontact.nn.encoders.base import LinearBNAct, PointEncoder, SharedMLP
+from vmfcontact.nn.precision import float32_region, to_float32
 from vmfcontact.nn.encoders.pointnext import PointNeXtDecoder, run_stages, stage_sizes
 from vmfcontact.ops import ball_query, farthest_point_sample, gather_points
 
@@ -85,10 +86,12 @@ class SPoTrSetAbstraction(nn.Module):
         g = torch.cat([dp, gather_points(features, idx) - fi.unsqueeze(2)], dim=-1)  # (B, M, k, C+3)
         f_local = _channel_attention(self.local_mlp(g), self.local_attn(g), self.tau)
         # self-positioning points
-        sem = torch.softmax(torch.einsum("bmc,sc->bsm", fi, self.z), dim=-1)  # (B, S, M)
-        p_sp = sem @ p  # (B, S, 3)
-        d2 = (p_sp.unsqueeze(2) - p.unsqueeze(1)).pow(2).sum(-1)  # (B, S, M)
-        w = sem * torch.exp(-self.gamma * d2)
+        # in float32 under autocast: the self-positioning points are coordinates (bf16: ~mm at 0.5 m)
+        with float32_region(p):
+            sem = torch.softmax(torch.einsum("bmc,sc->bsm", to_float32(fi), to_float32(self.z)), dim=-1)  # (B, S, M)
+            p_sp = sem @ p  # (B, S, 3)
+            d2 = (p_sp.unsqueeze(2) - p.unsqueeze(1)).pow(2).sum(-1)  # (B, S, M)
+            w = sem * torch.exp(-self.gamma * d2)
         f_sp = w @ fi  # (B, S, C)
         g2 = torch.cat([p_sp.unsqueeze(1) - p.unsqueeze(2), f_sp.unsqueeze(1) - fi.unsqueeze(2)], dim=-1)
         f_global = _channel_attention(self.global_mlp(g2), self.global_attn(g2), self.tau)  # (B, M, C_out)
