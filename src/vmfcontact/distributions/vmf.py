@@ -25,6 +25,7 @@ import torch
 from torch import Tensor
 
 from vmfcontact.geometry import orthonormal_basis
+from vmfcontact.ops._checks import value_checks
 
 __all__ = [
     "log_normalizer",
@@ -57,7 +58,7 @@ def set_validation(enabled: bool) -> None:
 
 
 def _check_finite(name: str, t: Tensor) -> None:
-    if _VALIDATE and not bool(torch.isfinite(t).all()):
+    if _VALIDATE and value_checks() and not bool(torch.isfinite(t).all()):
         raise ValueError(f"{name} contains non-finite values (NaN or inf)")
 
 
@@ -66,7 +67,7 @@ def _concentration(name: str, kappa: Tensor | float) -> Tensor:
     if not kappa.is_floating_point():
         kappa = kappa.to(torch.get_default_dtype())
     _check_finite(name, kappa)
-    if _VALIDATE and bool((kappa < 0).any()):
+    if _VALIDATE and value_checks() and bool((kappa < 0).any()):
         raise ValueError(f"{name} must be >= 0 (got min {kappa.min().item():.4g})")
     return kappa
 

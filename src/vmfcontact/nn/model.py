@@ -15,6 +15,7 @@ from vmfcontact.nn.flow import DensityFlow
 from vmfcontact.nn.folding import FoldingHead
 from vmfcontact.nn.heads import ContactHeads
 from vmfcontact.nn.precision import float32_region, to_float32
+from vmfcontact.ops._checks import trusted_inputs
 
 __all__ = ["VmfContact", "GraspOutput"]
 
@@ -140,7 +141,7 @@ class VmfContact(nn.Module):
             raise ValueError(f"xyz and normals must both be (B, N, 3), got {tuple(xyz.shape)} and {shape}")
         enc = self.encoder(xyz)  # may run in half precision under autocast
         # heads (vMF concentration), flow and posterior in float32 (see vmfcontact.nn.precision)
-        with float32_region(xyz):
+        with float32_region(xyz), trusted_inputs():  # the vMF checks: on values computed here, not the user's
             out = self._heads_and_evidence(xyz, normals, enc, use_flow)
         if self.folding is not None and use_folding:
             out.patches = self.folding(out.features, out.contacts)

@@ -2,13 +2,39 @@
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
+from collections.abc import Iterator
+
 import numpy as np
 import torch
 from torch import Tensor
 
 
+_TRUSTED: contextvars.ContextVar[bool] = contextvars.ContextVar("vmfcontact_trusted_inputs", default=False)
+
+
+@contextlib.contextmanager
+def trusted_inputs() -> Iterator[None]:
+    """Inside the block the operations skip their checks of tensor *values* (NaN/inf, index ranges, negative
+    concentrations), each a host synchronisation on a GPU; shape, dtype and device checks stay. For code
+    that validated its inputs once at its entry (the encoders, the model) and calls the operations on
+    tensors it computed itself."""
+    token = _TRUSTED.set(True)
+    try:
+        yield
+    finally:
+        _TRUSTED.reset(token)
+
+
+def value_checks() -> bool:
+    """Whether checks of tensor values run here (False inside :func:`trusted_inputs`)."""
+    return not _TRUSTED.get()
+
+
 def check_points(x: Tensor, name: str, dim: int | None = 3, finite: bool = True) -> None:
-    """Raise ``ValueError`` unless ``x`` is a floating ``(B, N, dim)`` tensor (``dim=None``: any C)."""
+    """Raise ``ValueError`` unless ``x`` is a floating ``(B, N, dim)`` tensor (``dim=None``: any C);
+    ``finite``: also unless every entry is finite (skipped inside :func:`trusted_inputs`)."""
     if not isinstance(x, Tensor):
         raise ValueError(f"{name} must be a torch.Tensor, got {type(x).__name__}")
     if x.dim() != 3 or (dim is not None and x.shape[-1] != dim):
@@ -16,7 +42,7 @@ def check_points(x: Tensor, name: str, dim: int | None = 3, finite: bool = True)
         raise ValueError(f"{name} must have shape {want}, got {tuple(x.shape)}")
     if not x.is_floating_point():
         raise ValueError(f"{name} must be a floating-point tensor, got {x.dtype}")
-    if finite and not _all_finite(x):
+    if finite and not _TRUSTED.get() and not _all_finite(x):
         raise ValueError(f"{name} contains NaN or inf")
 
 
@@ -49,7 +75,7 @@ def check_index(idx: Tensor, name: str, size: int) -> None:
     """Raise ``ValueError`` unless ``idx`` is an integer tensor with values in ``[0, size)``."""
     if not isinstance(idx, Tensor) or idx.dtype not in (torch.int64, torch.int32):
         raise ValueError(f"{name} must be an int64/int32 tensor")
-    if idx.numel() and (int(idx.min()) < 0 or int(idx.max()) >= size):
+    if idx.numel() and not _TRUSTED.get() and (int(idx.min()) < 0 or int(idx.max()) >= size):
         raise ValueError(f"{name} has values outside [0, {size})")
 
 

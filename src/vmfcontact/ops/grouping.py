@@ -139,7 +139,9 @@ def _ball_query_dense(xyz: Tensor, centers: Tensor, r2: float, k: int, out: Tens
         first_k = key.topk(kk, dim=-1, largest=False, sorted=True).values.long()  # ascending index order
         first = first_k[..., :1]
         empty = first == n
-        if bool(empty.any()):  # no point within the radius: the nearest point
+        # no point within the radius: the nearest point. Unconditional off the CPU: testing empty.any() first
+        # would be one host synchronisation per chunk
+        if xyz.device.type != "cpu" or bool(empty.any()):
             first = torch.where(empty, d.argmin(dim=-1, keepdim=True), first)
         out[:, s : s + step, :kk] = torch.where(first_k == n, first, first_k)
         if kk < k:

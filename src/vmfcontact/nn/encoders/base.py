@@ -16,7 +16,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from vmfcontact.ops import gather_points, three_nn_interpolate
-from vmfcontact.ops._checks import check_points
+from vmfcontact.ops._checks import check_points, trusted_inputs
 
 __all__ = [
     "EncoderOutput",
@@ -161,8 +161,9 @@ class PointEncoder(nn.Module):
             raise ValueError(
                 f"xyz has N = {xyz.shape[1]} points, fewer than num_contacts = {self.num_contacts}"
             )
-        pts, feats, index, cxyz, cfeats = self.encode(xyz)
-        feats = self.proj(feats)
-        if self.attention is not None:
-            feats = self.attention(pts, feats, cxyz, cfeats)
+        with trusted_inputs():  # xyz checked above; the operations see tensors computed from it
+            pts, feats, index, cxyz, cfeats = self.encode(xyz)
+            feats = self.proj(feats)
+            if self.attention is not None:
+                feats = self.attention(pts, feats, cxyz, cfeats)
         return EncoderOutput(xyz=pts, features=feats, index=index, coarse_xyz=cxyz, coarse_features=cfeats)
