@@ -17,6 +17,7 @@ from vmfcontact.checkpoint import rng_state, set_rng_state
 from vmfcontact.metrics import Sparsification, angular_error_deg, plot_sparsification
 from vmfcontact.nn.model import GraspOutput, VmfContact
 from vmfcontact.nn.precision import float32_region
+from vmfcontact.ops._checks import trusted_inputs
 from vmfcontact.objective import GraspObjective
 
 __all__ = ["VmfContactModule", "EvalMetrics", "all_ranks_any"]
@@ -164,7 +165,9 @@ class VmfContactModule(L.LightningModule):
         use_flow = self.model.flow is not None and (not self.training or self.objective.flow_active(step))
         use_rec = self.model.folding is not None and self.objective.reconstruction_active(step)
         out = self.model(batch["points"], batch["normals"], use_flow=use_flow, use_folding=use_rec)
-        with float32_region(batch["points"]):  # the losses (vMF log-normalisers, Chamfer) in float32 under autocast
+        # the losses (vMF log-normalisers, Chamfer) in float32 under autocast; their value checks skipped: the
+        # inputs are the model's outputs and scene files checked when loaded (the loss itself is tested below)
+        with float32_region(batch["points"]), trusted_inputs():
             out = out.float32()
             flow_loss = -out.log_density.mean() if use_flow and self.training else None
             loss, parts, targets = self.objective(out, batch, step, flow_loss)

@@ -6,7 +6,10 @@ Three implementations return the same indices:
 * the plain-PyTorch fast path -- one loop over the ``m`` picks, vectorised over the batch, coordinates kept
   as separate contiguous rows (CPU and GPU alike);
 * ``fpsample.fps_sampling`` (exact FPS in C++, not its approximate bucket modes) -- used on CPU tensors
-  when the ``fpsample`` package is installed, because it is faster there.
+  when the ``fpsample`` package is installed, because it is faster there;
+* on CUDA, the plain-PyTorch loop captured once per input shape as a CUDA graph and replayed: one launch per
+  call instead of ~15 per pick (~30,000 at 2000 picks), the forward's launch overhead at paper scale.
+  ``VMFCONTACT_FPS_CUDA_GRAPH=0`` turns it off; a capture that fails warns once and falls back to the loop.
 
 Ties (equal distances, e.g. duplicate points) go to the lowest index in all three: ``torch.argmax`` returns
 the first maximum, and ``fpsample`` (which keeps the last maximum) is given the cloud in reverse order.
@@ -15,6 +18,9 @@ Distances are squared Euclidean, computed as ``dx*dx + dy*dy + dz*dz`` in the in
 
 from __future__ import annotations
 
+import os
+import warnings
+from collections import OrderedDict
 from typing import Literal
 
 import numpy as np
@@ -28,7 +34,7 @@ try:  # optional fast CPU path
 except ImportError:  # pragma: no cover - exercised only without the package
     _fpsample = None
 
-Backend = Literal["auto", "torch", "fpsample"]
+Backend = Literal["auto", "torch", "fpsample", "cuda_graph"]
 
 __all__ = [
     "farthest_point_sample",
@@ -94,6 +100,50 @@ def _fps_torch(xyz: Tensor, m: int, start: int) -> Tensor:
     return out
 
 
+#: captured FPS graphs by (shape, dtype, device, m, start): (graph, static input, static output); LRU
+_GRAPHS: OrderedDict[tuple, tuple] = OrderedDict()
+_MAX_GRAPHS = 16
+_graphs_failed = False
+
+
+def _fps_cuda_graph(xyz: Tensor, m: int, start: int) -> Tensor:
+    """:func:`_fps_torch` on a CUDA tensor through a CUDA graph captured on the first call of each shape."""
+    key = (tuple(xyz.shape), xyz.dtype, xyz.device, m, start)
+    entry = _GRAPHS.get(key)
+    if entry is None:
+        static = xyz.detach().clone()
+        side = torch.cuda.Stream(xyz.device)
+        side.wait_stream(torch.cuda.current_stream(xyz.device))
+        with torch.cuda.stream(side):  # warm-up off the capture, as torch.cuda.graph requires
+            _fps_torch(static, m, start)
+        torch.cuda.current_stream(xyz.device).wait_stream(side)
+        graph = torch.cuda.CUDAGraph()
+        with torch.cuda.graph(graph):
+            out = _fps_torch(static, m, start)
+        entry = _GRAPHS[key] = (graph, static, out)
+        while len(_GRAPHS) > _MAX_GRAPHS:
+            _GRAPHS.popitem(last=False)
+    else:
+        _GRAPHS.move_to_end(key)
+    graph, static, out = entry
+    static.copy_(xyz.detach())
+    graph.replay()
+    return out.clone()
+
+
+def _fps_cuda(xyz: Tensor, m: int, start: int) -> Tensor:
+    """CUDA FPS: the graph-captured loop, or the plain loop when graphs are off or a capture failed."""
+    global _graphs_failed
+    if _graphs_failed or os.environ.get("VMFCONTACT_FPS_CUDA_GRAPH", "1") == "0" or torch.cuda.is_current_stream_capturing():
+        return _fps_torch(xyz, m, start)
+    try:
+        return _fps_cuda_graph(xyz, m, start)
+    except RuntimeError as e:  # e.g. a driver without graph support
+        _graphs_failed = True
+        warnings.warn(f"FPS CUDA graph capture failed ({str(e).splitlines()[0]}); using the plain loop", stacklevel=3)
+        return _fps_torch(xyz, m, start)
+
+
 def _fps_fpsample(xyz: Tensor, m: int, start: int) -> Tensor:
     """FPS through ``fpsample.fps_sampling`` (exact), one cloud at a time, ties to the lowest index."""
     pts = xyz.detach().cpu().numpy()
@@ -111,13 +161,18 @@ def farthest_point_sample(xyz: Tensor, m: int, start: int = 0, backend: Backend 
 
     Deterministic from ``start`` (the first pick, same for every cloud); greedy max-min rule, ties to the
     lowest index. ``backend``: ``"auto"`` uses ``fpsample`` (exact mode, faster on CPU) for CPU tensors when
-    it is installed and plain PyTorch otherwise (GPU tensors always); ``"torch"`` / ``"fpsample"`` force one.
+    it is installed, the CUDA-graph loop for CUDA tensors, and plain PyTorch otherwise; ``"torch"`` /
+    ``"fpsample"`` / ``"cuda_graph"`` force one.
     All paths return the same indices as :func:`farthest_point_sample_reference`. Not differentiable
     (indices only). Raises ``ValueError`` for bad shapes, NaN/inf, ``m > N`` or a bad ``start``.
     """
     m, _ = _check_fps_args(xyz, m, start)
-    if backend not in ("auto", "torch", "fpsample"):
-        raise ValueError(f"backend must be 'auto', 'torch' or 'fpsample', got {backend!r}")
+    if backend not in ("auto", "torch", "fpsample", "cuda_graph"):
+        raise ValueError(f"backend must be 'auto', 'torch', 'fpsample' or 'cuda_graph', got {backend!r}")
+    if backend == "cuda_graph" and xyz.device.type != "cuda":
+        raise ValueError(f"backend='cuda_graph' needs a CUDA tensor, got one on {xyz.device}")
+    if xyz.device.type == "cuda" and backend in ("auto", "cuda_graph"):
+        return _fps_cuda(xyz, m, start)
     use_lib = backend == "fpsample" or (
         backend == "auto" and _fpsample is not None and xyz.device.type == "cpu"
     )
