@@ -2,7 +2,7 @@
 
 Each query has a plain reference implementation (a loop over centres, obviously correct) and a fast one
 (vectorised over a chunk of centres, at most ``chunk_elems`` = 2^20 distances at a time by default, i.e.
-~16 MB of temporaries for 20000 points x 2000 centres). The fast ball query on CPU also sorts points and
+~16 MB of temporaries for 20000 points x 2000 centres; 2^24 on CUDA). The fast ball query on CPU also sorts points and
 centres by x and compares each chunk of centres only with the points in its x-window. Squared distances
 are computed as ``dx*dx + dy*dy + dz*dz`` in the input dtype in every implementation, so reference and fast
 agree exactly, boundary cases included. Units: those of the coordinates (metres in this project).
@@ -20,6 +20,7 @@ from vmfcontact.ops._checks import check_points, check_positive_int, check_same_
 
 __all__ = [
     "DEFAULT_CHUNK_ELEMS",
+    "DEFAULT_CHUNK_ELEMS_CUDA",
     "gather_points",
     "group_points",
     "square_distance",
@@ -32,6 +33,18 @@ __all__ = [
 #: Distances held at once by the fast queries (``B * chunk * N``); ~15 bytes each with temporaries,
 #: so ~16 MB a chunk (small chunks also stay in cache, which is faster on CPU).
 DEFAULT_CHUNK_ELEMS = 1 << 20
+
+#: The same on CUDA (~250 MB of temporaries): 2^20 would mean chunks of 6 centres at B = 8, N = 20000, i.e.
+#: ~330 chunks of ~10 kernel launches each per query; 2^24 gives ~20.
+DEFAULT_CHUNK_ELEMS_CUDA = 1 << 24
+
+
+def _chunk_budget(chunk_elems: int | None, device: torch.device) -> int:
+    """``chunk_elems``, or the device's default (None)."""
+    if chunk_elems is not None:
+        return chunk_elems
+    return DEFAULT_CHUNK_ELEMS_CUDA if device.type == "cuda" else DEFAULT_CHUNK_ELEMS
+
 
 #: ``N * M`` up to which the CPU ball query computes all distances at once (no per-block overhead).
 _SMALL_QUERY = 1 << 17
@@ -246,7 +259,7 @@ def ball_query(
     centers: Tensor,
     radius: float,
     k: int,
-    chunk_elems: int = DEFAULT_CHUNK_ELEMS,
+    chunk_elems: int | None = None,
     method: Literal["auto", "dense", "sorted", "scan"] = "auto",
     first_block: int = DEFAULT_FIRST_BLOCK,
 ) -> Tensor:
@@ -270,6 +283,7 @@ def ball_query(
     if method == "auto":
         small = xyz.shape[1] * centers.shape[1] <= _SMALL_QUERY
         method = "scan" if xyz.device.type == "cpu" and not small else "dense"
+    chunk_elems = _chunk_budget(chunk_elems, xyz.device)
     out = torch.empty(xyz.shape[0], centers.shape[1], k, dtype=torch.long, device=xyz.device)
     if centers.shape[1] == 0:
         return out
@@ -302,7 +316,7 @@ def knn_reference(xyz: Tensor, centers: Tensor, k: int) -> tuple[Tensor, Tensor]
 
 
 def knn(
-    xyz: Tensor, centers: Tensor, k: int, chunk_elems: int = DEFAULT_CHUNK_ELEMS
+    xyz: Tensor, centers: Tensor, k: int, chunk_elems: int | None = None
 ) -> tuple[Tensor, Tensor]:
     """k nearest neighbours: ``xyz (B, N, 3)``, ``centers (B, M, 3)`` -> ``(sq_dist, index)``, both (B, M, k).
 
@@ -315,6 +329,7 @@ def knn(
     if k > n:
         raise ValueError(f"k ({k}) must not exceed the number of points N ({n}) in xyz")
     m = centers.shape[1]
+    chunk_elems = _chunk_budget(chunk_elems, xyz.device)
     xyz, centers = xyz.detach(), centers.detach()
     dist = torch.empty(bsz, m, k, dtype=xyz.dtype, device=xyz.device)
     idx = torch.empty(bsz, m, k, dtype=torch.long, device=xyz.device)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from torch import Tensor
 
 from vmfcontact.ops._checks import check_points, check_positive_int, check_same_batch
-from vmfcontact.ops.grouping import DEFAULT_CHUNK_ELEMS, gather_points, knn, knn_reference
+from vmfcontact.ops.grouping import gather_points, knn, knn_reference
 
 __all__ = ["three_nn_interpolate", "three_nn_interpolate_reference"]
 
@@ -38,7 +38,7 @@ def three_nn_interpolate(
     source_xyz: Tensor,
     source_features: Tensor,
     k: int = 3,
-    chunk_elems: int = DEFAULT_CHUNK_ELEMS,
+    chunk_elems: int | None = None,
 ) -> Tensor:
     """Interpolate ``source_features (B, M, C)`` at ``source_xyz (B, M, 3)`` onto ``xyz (B, N, 3)``.
 
