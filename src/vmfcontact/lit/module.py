@@ -166,7 +166,7 @@ class VmfContactModule(L.LightningModule):
         use_rec = self.model.folding is not None and self.objective.reconstruction_active(step)
         out = self.model(batch["points"], batch["normals"], use_flow=use_flow, use_folding=use_rec)
         # the losses (vMF log-normalisers, Chamfer) in float32 under autocast; their value checks skipped: the
-        # inputs are the model's outputs and scene files checked when loaded (the loss itself is tested below)
+        # inputs are the model's outputs and scene files checked when loaded (training_step tests the loss)
         with float32_region(batch["points"]), trusted_inputs():
             out = out.float32()
             flow_loss = -out.log_density.mean() if use_flow and self.training else None
