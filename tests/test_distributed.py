@@ -146,3 +146,19 @@ def test_resumable_sampler_shards_the_epoch_over_ranks():
     assert resumed == [(int(i), 1) for i in np.resize(shards[1].permutation(1), 8)[1::2][2:]]
     with pytest.raises(ValueError, match="rank 2"):
         ResumableSampler(n, bs, 3, num_replicas=2, rank=2)
+
+
+def test_ddp_finds_unused_parameters_only_for_models_with_a_flow_or_folding_head(tmp_path):
+    """Flow and FoldingNet parameters get no gradient before pretrain_steps: DDP must look for unused ones."""
+    from test_train import compose_cfg
+
+    from vmfcontact.train import build_model, strategy_setup
+
+    for loss, recon, expect in (("bayes", "false", True), ("nll", "true", True), ("cosine", "false", False)):
+        cfg = compose_cfg(["experiment=smoke", "trainer=ddp_cpu", f"loss={loss}", f"recon={recon}", "logger=none"], tmp_path)
+        kw = strategy_setup(cfg.trainer, build_model(cfg)[0])
+        assert ("strategy" in kw) == expect, (loss, recon)
+        if expect:
+            assert kw["strategy"]._ddp_kwargs.get("find_unused_parameters") is True
+    cfg = compose_cfg(["experiment=smoke", "loss=bayes", "logger=none"], tmp_path)  # single process: untouched
+    assert strategy_setup(cfg.trainer, build_model(cfg)[0]) == {}

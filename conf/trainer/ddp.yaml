@@ -3,9 +3,9 @@ defaults:
   - gpu
   - _self_
 devices: -1
-# The flow and the FoldingNet head get no gradient before pretrain_steps (and the flow's prior parameters
-# none in evaluation-only paths): DDP's reducer must look for unused parameters each step. The alternative,
-# adding 0 * (every parameter) to the loss, would run the flow and the folding head during pre-training.
-strategy: ddp_find_unused_parameters_true
+# The flow and the FoldingNet head get no gradient before pretrain_steps: vmfcontact.train turns "ddp" into
+# DDPStrategy(find_unused_parameters=True) for models with either (the reducer then looks for unused
+# parameters each step; the alternative, 0 * every parameter in the loss, would run both during pre-training).
+strategy: ddp
 sync_batchnorm: true
 num_nodes: 1

@@ -5,6 +5,6 @@ defaults:
   - cpu
   - _self_
 devices: 2
-strategy: ddp_find_unused_parameters_true   # see ddp.yaml: flow and folding are unused before pretrain_steps
+strategy: ddp                 # see ddp.yaml: unused flow / folding parameters before pretrain_steps are handled
 sync_batchnorm: false                      # torch's SyncBatchNorm needs CUDA
 num_nodes: 1

@@ -29,7 +29,7 @@ from vmfcontact.cli import check_writable_dir
 from vmfcontact.lit import VmfContactModule
 from vmfcontact.nn.model import VmfContact
 
-__all__ = ["run", "build_model", "compose_config", "wandb_offline_default", "check_run_config", "check_trainer_config", "precision_setup",
+__all__ = ["run", "build_model", "compose_config", "wandb_offline_default", "check_run_config", "check_trainer_config", "precision_setup", "strategy_setup",
            "resume_checkpoint", "launch_rank", "TrainConfigError"]
 
 
@@ -155,7 +155,8 @@ def resume_checkpoint(ckpt_path: Any, ckpt_dir: Path, module: L.LightningModule)
     return str(path)
 
 
-PRECISIONS = ("32-true", "32", "16-mixed", "bf16-mixed", "16-true", "bf16-true", "64-true", "64", "transformer-engine")
+PRECISIONS = ("32-true", "16-mixed", "bf16-mixed", "16-true", "bf16-true", "64-true", "transformer-engine",
+              "32", "16", "bf16", "64")  # the last four: Lightning's legacy aliases
 
 
 def launch_rank() -> int:
@@ -201,6 +202,17 @@ def precision_setup(trainer_cfg: Any) -> tuple[dict[str, Any], list[Any]]:
     return {}, []
 
 
+def strategy_setup(trainer_cfg: Any, model: VmfContact) -> dict[str, Any]:
+    """Trainer keyword overrides for ``trainer.strategy``: plain ``ddp`` becomes
+    ``DDPStrategy(find_unused_parameters=True)`` when the model has a flow or a FoldingNet head, which get no
+    gradient before ``pretrain_steps`` (DDP's reducer refuses unused parameters otherwise, at step 2)."""
+    if str(trainer_cfg.get("strategy", "auto")) == "ddp" and (model.flow is not None or model.folding is not None):
+        from lightning.pytorch.strategies import DDPStrategy
+
+        return {"strategy": DDPStrategy(find_unused_parameters=True)}
+    return {}
+
+
 def _clean(d: dict[str, float]) -> dict[str, float | None]:
     return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in d.items()}
 
@@ -233,7 +245,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     checkpoint = ModelCheckpoint(dirpath=ckpt_dir, save_last=True, save_top_k=0, every_n_train_steps=every)
     precision_kw, precision_plugins = precision_setup(cfg.trainer)
     trainer = hydra.utils.instantiate(cfg.trainer, logger=_logger(cfg), callbacks=[checkpoint],
-                                      plugins=[AtomicCheckpointIO(), *precision_plugins], **precision_kw)  # fmt: skip
+                                      plugins=[AtomicCheckpointIO(), *precision_plugins], **precision_kw,
+                                      **strategy_setup(cfg.trainer, model))  # fmt: skip
     # the evaluation metrics are pooled over DDP ranks by torchmetrics before they are logged
     warnings.filterwarnings("ignore", message=r"It is recommended to use `self.log\('(val|test|ood)/")
     if getattr(datamodule, "sample_seed", None) is not None:  # ResumableSampler resumes mid-epoch (Lightning can't tell)
