@@ -22,11 +22,15 @@ PLAN=0
 [ "${1:-}" = "--plan" ] && PLAN=1
 
 # --- the torch build: variant, index, pip spec --------------------------------------------------------------
+# index_mode: "given" (TORCH_INDEX_URL set: only that index), "fallback" (pip's configured indices first,
+# e.g. a local mirror or wheel folder that carries the build, then PyTorch's index for the variant), "none" (pypi)
 if [ -n "${TORCH_INDEX_URL:-}" ]; then
   TORCH_VARIANT=${TORCH_VARIANT:-$(basename "${TORCH_INDEX_URL%/}")}
+  index_mode=given
 else
   TORCH_VARIANT=${TORCH_VARIANT:-cpu}
-  [ "$TORCH_VARIANT" = pypi ] || TORCH_INDEX_URL="https://download.pytorch.org/whl/$TORCH_VARIANT"
+  index_mode=none
+  if [ "$TORCH_VARIANT" != pypi ]; then TORCH_INDEX_URL="https://download.pytorch.org/whl/$TORCH_VARIANT"; index_mode=fallback; fi
 fi
 case "$TORCH_VARIANT" in
   cpu|cu[0-9]*|rocm[0-9]*|xpu) torch_spec="torch==$TORCH_VERSION+$TORCH_VARIANT" ;;
@@ -56,8 +60,8 @@ if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && [ -n "$installed" ] && 
   action=keep
 fi
 if [ "$PLAN" = 1 ]; then
-  printf 'variant=%s\nindex_url=%s\nspec=%s\ninstalled=%s\nstamp=%s\naction=%s\n' \
-    "$TORCH_VARIANT" "${TORCH_INDEX_URL:-}" "$torch_spec" "${installed:-none}" "$want" "$action"
+  printf 'variant=%s\nindex_url=%s\nindex_mode=%s\nspec=%s\ninstalled=%s\nstamp=%s\naction=%s\n' \
+    "$TORCH_VARIANT" "${TORCH_INDEX_URL:-}" "$index_mode" "$torch_spec" "${installed:-none}" "$want" "$action"
   exit 0
 fi
 
@@ -79,8 +83,17 @@ if [ "$action" = keep ]; then
 else
   [ -x "$VENV/bin/python" ] || "$PYTHON" -m venv "$VENV"
   "$VENV/bin/python" -m pip install -q --upgrade pip setuptools wheel
-  echo "[setup] installing $torch_spec first${TORCH_INDEX_URL:+ from $TORCH_INDEX_URL}"
-  "$VENV/bin/python" -m pip install -q "$torch_spec" ${TORCH_INDEX_URL:+--index-url "$TORCH_INDEX_URL"}
+  if [ "$index_mode" = given ]; then
+    echo "[setup] installing $torch_spec first, from $TORCH_INDEX_URL"
+    "$VENV/bin/python" -m pip install -q "$torch_spec" --index-url "$TORCH_INDEX_URL"
+  elif [ "$index_mode" = fallback ]; then
+    echo "[setup] installing $torch_spec first (pip's configured indices, else $TORCH_INDEX_URL)"
+    "$VENV/bin/python" -m pip install -q "$torch_spec" 2>/dev/null \
+      || "$VENV/bin/python" -m pip install -q "$torch_spec" --index-url "$TORCH_INDEX_URL"
+  else
+    echo "[setup] installing $torch_spec first"
+    "$VENV/bin/python" -m pip install -q "$torch_spec"
+  fi
   installed=$("$VENV/bin/python" -c 'import torch; print(torch.__version__, torch.version.cuda)')
   if ! installed_ok "$installed"; then
     echo "[setup] ERROR: asked for torch $TORCH_VERSION ($TORCH_VARIANT) but the environment has torch $installed" >&2

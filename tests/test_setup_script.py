@@ -32,6 +32,7 @@ def fake_venv(venv: Path, torch_version: str, cuda: str = "None", stamp: str | N
 def test_default_is_the_cpu_build_and_a_fresh_venv_installs(tmp_path):
     p = plan(tmp_path / "none")
     assert p["variant"] == "cpu" and p["index_url"] == "https://download.pytorch.org/whl/cpu"
+    assert p["index_mode"] == "fallback"  # pip's configured indices first (a mirror or wheel folder), then that index
     assert p["spec"] == "torch==2.13.0+cpu" and p["installed"] == "none" and p["action"] == "install"
 
 
@@ -65,8 +66,8 @@ def test_a_cpu_build_is_not_accepted_for_a_cuda_variant_even_with_a_matching_sta
 def test_an_index_url_names_the_variant_and_a_bad_variant_is_one_clear_error(tmp_path):
     p = plan(tmp_path / "v", TORCH_INDEX_URL="https://download.pytorch.org/whl/cu126/")
     assert p["variant"] == "cu126" and p["spec"] == "torch==2.13.0+cu126"
-    assert p["index_url"] == "https://download.pytorch.org/whl/cu126/"
+    assert p["index_url"] == "https://download.pytorch.org/whl/cu126/" and p["index_mode"] == "given"
     pypi = plan(tmp_path / "v", TORCH_VARIANT="pypi")
-    assert pypi["index_url"] == "" and pypi["spec"] == "torch==2.13.0"
+    assert pypi["index_url"] == "" and pypi["spec"] == "torch==2.13.0" and pypi["index_mode"] == "none"
     with pytest.raises(RuntimeError, match="TORCH_VARIANT=cuda12: use cpu, cu<version>"):
         plan(tmp_path / "v", TORCH_VARIANT="cuda12")
