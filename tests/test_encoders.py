@@ -178,3 +178,38 @@ def test_linear_bn_act_grouped_matches_concatenation(generator, train):
     for x, y in zip(ga, gb):
         torch.testing.assert_close(x, y, rtol=1e-4, atol=1e-5)
     torch.testing.assert_close(a.norm.running_mean, b.norm.running_mean)
+
+
+@pytest.mark.parametrize("bias", [True, False])
+def test_eval_batch_norm_folded_into_the_linear_layer_matches_the_unfolded_layers(generator, bias):
+    """In eval mode LinearBNAct folds the batch norm's running statistics into the linear layer; the result
+    equals Linear -> BatchNorm1d (eval) -> ReLU computed separately, for forward and forward_grouped."""
+    from vmfcontact.nn.encoders.base import LinearBNAct
+    from vmfcontact.ops import gather_points
+
+    layer = LinearBNAct(3 + 8, 16)
+    if bias:
+        layer.linear.bias = torch.nn.Parameter(torch.randn(16, generator=generator))
+    with torch.no_grad():  # running statistics and affine parameters far from their init
+        layer.norm.running_mean.copy_(torch.randn(16, generator=generator))
+        layer.norm.running_var.copy_(torch.rand(16, generator=generator) * 3 + 0.1)
+        layer.norm.weight.copy_(torch.randn(16, generator=generator))
+        layer.norm.bias.copy_(torch.randn(16, generator=generator))
+    layer.eval()
+
+    def reference(x):
+        y = torch.nn.functional.linear(x.reshape(-1, x.shape[-1]), layer.linear.weight, layer.linear.bias)
+        y = torch.nn.functional.batch_norm(y, layer.norm.running_mean, layer.norm.running_var, layer.norm.weight,
+                                           layer.norm.bias, training=False, eps=layer.norm.eps)  # fmt: skip
+        return torch.relu(y).reshape(*x.shape[:-1], 16)
+
+    x = torch.randn(2, 30, 11, generator=generator)
+    torch.testing.assert_close(layer(x), reference(x), rtol=1e-5, atol=1e-5)
+    feats = torch.randn(2, 50, 8, generator=generator)
+    index = torch.randint(0, 50, (2, 20, 6), generator=generator)
+    dp = torch.randn(2, 20, 6, 3, generator=generator)
+    want = reference(torch.cat([dp, gather_points(feats, index)], -1))
+    torch.testing.assert_close(layer.forward_grouped(dp, feats, index), want, rtol=1e-5, atol=1e-5)
+    assert float(want.abs().max()) > 0.1 and float((want == 0).float().mean()) > 0.1  # ReLU active both ways
+    layer.train()  # training mode: batch statistics, not the folded running ones
+    assert not torch.allclose(layer(x), reference(x), atol=1e-3)

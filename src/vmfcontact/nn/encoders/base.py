@@ -60,7 +60,9 @@ class LinearBNAct(nn.Module):
 
     def forward(self, x: Tensor) -> Tensor:
         shape = x.shape
-        return self._norm_act(self.linear(x.reshape(-1, shape[-1]))).reshape(*shape[:-1], self.linear.out_features)
+        w, b, fold = self._weights()
+        y = F.linear(x.reshape(-1, shape[-1]), w, b)
+        return self._norm_act(y, fold).reshape(*shape[:-1], self.linear.out_features)
 
     def forward_grouped(self, dp: Tensor, features: Tensor, index: Tensor) -> Tensor:
         """``self(cat([dp, group_points(features, index)], -1))`` with the linear layer split in two: its
@@ -69,13 +71,24 @@ class LinearBNAct(nn.Module):
 
         dp ``(B, M, k, 3)`` (normalised offsets), features ``(B, N, C)``, index ``(B, M, k)`` -> ``(B, M, k, C_out)``.
         """
-        w = self.linear.weight
-        y = gather_points(F.linear(features, w[:, 3:]), index) + F.linear(dp, w[:, :3], self.linear.bias)
+        w, b, fold = self._weights()
+        y = gather_points(F.linear(features, w[:, 3:]), index) + F.linear(dp, w[:, :3], b)
         shape = y.shape
-        return self._norm_act(y.reshape(-1, shape[-1])).reshape(shape)
+        return self._norm_act(y.reshape(-1, shape[-1]), fold).reshape(shape)
 
-    def _norm_act(self, y: Tensor) -> Tensor:
-        if self.norm is not None:
+    def _weights(self) -> tuple[Tensor, Tensor | None, bool]:
+        """The linear layer's weight and bias, with an eval-mode batch norm folded in: ``BN(W x + b) =
+        (s W) x + s (b - mean) + beta`` with ``s = gamma / sqrt(var + eps)`` (running statistics). Returns
+        (weight, bias, folded); same result within float rounding, without a pass over the activations."""
+        w, b, bn = self.linear.weight, self.linear.bias, self.norm
+        if bn is None or self.training or bn.running_mean is None or not bn.affine:
+            return w, b, False
+        s = bn.weight * torch.rsqrt(bn.running_var + bn.eps)
+        b = (b if b is not None else torch.zeros_like(bn.running_mean)) - bn.running_mean
+        return w * s[:, None], b * s + bn.bias, True
+
+    def _norm_act(self, y: Tensor, folded: bool = False) -> Tensor:
+        if self.norm is not None and not folded:
             y = self.norm(y)
         if self.act is not None:
             y = self.act(y)
