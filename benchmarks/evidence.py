@@ -359,7 +359,9 @@ def _quality_of_encoder(args, ckpt: Path, encoder: int, rows: dict[tuple[str, st
         for split in ("test", "ood"):
             torch.manual_seed(0)  # the same point subsets for every option
             res[split] = evaluate_split(model, objective, loader(split))
-        (m_id, _, ev_id, _), (_, _, ev_ood, _) = res["test"], res["ood"]
+        (m_id, _, sc_id), (_, _, sc_ood) = res["test"], res["ood"]
+        # contacts on object points; the epistemic score is -log m
+        ev_id, ev_ood = (-sc.grouped("epistemic")["per_contact"] for sc in (sc_id, sc_ood))
         return {"encoder": encoder, "ause_ep": m_id["ause_ep"], "ause_al": m_id["ause_al"],
                 "auroc": ood_detection(-ev_id, -ev_ood)["auroc"], "ev_id": float(ev_id.mean()),
                 "ev_ood": float(ev_ood.mean()), "n": (len(ev_id), len(ev_ood)), "log_m": torch.cat([ev_id, ev_ood])}  # fmt: skip

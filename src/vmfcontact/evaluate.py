@@ -13,8 +13,8 @@ of the random-to-oracle AUSC gap each ranking closes (1 = oracle, 0 = random), `
 
 ``ood_detection``: AUROC and AUPR of uncertainty scores separating OOD (positive) from test objects, per
 contact (contacts on object points only), per object and per scene (means; :mod:`vmfcontact.metrics.ood`):
-at the top level the epistemic score ``-log m``; under ``aleatoric`` (``-log kappa``) and ``total`` (log
-total uncertainty) the same for the other two. Without a flow (cosine, NLL) the epistemic fields are null.
+at the top level the epistemic score ``-log m``; under ``aleatoric`` (``-kappa``) and ``total`` (the total
+uncertainty) the same for the other two. Without a flow (cosine, NLL) the epistemic fields are null.
 
 ``ood_dir`` may list several sets (``ood_dir=[data/blobs,data/egad]``, e.g. mesh folders training never
 saw, generated with ``python -m vmfcontact.generate objects=dir objects.path=...``): ``ood`` and
@@ -41,26 +41,23 @@ from torch.utils.data import DataLoader
 
 from vmfcontact.cli import parse_key_values
 from vmfcontact.data.datamodule import SceneDataModule, SceneDataset, collate_scenes
-from vmfcontact.lit.module import EvalMetrics
+from vmfcontact.lit.module import UNCERTAINTIES, EvalMetrics
 from vmfcontact.metrics import plot_sparsification
 from vmfcontact.metrics.ood import GROUPINGS, ContactScores, detect, ood_detection, plot_score_histogram
 from vmfcontact.nn.model import VmfContact
 from vmfcontact.objective import GraspObjective
 from vmfcontact.train import build_model
 
-__all__ = ["load_checkpoint", "evaluate_split", "ood_detection", "evaluate", "main", "ENCODER_NAMES", "METRIC_KEYS"]
+__all__ = ["load_checkpoint", "evaluate_split", "ood_detection", "ood_summary", "evaluate", "main", "ENCODER_NAMES", "METRIC_KEYS"]
 
 # encoder class -> the config option name used in run directories and Table I
 ENCODER_NAMES = {"PointNet2Encoder": "pointnet2", "PointNeXtEncoder": "pointnext", "SPoTrEncoder": "spotr"}
 # every per-split key eval.json carries (null where it does not apply)
 METRIC_KEYS = ("one_minus_cos", "angle_deg", "ausc_al", "ause_al", "gap_al", "ausc_ep", "ause_ep", "gap_ep",
                "ausc_total", "ause_total", "gap_total", "score_ap", "width_mae", "log_evidence")  # fmt: skip
-# OOD scores per contact (higher = more likely OOD), by name
-OOD_SCORES = {
-    "epistemic": lambda o: -o.log_evidence,
-    "aleatoric": lambda o: -o.kappa.log(),
-    "total": lambda o: o.total_uncertainty.log(),
-}
+# OOD scores per contact (higher = more likely OOD): the sparsification rankings' uncertainties (AUROC only
+# depends on their order), by the names eval.json uses
+OOD_SCORES = {"epistemic": UNCERTAINTIES["ep"], "aleatoric": UNCERTAINTIES["al"], "total": UNCERTAINTIES["total"]}
 
 
 def _finite_or_none(v: Any) -> Any:
@@ -273,13 +270,22 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for split in ("test", "ood"):
         if res[split]:
             print(f"  {split}: " + ", ".join(f"{k}={v:.4g}" for k, v in res[split].items() if isinstance(v, float)))
-    for name, st in res["ood_sets"].items():
+    for line in ood_summary(res):
+        print(f"  {line}")
+    return res
+
+
+def ood_summary(result: dict[str, Any], scores: tuple[str, ...] = ("epistemic", "aleatoric", "total")) -> list[str]:
+    """One line per OOD set and score of an :func:`evaluate` result: its AUROC per contact, object and scene."""
+    lines = []
+    for name, st in result["ood_sets"].items():
         det = st["ood_detection"]
-        for score, d in (("epistemic", det), ("aleatoric", det["aleatoric"]), ("total", det["total"])):
+        for score in scores:
+            d = det if score == "epistemic" else det[score]
             cells = [f"{g[4:]} {d[g]['auroc']:.3f}" for g in GROUPINGS if d[g].get("auroc") is not None]
             if cells:
-                print(f"  OOD {name} AUROC by {score}: " + ", ".join(cells))
-    return res
+                lines.append(f"OOD AUROC ({name}, {score}): " + ", ".join(cells))
+    return lines
 
 
 if __name__ == "__main__":

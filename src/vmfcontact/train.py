@@ -290,15 +290,12 @@ def evaluation_pictures(ckpt: Path, out_dir: Path, logger: Any) -> dict[str, Any
     """``vmfcontact.evaluate`` of the final checkpoint (``<out_dir>/eval.json``: per-object and per-scene OOD
     AUROC, the gap fractions, the sparsification and log-evidence PNGs), its pictures also as wandb panels
     (``eval/<name>``) when the run logs to wandb. Returns eval.json's content."""
-    from vmfcontact.evaluate import evaluate
+    from vmfcontact.evaluate import evaluate, ood_summary
     from vmfcontact.lit.module import _wandb_run
 
     res = evaluate(ckpt=ckpt, run_dir=out_dir)
-    for name, d in res["ood_sets"].items():
-        det = d["ood_detection"]
-        cells = [f"{g[4:]} {det[g]['auroc']:.3f}" for g in ("per_contact", "per_object", "per_scene") if det[g].get("auroc") is not None]
-        if cells:
-            print(f"[vmfcontact] OOD AUROC ({name}, -log evidence): " + ", ".join(cells), flush=True)
+    for line in ood_summary(res, ("epistemic",)):  # the flow's evidence; eval.json has the other scores
+        print(f"[vmfcontact] {line}", flush=True)
     run = _wandb_run(logger)
     if run is not None:
         import wandb
