@@ -19,7 +19,11 @@ def main(cfg: DictConfig) -> None:
     # directory, a diverged loss) end in one line naming the key or file and exit status 1
     try:
         run(cfg)
-    except (OSError, ValueError, FloatingPointError) as e:  # ValueError: TrainConfigError, SceneFileError, CheckpointError
+    except (
+        OSError,
+        ValueError,
+        FloatingPointError,
+    ) as e:  # ValueError: TrainConfigError, SceneFileError, CheckpointError
         sys.exit(f"[vmfcontact.train] error: {e}")
     return None
 

@@ -44,9 +44,13 @@ class _Active:
         sys.modules.update(self.saved)
 
 
-def load(commit: str, modules: tuple[str, ...] = ("predict", "train", "lit", "data.datamodule", "objective")) -> SimpleNamespace:
+def load(
+    commit: str, modules: tuple[str, ...] = ("predict", "train", "lit", "data.datamodule", "objective")
+) -> SimpleNamespace:
     """The package at ``commit`` as a namespace of its ``modules`` (attribute names with dots -> ``_``)."""
-    tar = subprocess.run(["git", "-C", str(ROOT), "archive", commit, "src/" + PKG], check=True, capture_output=True).stdout
+    tar = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", commit, "src/" + PKG], check=True, capture_output=True
+    ).stdout
     tmp = Path(tempfile.mkdtemp(prefix=f"{PKG}-{commit[:7]}-"))
     tarfile.open(fileobj=io.BytesIO(tar)).extractall(tmp)
     current = _own_modules()

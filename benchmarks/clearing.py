@@ -49,7 +49,9 @@ def main() -> None:
     ap.add_argument("--settings", default="everyday:pile,blobs:pile,everyday:packed,blobs:packed")
     ap.add_argument("--policies", default="model,oracle,random")
     ap.add_argument("--out", type=Path, default=ROOT / "results/cpu")
-    ap.add_argument("--extra", action="append", default=[], help="extra clear overrides, e.g. collision_check=false")
+    ap.add_argument(
+        "--extra", action="append", default=[], help="extra clear overrides, e.g. collision_check=false"
+    )
     args = ap.parse_args()
     if "model" in args.policies.split(",") and not args.ckpt:
         ap.error("--ckpt is needed for policy model")

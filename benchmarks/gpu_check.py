@@ -35,7 +35,9 @@ def _time(fn, repeats: int = 10, warmup: int = 3) -> float:
 
 
 def _model(encoder: str, tmp: Path):
-    cfg = compose_config([f"encoder={encoder}", "loss=bayes", "recon=true", "logger=none", "pretrain_steps=0"], tmp)
+    cfg = compose_config(
+        [f"encoder={encoder}", "loss=bayes", "recon=true", "logger=none", "pretrain_steps=0"], tmp
+    )
     return build_model(cfg)
 
 
@@ -45,7 +47,9 @@ def _batch(b: int, n: int, g: int = 300) -> dict[str, torch.Tensor]:
     pts = torch.rand(b, n, 3, device=dev, generator=gen) * 0.3
     nrm = torch.nn.functional.normalize(torch.randn(b, n, 3, device=dev, generator=gen), dim=-1)
     base = torch.nn.functional.normalize(torch.randn(b, g, 3, device=dev, generator=gen), dim=-1)
-    appr = torch.nn.functional.normalize(torch.cross(base, torch.randn(b, g, 3, device=dev, generator=gen), dim=-1), dim=-1)
+    appr = torch.nn.functional.normalize(
+        torch.cross(base, torch.randn(b, g, 3, device=dev, generator=gen), dim=-1), dim=-1
+    )
     return {"points": pts, "normals": nrm, "point_object_ids": torch.zeros(b, n, dtype=torch.long, device=dev),
             "gt_points": pts[:, :8192], "center": torch.zeros(b, 3, device=dev), "rotation": torch.eye(3, device=dev).expand(b, 3, 3),
             "scene_index": torch.arange(b, device=dev), "grasp_mask": torch.ones(b, g, dtype=torch.bool, device=dev),
@@ -84,9 +88,15 @@ def memory(tmp: Path) -> None:
             torch.cuda.reset_peak_memory_stats()
             t = _time(step, repeats=3, warmup=1)
             peak = torch.cuda.max_memory_allocated() / 2**30
-            print(f"memory   {encoder:9s} B=8 N=20000 train step {1000 * t:.0f} ms, peak {peak:.1f} GiB", flush=True)
+            print(
+                f"memory   {encoder:9s} B=8 N=20000 train step {1000 * t:.0f} ms, peak {peak:.1f} GiB",
+                flush=True,
+            )
         except torch.OutOfMemoryError:
-            print(f"memory   {encoder:9s} B=8 N=20000 out of memory ({torch.cuda.get_device_properties(0).total_memory / 2**30:.0f} GiB card)", flush=True)
+            print(
+                f"memory   {encoder:9s} B=8 N=20000 out of memory ({torch.cuda.get_device_properties(0).total_memory / 2**30:.0f} GiB card)",
+                flush=True,
+            )
         finally:
             module = opt = batch = None
             torch.cuda.empty_cache()
@@ -99,12 +109,21 @@ def fps() -> None:
     same = []
     for _ in range(2):  # the second call replays the captured graph on a new cloud
         xyz = torch.rand(2, 4000, 3, generator=gen)
-        same.append(bool(torch.equal(farthest_point_sample_reference(xyz, 300), farthest_point_sample(xyz.cuda(), 300).cpu())))
+        same.append(
+            bool(
+                torch.equal(
+                    farthest_point_sample_reference(xyz, 300), farthest_point_sample(xyz.cuda(), 300).cpu()
+                )
+            )
+        )
     big = torch.rand(8, 20000, 3, device="cuda")
     loop = _time(lambda: farthest_point_sample(big, 2000, backend="torch"))
     graph = _time(lambda: farthest_point_sample(big, 2000, backend="cuda_graph"))
-    print(f"fps      cuda graph == reference (2 clouds): {same}; B=8 20000->2000: loop {1000 * loop:.1f} ms, "
-          f"graph {1000 * graph:.1f} ms", flush=True)
+    print(
+        f"fps      cuda graph == reference (2 clouds): {same}; B=8 20000->2000: loop {1000 * loop:.1f} ms, "
+        f"graph {1000 * graph:.1f} ms",
+        flush=True,
+    )
 
 
 if __name__ == "__main__":

@@ -37,7 +37,9 @@ ROOT = Path(__file__).resolve().parents[1]
 OPTIONS = [(0.02, None), (0.02, 45.0), (0.01, None), (0.01, 45.0), (0.01, 30.0), (0.005, None), (0.005, 45.0)]
 
 
-def candidates(scene, num_points: int, contacts: int, min_height: float, rng: np.random.Generator) -> np.ndarray:
+def candidates(
+    scene, num_points: int, contacts: int, min_height: float, rng: np.random.Generator
+) -> np.ndarray:
     """Indices of the contact candidates in the scene's cloud, chosen as the model's input pipeline does."""
     above = np.flatnonzero(scene.points[:, 2] > min_height)
     pick = rng.choice(above, num_points, replace=len(above) < num_points)
@@ -62,19 +64,31 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=30, help="matched candidates executed per option and scene")
     ap.add_argument("--num-points", type=int, default=2048)
     ap.add_argument("--contacts", type=int, default=256)
-    ap.add_argument("--min-height", type=float, default=0.01, help="m: candidates above the table (data.min_height)")
+    ap.add_argument(
+        "--min-height", type=float, default=0.01, help="m: candidates above the table (data.min_height)"
+    )
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--noise", default="dex", choices=["dex", "none"], help="depth noise of the views")
-    ap.add_argument("--options", default="all", help="'all' or e.g. '0.005:none,0.01:45' (radius m : angle deg)")
+    ap.add_argument(
+        "--options", default="all", help="'all' or e.g. '0.005:none,0.01:45' (radius m : angle deg)"
+    )
     args = ap.parse_args()
     torch.set_num_threads(1)
 
-    objects = load_object_set(OmegaConf.to_container(OmegaConf.load(ROOT / f"conf/objects/{args.objects}.yaml")))
+    objects = load_object_set(
+        OmegaConf.to_container(OmegaConf.load(ROOT / f"conf/objects/{args.objects}.yaml"))
+    )
     sim = GenConfig.from_dict(OmegaConf.to_container(OmegaConf.load(ROOT / "conf/sim/default.yaml")))
     sim.scene.min_objects = sim.scene.max_objects = 5
     sim.camera.noise = args.noise
-    options = OPTIONS if args.options == "all" else [
-        (float(r), None if a == "none" else float(a)) for r, a in (o.split(":") for o in args.options.split(","))]
+    options = (
+        OPTIONS
+        if args.options == "all"
+        else [
+            (float(r), None if a == "none" else float(a))
+            for r, a in (o.split(":") for o in args.options.split(","))
+        ]
+    )
     cfg = ClearingConfig(objects_per_round=5, sim=sim)
     rng = np.random.default_rng(args.seed)
     rows = {opt: {"held": 0, "dropped": 0, "collision": 0, "positives": 0.0} for opt in options}

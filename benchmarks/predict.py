@@ -30,7 +30,9 @@ def main() -> None:
     ap.add_argument("--before", default="d72a798", help="commit of the baseline")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--rounds", type=int, default=9)
-    ap.add_argument("--scene", default=None, help="scene .npz (default: the first of data/cache/cpu_everyday)")
+    ap.add_argument(
+        "--scene", default=None, help="scene .npz (default: the first of data/cache/cpu_everyday)"
+    )
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     base = _baseline.load(args.before)
@@ -53,7 +55,9 @@ def main() -> None:
     same_index = np.array_equal(g_old.point_index, g_new.point_index)
     diff = {f: float(np.nanmax(np.abs(getattr(g_old, f) - getattr(g_new, f))))
             for f in ("contacts", "baselines", "approaches", "widths", "scores", "posterior_kappa")}  # fmt: skip
-    t = _baseline.interleaved({"before": lambda: before.predict(points), "after": lambda: after.predict(points)}, args.rounds)
+    t = _baseline.interleaved(
+        {"before": lambda: before.predict(points), "after": lambda: after.predict(points)}, args.rounds
+    )
     tb, ta = statistics.median(t["before"]), statistics.median(t["after"])
     print(f"\npredict: {len(points)} points ({Path(scene).name}) -> {len(g_new)} grasps, PointNeXt-B + Bayesian + recon, "
           f"{args.threads} thread(s), median of {args.rounds} interleaved rounds")  # fmt: skip
@@ -61,7 +65,10 @@ def main() -> None:
     print("|---|---|---|")
     print(f"| before ({args.before}) | {tb:.3f} | 1.00x |")
     print(f"| after (working tree) | {ta:.3f} | {tb / ta:.2f}x |")
-    print(f"same contact indices: {same_index}; max |before - after|: " + ", ".join(f"{k} {v:.2g}" for k, v in diff.items()))
+    print(
+        f"same contact indices: {same_index}; max |before - after|: "
+        + ", ".join(f"{k} {v:.2g}" for k, v in diff.items())
+    )
 
 
 if __name__ == "__main__":

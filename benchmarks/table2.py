@@ -35,7 +35,10 @@ CAMERA: list[str] = []
 CONDITIONS = {  # name: (recon, clear.py overrides)
     "none": ("false", ["sort=score"]),
     "recon": ("true", ["sort=score"]),
-    "recon + unc": ("true", ["sort=uncertainty"]),  # k' ranks the 50 best-scoring grasps (conf/clear.yaml pool)
+    "recon + unc": (
+        "true",
+        ["sort=uncertainty"],
+    ),  # k' ranks the 50 best-scoring grasps (conf/clear.yaml pool)
     "recon + unc, pool 20": ("true", ["sort=uncertainty", "pool=20"]),  # closer to the score ranking
     "recon + unc, all": ("true", ["sort=uncertainty", "pool=null"]),  # k' ranks every grasp (floor included)
 }
@@ -46,7 +49,15 @@ def train(runs: Path, recon: str, extra: list[str]) -> Path:
     """Train (or resume) the table2 model; returns its checkpoint."""
     run_dir = runs / f"recon_{recon}"
     if not (run_dir / "metrics.json").exists():
-        cmd = [sys.executable, "train.py", "experiment=table2", f"recon={recon}", f"hydra.run.dir={run_dir}", "ckpt_path=last", *extra]
+        cmd = [
+            sys.executable,
+            "train.py",
+            "experiment=table2",
+            f"recon={recon}",
+            f"hydra.run.dir={run_dir}",
+            "ckpt_path=last",
+            *extra,
+        ]
         print("[table2] " + " ".join(cmd[1:]), flush=True)
         subprocess.run(cmd, check=True, cwd=ROOT)
     return run_dir / "checkpoints" / "last.ckpt"
@@ -93,14 +104,18 @@ def main() -> None:
     ap.add_argument("--min-score", type=float, default=0.0, help="the paper ranks without a score threshold")
     ap.add_argument("--out", type=Path, default=ROOT / "results/table2")
     ap.add_argument("--runs", type=Path, default=ROOT / "results/table2_runs")
-    ap.add_argument("--train-override", action="append", default=[], help="extra train.py overrides (repeatable)")
+    ap.add_argument(
+        "--train-override", action="append", default=[], help="extra train.py overrides (repeatable)"
+    )
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
 
     ckpts = {r: train(args.runs, r, args.train_override) for r in ("false", "true")}
     rows: dict[str, dict[str, dict]] = {}
     for name, (recon, overrides) in CONDITIONS.items():
-        rows[name] = {k: clear(args.out, name, s, args, [f"ckpt={ckpts[recon]}", *overrides]) for k, s in SETS.items()}
+        rows[name] = {
+            k: clear(args.out, name, s, args, [f"ckpt={ckpts[recon]}", *overrides]) for k, s in SETS.items()
+        }
     for ref in ("oracle", "random"):
         rows[f"({ref})"] = {k: clear(args.out, ref, s, args, [f"policy={ref}"]) for k, s in SETS.items()}
 
@@ -111,7 +126,9 @@ def main() -> None:
     (args.out / "table.md").write_text(head + "\n\n" + text + "\n")
     summary = {name: {k: {m: r[k][m] for m in ("success_rate", "clearing_rate", "attempts", "successes", "placed", "outcomes")}
                       for k in SETS} for name, r in rows.items()}  # fmt: skip
-    (args.out / "table.json").write_text(json.dumps({"args": {k: str(v) for k, v in vars(args).items()}, "rows": summary}, indent=2))
+    (args.out / "table.json").write_text(
+        json.dumps({"args": {k: str(v) for k, v in vars(args).items()}, "rows": summary}, indent=2)
+    )
     print("\n" + head + "\n\n" + text)
 
 

@@ -41,7 +41,9 @@ def _cfg(encoder: str, batch: int):
 def _batch(scene: str | None, n: int, b: int, device: str) -> dict[str, torch.Tensor]:
     from vmfcontact.data.datamodule import SceneDataset, collate_scenes
 
-    found = sorted(glob.glob(str(ROOT / "data/cache/*everyday*/scene_*.npz"))) or sorted(glob.glob(str(ROOT / "data/cache/*/scene_*.npz")))
+    found = sorted(glob.glob(str(ROOT / "data/cache/*everyday*/scene_*.npz"))) or sorted(
+        glob.glob(str(ROOT / "data/cache/*/scene_*.npz"))
+    )
     files = [scene] if scene else found[:1]
     if files:
         ds = SceneDataset(files, num_points=n, num_gt_points=8192)
@@ -111,18 +113,26 @@ def main() -> None:
         with torch.no_grad():
             t_det = _best(lambda: model(batch["points"], batch["normals"], use_flow=False, use_folding=False),
                           args.repeats, args.device)  # fmt: skip
-            t_full = _best(lambda: model(batch["points"], batch["normals"], use_folding=False), args.repeats, args.device)
+            t_full = _best(
+                lambda: model(batch["points"], batch["normals"], use_folding=False), args.repeats, args.device
+            )
             t_ens = _best(lambda: [m(batch["points"], batch["normals"], use_flow=False, use_folding=False) for m in members],
                           1, args.device)  # fmt: skip
         params = sum(p.numel() for p in model.parameters()) / 1e6
         rows.append((enc, params, t_train, t_det, t_full, t_ens))
         print(f"[{enc}] done ({source})", flush=True)
 
-    print(f"\nN = {args.points} -> N' = 2000, C = 240, batch {args.batch}, {args.device}, {args.threads} threads, best of {args.repeats}")
-    print("| encoder | params (M) | train step s | infer: deterministic s | infer: vMF-Contact s (ratio) | 5-ensemble s (ratio) |")
+    print(
+        f"\nN = {args.points} -> N' = 2000, C = 240, batch {args.batch}, {args.device}, {args.threads} threads, best of {args.repeats}"
+    )
+    print(
+        "| encoder | params (M) | train step s | infer: deterministic s | infer: vMF-Contact s (ratio) | 5-ensemble s (ratio) |"
+    )
     print("|---|---|---|---|---|---|")
     for enc, params, tt, td, tf, te in rows:
-        print(f"| {enc} | {params:.2f} | {tt:.2f} | {td:.3f} | {tf:.3f} ({tf / td:.2f}x) | {te:.3f} ({te / td:.2f}x) |")
+        print(
+            f"| {enc} | {params:.2f} | {tt:.2f} | {td:.3f} | {tf:.3f} ({tf / td:.2f}x) | {te:.3f} ({te / td:.2f}x) |"
+        )
 
 
 if __name__ == "__main__":

@@ -35,7 +35,9 @@ def _stepper(pkg, module, files, cfg, cache: bool, seed: int):
     ds = dm.SceneDataset(files, cfg.data.num_points, cfg.data.num_gt_points, rotate=True, jitter=cfg.data.jitter,
                          min_height=cfg.data.min_height, **extra)  # fmt: skip
     g = torch.Generator().manual_seed(seed)
-    loader = torch.utils.data.DataLoader(ds, batch_size=cfg.data.batch_size, shuffle=True, collate_fn=dm.collate_scenes, generator=g)
+    loader = torch.utils.data.DataLoader(
+        ds, batch_size=cfg.data.batch_size, shuffle=True, collate_fn=dm.collate_scenes, generator=g
+    )
     it = iter(loader)
     opt = module.configure_optimizers()
     opt = opt["optimizer"] if isinstance(opt, dict) else opt
@@ -68,12 +70,20 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--data", default=None, help="scene directory (default: data/cache/cpu_everyday)")
-    ap.add_argument("--files", type=int, default=64, help="scenes used (the cache is warmed on all of them first)")
+    ap.add_argument(
+        "--files", type=int, default=64, help="scenes used (the cache is warmed on all of them first)"
+    )
     ap.add_argument("--batch", type=int, default=None, help="batch size (default: the config's)")
-    ap.add_argument("--profile", action="store_true", help="cProfile the working tree's steps after pre-training")
+    ap.add_argument(
+        "--profile", action="store_true", help="cProfile the working tree's steps after pre-training"
+    )
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    data = args.data or next(d for d in (ROOT / "data/cache/cpu_everyday", Path("/work/main/data/cache/cpu_everyday")) if d.is_dir())
+    data = args.data or next(
+        d
+        for d in (ROOT / "data/cache/cpu_everyday", Path("/work/main/data/cache/cpu_everyday"))
+        if d.is_dir()
+    )
     files = sorted(glob.glob(str(Path(data) / "scene_*.npz")))[: args.files]
     base = _baseline.load(args.before)
     import vmfcontact.data.datamodule as new_dm
@@ -81,29 +91,44 @@ def main() -> None:
     from vmfcontact.train import build_model
 
     over = [] if args.batch is None else [f"data.batch_size={args.batch}"]
-    cfg = _baseline.compose(["experiment=table2", "recon=true", "logger=none", f"data.data_dir={data}", *over])
+    cfg = _baseline.compose(
+        ["experiment=table2", "recon=true", "logger=none", f"data.data_dir={data}", *over]
+    )
     new_pkg = type("pkg", (), {"data_datamodule": new_dm})
     rows = []
     for phase, pretrain in (("during pre-training", 10**9), ("after pre-training", 0)):
         torch.manual_seed(0)
         with base.active():
             m_old, o_old = base.train.build_model(cfg)
-            mod_old = base.lit.VmfContactModule(m_old, o_old, lr=cfg.optim.lr, flow_lr=cfg.optim.flow_lr, scheduler="none")
+            mod_old = base.lit.VmfContactModule(
+                m_old, o_old, lr=cfg.optim.lr, flow_lr=cfg.optim.flow_lr, scheduler="none"
+            )
         m_new, o_new = build_model(cfg)
         m_new.load_state_dict(m_old.state_dict())
         mod_new = VmfContactModule(m_new, o_new, lr=cfg.optim.lr, flow_lr=cfg.optim.flow_lr, scheduler="none")
         o_old.pretrain_steps = o_new.pretrain_steps = pretrain
         # same first batch, same weights: the losses
-        ds = new_dm.SceneDataset(files[:cfg.data.batch_size], cfg.data.num_points, cfg.data.num_gt_points, min_height=cfg.data.min_height)
+        ds = new_dm.SceneDataset(
+            files[: cfg.data.batch_size],
+            cfg.data.num_points,
+            cfg.data.num_gt_points,
+            min_height=cfg.data.min_height,
+        )
         batch = new_dm.collate_scenes([ds[i] for i in range(len(ds))])
         mod_old.train(), mod_new.train()
         l_old, p_old = mod_old._step(batch)[:2]
         l_new, p_new = mod_new._step(batch)[:2]
-        po, pn = {k: float(v.detach()) for k, v in p_old.items()}, {k: float(v.detach()) for k, v in p_new.items()}
+        po, pn = (
+            {k: float(v.detach()) for k, v in p_old.items()},
+            {k: float(v.detach()) for k, v in p_new.items()},
+        )
         worst = max(abs(po[k] - pn[k]) / max(1e-12, abs(po[k])) for k in po)
         print(f"[{phase}] loss before {float(l_old):.6f}, after {float(l_new):.6f}; parts {sorted(p_old)}; "
               f"largest relative difference of a part {worst:.1e}", flush=True)  # fmt: skip
-        runs = {"before": _stepper(base, mod_old, files, cfg, False, 1), "after": _stepper(new_pkg, mod_new, files, cfg, True, 1)}
+        runs = {
+            "before": _stepper(base, mod_old, files, cfg, False, 1),
+            "after": _stepper(new_pkg, mod_new, files, cfg, True, 1),
+        }
         for r in runs.values():
             r(-(-len(files) // cfg.data.batch_size))  # warm-up: one epoch (fills the scene cache)
         if args.profile and pretrain == 0:

@@ -48,7 +48,9 @@ torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1")))
 
 
 @torch.no_grad()
-def collect(model, objective, files: list[Path], data_cfg: dict, seed: int = 0) -> tuple[dict[str, Tensor], ContactScores]:
+def collect(
+    model, objective, files: list[Path], data_cfg: dict, seed: int = 0
+) -> tuple[dict[str, Tensor], ContactScores]:
     """Per-contact layers ``{name: (M, C)}`` of object contacts and the model's own scores."""
     enc, stages = model.encoder, {}
     hooks = []
@@ -64,7 +66,12 @@ def collect(model, objective, files: list[Path], data_cfg: dict, seed: int = 0) 
         t = objective.targets(out, batch)
         ids = torch.gather(batch["point_object_ids"], 1, out.index)
         err = torch.where(t.matched, angular_error_deg(out.direction, t.baseline), torch.nan)
-        own = {"-log kappa": -out.kappa.log(), "error": err, "kappa": out.kappa, "total": out.total_uncertainty}
+        own = {
+            "-log kappa": -out.kappa.log(),
+            "error": err,
+            "kappa": out.kappa,
+            "total": out.total_uncertainty,
+        }
         if out.log_evidence is not None:
             own["flow -log m"] = -out.log_evidence
         scores.add(own, ids)
@@ -90,7 +97,9 @@ def sparsification_ceiling(scores: ContactScores, draws: int = 5, seed: int = 0)
     rows = [("aleatoric (-kappa)", -kappa), ("total", cat("total")[ok])]
     if "flow -log m" in scores.scores:
         rows.insert(1, ("epistemic (-log m)", cat("flow -log m")[ok]))
-    print(f"\n### Sparsification, test split ({len(err)} matched object contacts, mean error {float(err.mean()):.1f} deg)\n")
+    print(
+        f"\n### Sparsification, test split ({len(err)} matched object contacts, mean error {float(err.mean()):.1f} deg)\n"
+    )
     print("| ranking | AUSC | AUSE | gap closed |\n|---|---|---|---|")
     for name, u in rows:
         r = sparsification(err, u)
@@ -100,14 +109,21 @@ def sparsification_ceiling(scores: ContactScores, draws: int = 5, seed: int = 0)
     sims = [angular_error_deg(vmf.sample(pole, kappa, 1, generator=g)[0], pole) for _ in range(draws)]
     gaps = [float(sparsification(e, -kappa)["gap_closed"]) for e in sims]
     mean_sim = float(torch.stack(sims).mean())
-    print(f"| calibrated kappa (errors ~ vMF(kappa), mean {mean_sim:.1f} deg) | | | {sum(gaps) / len(gaps):.3f} |")
+    print(
+        f"| calibrated kappa (errors ~ vMF(kappa), mean {mean_sim:.1f} deg) | | | {sum(gaps) / len(gaps):.3f} |"
+    )
 
 
 def knn_distance(train: Tensor, query: Tensor, k: int = 10, chunk: int = 2048) -> Tensor:
     """Mean Euclidean distance ``(Q,)`` from each query row to its k nearest training rows (standardised)."""
     mu, sd = train.mean(0), train.std(0) + 1e-6
     a, q = (train - mu) / sd, (query - mu) / sd
-    return torch.cat([torch.cdist(q[i : i + chunk], a).topk(k, largest=False).values.mean(1) for i in range(0, len(q), chunk)])
+    return torch.cat(
+        [
+            torch.cdist(q[i : i + chunk], a).topk(k, largest=False).values.mean(1)
+            for i in range(0, len(q), chunk)
+        ]
+    )
 
 
 def main() -> None:
@@ -141,7 +157,9 @@ def main() -> None:
                 dist = knn_distance(ref[name], layers[name])
                 scores.scores.setdefault(f"kNN {name} ({ref[name].shape[1]}-d)", []).append(dist)
         # the kNN scores were added as one block each, in the order the contacts were collected
-        print(f"\n### {Path(d).name} ({len(files)} files) vs test\n\n| score | AUROC per contact | AUROC per scene |\n|---|---|---|")
+        print(
+            f"\n### {Path(d).name} ({len(files)} files) vs test\n\n| score | AUROC per contact | AUROC per scene |\n|---|---|---|"
+        )
         for name in ood_scores.scores:
             det = detect(test_scores, ood_scores, name)
             print(f"| {name} | {det['per_contact']['auroc']:.3f} | {det['per_scene']['auroc']:.3f} |")

@@ -69,7 +69,9 @@ def test_gripper_at_a_correct_contact_grasp_closes_on_a_box_without_collision():
         hand.set_pose(R, t, 0.06)  # opened to the pre-grasp width
         assert not hand.collides([box, floor])
         gap = min(pt[8] for pt in p.getClosestPoints(hand.body, box, 0.05, physicsClientId=cid))
-        assert 0.005 < gap < 0.0105  # 1 cm a side (less pybullet's few-mm contact margin on the finger meshes)
+        assert (
+            0.005 < gap < 0.0105
+        )  # 1 cm a side (less pybullet's few-mm contact margin on the finger meshes)
         # the contact-grasp convention matters: the Contact-GraspNet rotation used as the hand's collides
         hand.set_pose(pose[:3, :3], t, 0.06)
         assert hand.collides([box])
@@ -87,18 +89,26 @@ def test_gripper_at_a_correct_contact_grasp_closes_on_a_box_without_collision():
 def everyday():
     from omegaconf import OmegaConf
 
-    return load_object_set(OmegaConf.to_container(OmegaConf.load(ROOT / "conf/objects/everyday.yaml"), resolve=True))
+    return load_object_set(
+        OmegaConf.to_container(OmegaConf.load(ROOT / "conf/objects/everyday.yaml"), resolve=True)
+    )
 
 
 def _cfg(n=3):
-    return ClearingConfig(objects_per_round=n, sim=GenConfig.from_dict({"camera": SMOKE_CAMERA, "labels": {"pairs_per_object": 8}}))
+    return ClearingConfig(
+        objects_per_round=n,
+        sim=GenConfig.from_dict({"camera": SMOKE_CAMERA, "labels": {"pairs_per_object": 8}}),
+    )
 
 
 def _check_protocol(res, cfg):
     assert 0.0 <= res["success_rate"] <= 1.0 and 0.0 <= res["clearing_rate"] <= 1.0
     for r in res["round_records"]:
         outcomes = [a["outcome"] for a in r["attempts"]]
-        assert r["cleared"] == outcomes.count("held") and r["num_placed"] == len(r["placed"]) <= cfg.objects_per_round
+        assert (
+            r["cleared"] == outcomes.count("held")
+            and r["num_placed"] == len(r["placed"]) <= cfg.objects_per_round
+        )
         assert r["cleared"] + len(r["escaped"]) + r["left"] == r["num_placed"]
         assert r["end"] in ("cleared", "no_proposal", "failures", "max_attempts")
         run = 0
@@ -137,7 +147,9 @@ def test_rounds_are_reproducible_from_the_seed(everyday, smoke_ckpt):
     a, b = (run_clearing(policy, everyday, cfg, rounds=1, seed=5) for _ in range(2))
     assert strip(a) == strip(b)
     c = run_clearing(RandomPolicy(), everyday, cfg, rounds=2, seed=6)
-    assert strip(c)[0]["placed"] != strip(c)[1]["placed"] or strip(c)[0]["attempts"] != strip(c)[1]["attempts"]
+    assert (
+        strip(c)[0]["placed"] != strip(c)[1]["placed"] or strip(c)[0]["attempts"] != strip(c)[1]["attempts"]
+    )
 
 
 def test_cli_writes_json_and_frames_and_rejects_bad_options(tmp_path):
@@ -154,9 +166,19 @@ def test_cli_writes_json_and_frames_and_rejects_bad_options(tmp_path):
     for bad, msg in (("policy=greedy", "policy must be one of"), ("scene=heap", "scene must be 'pile' or 'packed'"),
                      ("sort=entropy", "sort must be one of"), ("colour=red", "colour")):  # fmt: skip
         extra = ["ckpt=missing.ckpt"] if bad.startswith("sort") else []
-        r = subprocess.run([sys.executable, "-m", "vmfcontact.clear", "rounds=1", bad, *extra], capture_output=True, text=True, cwd=ROOT)
+        r = subprocess.run(
+            [sys.executable, "-m", "vmfcontact.clear", "rounds=1", bad, *extra],
+            capture_output=True,
+            text=True,
+            cwd=ROOT,
+        )
         assert r.returncode != 0 and msg in r.stdout + r.stderr, (bad, r.stderr[-500:])
-    r = subprocess.run([sys.executable, "-m", "vmfcontact.clear", "ckpt=missing.ckpt", "rounds=1"], capture_output=True, text=True, cwd=ROOT)
+    r = subprocess.run(
+        [sys.executable, "-m", "vmfcontact.clear", "ckpt=missing.ckpt", "rounds=1"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
     assert r.returncode != 0 and "checkpoint missing.ckpt does not exist" in r.stderr
 
 
@@ -175,8 +197,12 @@ def test_model_policy_ranks_certainty_within_the_score_pool(smoke_ckpt, smoke_da
     allowed = {tuple(c) for c in pool.ranked("uncertainty").contacts[:5]}
     everything_best = {tuple(c) for c in g.ranked("uncertainty").contacts[:5]}
     picks = {tuple(policy.propose(obs, np.random.default_rng(0)).contacts[0]) for _ in range(3)}
-    assert len(picks) == 1 and picks <= allowed  # same rng, same pick; among the 5 most certain of the 20 best
-    unpooled = ModelPolicy(pred, "uncertainty", top_k=5, pool=None, collision_check=False).propose(obs, np.random.default_rng(0))
+    assert (
+        len(picks) == 1 and picks <= allowed
+    )  # same rng, same pick; among the 5 most certain of the 20 best
+    unpooled = ModelPolicy(pred, "uncertainty", top_k=5, pool=None, collision_check=False).propose(
+        obs, np.random.default_rng(0)
+    )
     assert tuple(unpooled.contacts[0]) in everything_best  # without a pool: among the 5 most certain of all
     with pytest.raises(ValueError, match="pool"):
         ModelPolicy(pred, "uncertainty", top_k=10, pool=5)

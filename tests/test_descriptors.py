@@ -5,7 +5,11 @@ import math
 import pytest
 import torch
 
-from vmfcontact.geometry.descriptors import descriptor_dim, local_shape_descriptor, local_shape_descriptor_reference
+from vmfcontact.geometry.descriptors import (
+    descriptor_dim,
+    local_shape_descriptor,
+    local_shape_descriptor_reference,
+)
 
 
 @pytest.fixture

@@ -102,7 +102,9 @@ def test_ddp_two_gloo_ranks_train_validate_test_and_write_once(smoke_data, tmp_p
     """trainer=ddp_cpu: 2 CPU ranks across the pre-training switch (flow and folding join at step 2), the plateau
     scheduler on the synchronised val/loss, an OOD shard without grasps on rank 1; files written once."""
     ood = sorted(Path(smoke_data["ood"]).glob("scene_*.npz"))
-    assert len(ood) == 2  # one scene per rank: rank 1 (the second, DistributedSampler without shuffling) has no grasp
+    assert (
+        len(ood) == 2
+    )  # one scene per rank: rank 1 (the second, DistributedSampler without shuffling) has no grasp
     ood_dir = _without_grasps(Path(smoke_data["ood"]), tmp_path / "ood", ood[1].name)
     run_dir = tmp_path / "run"
     cmd = [sys.executable, "train.py", "experiment=smoke", "trainer=ddp_cpu", "encoder=pointnext", "loss=bayes",
@@ -155,10 +157,14 @@ def test_ddp_finds_unused_parameters_only_for_models_with_a_flow_or_folding_head
     from vmfcontact.train import build_model, strategy_setup
 
     for loss, recon, expect in (("bayes", "false", True), ("nll", "true", True), ("cosine", "false", False)):
-        cfg = compose_cfg(["experiment=smoke", "trainer=ddp_cpu", f"loss={loss}", f"recon={recon}", "logger=none"], tmp_path)
+        cfg = compose_cfg(
+            ["experiment=smoke", "trainer=ddp_cpu", f"loss={loss}", f"recon={recon}", "logger=none"], tmp_path
+        )
         kw = strategy_setup(cfg.trainer, build_model(cfg)[0])
         assert ("strategy" in kw) == expect, (loss, recon)
         if expect:
             assert kw["strategy"]._ddp_kwargs.get("find_unused_parameters") is True
-    cfg = compose_cfg(["experiment=smoke", "loss=bayes", "logger=none"], tmp_path)  # single process: untouched
+    cfg = compose_cfg(
+        ["experiment=smoke", "loss=bayes", "logger=none"], tmp_path
+    )  # single process: untouched
     assert strategy_setup(cfg.trainer, build_model(cfg)[0]) == {}

@@ -34,18 +34,31 @@ def test_bayes_model_has_every_field(runs, smoke_data):
     assert saved == json.loads(json.dumps(res))
     assert saved["config"]["loss"] == "bayes" and saved["config"]["recon"] is True
     assert saved["config"]["encoder"] == "pointnet2" and saved["config"]["global_step"] == 4
-    assert saved["test"]["num_scenes"] == 2 and saved["ood"]["num_scenes"] == 2  # 8 scenes x 0.25; 2 OOD scenes
+    assert (
+        saved["test"]["num_scenes"] == 2 and saved["ood"]["num_scenes"] == 2
+    )  # 8 scenes x 0.25; 2 OOD scenes
     for split in ("test", "ood"):
         assert set(METRIC_KEYS) <= set(saved[split])
         assert math.isfinite(saved[split]["log_evidence"])
         # errors, score AP and sparsification need matched contacts (the smoke OOD blobs may have none)
         has_matches = saved[split]["num_matched"] > 0
         assert has_matches or split == "ood"
-        for k in ("one_minus_cos", "score_ap", "ausc_al", "ause_al", "ausc_ep", "ause_ep", "ausc_total", "ause_total"):
+        for k in (
+            "one_minus_cos",
+            "score_ap",
+            "ausc_al",
+            "ause_al",
+            "ausc_ep",
+            "ause_ep",
+            "ausc_total",
+            "ause_total",
+        ):
             assert (saved[split][k] is not None) == has_matches, (split, k)
         if has_matches:
             assert 0.0 <= saved[split]["one_minus_cos"] <= 2.0 and 0.0 <= saved[split]["angle_deg"] <= 180.0
-            assert saved[split]["ausc_al"] >= saved[split]["ause_al"] >= -1e-9  # AUSE = AUSC - oracle area >= 0 ... <= AUSC
+            assert (
+                saved[split]["ausc_al"] >= saved[split]["ause_al"] >= -1e-9
+            )  # AUSE = AUSC - oracle area >= 0 ... <= AUSC
     for score in ("epistemic", "aleatoric", "total"):
         det = saved["ood_detection"] if score == "epistemic" else saved["ood_detection"][score]
         for kind, n_id in (("per_scene", 2), ("per_object", None), ("per_contact", None)):
@@ -56,7 +69,7 @@ def test_bayes_model_has_every_field(runs, smoke_data):
         # objects lie between scenes and contacts in number
         assert det["per_scene"]["num_id"] <= det["per_object"]["num_id"] <= det["per_contact"]["num_id"]
     # the first (only) OOD set is also under ood_sets, by folder name
-    (name, st), = saved["ood_sets"].items()
+    ((name, st),) = saved["ood_sets"].items()
     assert st["metrics"] == saved["ood"] and st["ood_detection"] == saved["ood_detection"]
     assert (runs["bayes"] / saved["plots"]["log_evidence"]).read_bytes()[:4] == b"\x89PNG"
     for k in ("al", "ep", "total"):  # the part of the random-to-oracle gap closed: at most 1
@@ -76,22 +89,35 @@ def test_cosine_model_has_null_epistemic_fields(runs):
     for split in ("test", "ood"):
         for k in ("ausc_ep", "ause_ep", "ausc_total", "ause_total", "log_evidence"):
             assert res[split][k] is None, (split, k)
-    assert res["test"]["ausc_al"] is not None and res["test"]["score_ap"] is not None  # aleatoric ranking exists without a flow
+    assert (
+        res["test"]["ausc_al"] is not None and res["test"]["score_ap"] is not None
+    )  # aleatoric ranking exists without a flow
     for kind in ("per_scene", "per_object", "per_contact"):
         assert res["ood_detection"][kind]["auroc"] is None and res["ood_detection"][kind]["aupr"] is None
-        assert res["ood_detection"]["aleatoric"][kind]["auroc"] is not None  # the likelihood's score exists without a flow
+        assert (
+            res["ood_detection"]["aleatoric"][kind]["auroc"] is not None
+        )  # the likelihood's score exists without a flow
     assert "log_evidence" not in res["plots"]
 
 
 def test_several_ood_sets(runs, smoke_data, tmp_path):
     """A second OOD folder (here the same scenes again) gets its own metrics and detection, equal to the first's."""
-    res = evaluate(run_dir=runs["bayes"], ood_dir=f"{smoke_data['ood']},{smoke_data['ood']}", out=tmp_path / "e.json")
+    res = evaluate(
+        run_dir=runs["bayes"], ood_dir=f"{smoke_data['ood']},{smoke_data['ood']}", out=tmp_path / "e.json"
+    )
     assert list(res["ood_sets"]) == ["ood", "ood1"]  # same folder name twice: numbered
     a, b = res["ood_sets"]["ood"], res["ood_sets"]["ood1"]
     assert a["metrics"]["num_scenes"] == b["metrics"]["num_scenes"] == 2
-    assert a == {**b, "dir": a["dir"]}  # each set is sampled from the same seed: identical folders, identical numbers
+    assert a == {
+        **b,
+        "dir": a["dir"],
+    }  # each set is sampled from the same seed: identical folders, identical numbers
     with pytest.raises(FileNotFoundError, match="no_such_ood"):
-        evaluate(run_dir=runs["bayes"], ood_dir=f"{smoke_data['ood']},{tmp_path / 'no_such_ood'}", out=tmp_path / "f.json")
+        evaluate(
+            run_dir=runs["bayes"],
+            ood_dir=f"{smoke_data['ood']},{tmp_path / 'no_such_ood'}",
+            out=tmp_path / "f.json",
+        )
 
 
 def test_bad_inputs_name_the_path(runs, tmp_path):

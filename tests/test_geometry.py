@@ -39,7 +39,9 @@ def test_bins_cover_every_approach_from_above_at_its_own_baseline(generator):
     up = -a
     steep = up[:, 2] > 0.5
     assert steep.sum() > 20
-    assert ((approach_bins(b[steep]) * up[steep, None]).sum(-1).max(-1).values < math.cos(math.radians(5.0))).all()
+    assert (
+        (approach_bins(b[steep]) * up[steep, None]).sum(-1).max(-1).values < math.cos(math.radians(5.0))
+    ).all()
 
 
 def test_pose_round_trip_and_convention(generator):

@@ -35,7 +35,9 @@ def test_nll_matches_scipy(generator):
     mu, x = _unit(g=generator), _unit(20, g=generator)
     k = torch.tensor(7.0, dtype=torch.float64)
     want = -stats.vonmises_fisher(mu.numpy(), 7.0).logpdf(x.numpy())
-    np.testing.assert_allclose(losses.nll_loss(mu.expand(20, 3), k.expand(20), x, reduction="none").numpy(), want, rtol=1e-10)
+    np.testing.assert_allclose(
+        losses.nll_loss(mu.expand(20, 3), k.expand(20), x, reduction="none").numpy(), want, rtol=1e-10
+    )
 
 
 def test_bayesian_loss_is_minus_ell_minus_gamma_entropy(generator):
@@ -43,13 +45,19 @@ def test_bayesian_loss_is_minus_ell_minus_gamma_entropy(generator):
     kp = torch.rand(30, generator=generator, dtype=torch.float64) * 20
     k = torch.rand(30, generator=generator, dtype=torch.float64) * 20
     got = losses.bayesian_loss(mu_post, kp, k, x, gamma=0.3, reduction="none")
-    want = -(torch.log(k / (4 * math.pi * torch.sinh(k))) + k * (1 / torch.tanh(kp) - 1 / kp) * (x * mu_post).sum(-1))
+    want = -(
+        torch.log(k / (4 * math.pi * torch.sinh(k)))
+        + k * (1 / torch.tanh(kp) - 1 / kp) * (x * mu_post).sum(-1)
+    )
     want = want - 0.3 * vmf.entropy(kp)
     torch.testing.assert_close(got, want)
     # at infinite posterior certainty the Bayesian loss tends to the NLL (gamma = 0)
     big = torch.full((30,), 1e5, dtype=torch.float64)
     torch.testing.assert_close(
-        losses.bayesian_loss(mu_post, big, k, x, gamma=0.0), losses.nll_loss(mu_post, k, x), rtol=1e-4, atol=1e-4
+        losses.bayesian_loss(mu_post, big, k, x, gamma=0.0),
+        losses.nll_loss(mu_post, k, x),
+        rtol=1e-4,
+        atol=1e-4,
     )
 
 
@@ -67,7 +75,9 @@ def test_approach_bin_loss_definition(generator):
 
 
 def test_width_and_score_losses():
-    torch.testing.assert_close(losses.width_loss(torch.tensor([0.02, 0.05]), torch.tensor([0.03, 0.01])), torch.tensor(0.025))
+    torch.testing.assert_close(
+        losses.width_loss(torch.tensor([0.02, 0.05]), torch.tensor([0.03, 0.01])), torch.tensor(0.025)
+    )
     logits, target = torch.tensor([0.0, 2.0, -1.0]), torch.tensor([1.0, 0.0, 0.0])
     want = torch.tensor([math.log(2), math.log1p(math.exp(2)), math.log1p(math.exp(-1))]).mean()
     torch.testing.assert_close(losses.score_loss(logits, target), want)

@@ -19,7 +19,9 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
     monkeypatch.setenv("VMFCONTACT_QUICKSTART_DIR", str(tmp_path / "work"))
     monkeypatch.setenv("MPLBACKEND", "Agg")
     nb = nbformat.read(path, as_version=4)
-    NotebookClient(nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
+    NotebookClient(
+        nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+    ).execute()
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
     assert not [o for o in outputs if o.output_type == "error"]
     if path.name == "quickstart.ipynb":

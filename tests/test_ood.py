@@ -72,15 +72,22 @@ def test_contacts_off_objects_are_dropped_and_empty_sets_are_null():
 
 def test_histogram_png(tmp_path):
     g = torch.Generator().manual_seed(0)
-    fig = plot_score_histogram(torch.randn(500, generator=g), {"blobs": torch.randn(300, generator=g) - 1}, tmp_path / "h.png")
+    fig = plot_score_histogram(
+        torch.randn(500, generator=g), {"blobs": torch.randn(300, generator=g) - 1}, tmp_path / "h.png"
+    )
     assert len(fig.axes[0].patches) >= 2  # one histogram per set
     assert (tmp_path / "h.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and not list(tmp_path.glob("*.tmp*"))
 
 
 def test_non_finite_scores_are_left_out_of_every_grouping():
     cs = ContactScores()
-    cs.add({"x": torch.tensor([[1.0, float("nan"), 3.0], [float("nan"), float("nan"), 5.0]])}, torch.tensor([[0, 0, 1], [0, 1, 1]]))
+    cs.add(
+        {"x": torch.tensor([[1.0, float("nan"), 3.0], [float("nan"), float("nan"), 5.0]])},
+        torch.tensor([[0, 0, 1], [0, 1, 1]]),
+    )
     g = cs.grouped("x")
     np.testing.assert_allclose(g["per_contact"].numpy(), [1.0, 3.0, 5.0])
-    np.testing.assert_allclose(g["per_object"].numpy(), [1.0, 3.0, 5.0])  # scene 1's object 0 has no score left
+    np.testing.assert_allclose(
+        g["per_object"].numpy(), [1.0, 3.0, 5.0]
+    )  # scene 1's object 0 has no score left
     np.testing.assert_allclose(g["per_scene"].numpy(), [2.0, 5.0])

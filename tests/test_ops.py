@@ -128,7 +128,9 @@ def test_ball_query_scan_blocks_match_reference(generator, first_block, order):
     centers = torch.cat([centers, centers[:, :5] + 5.0], 1)  # far away: the nearest point
     for radius, k in ((0.03, 8), (0.1, 32), (0.5, 4)):
         ref = ops.ball_query_reference(xyz, centers, radius, k)
-        assert torch.equal(ops.ball_query(xyz, centers, radius, k, method="scan", first_block=first_block), ref)
+        assert torch.equal(
+            ops.ball_query(xyz, centers, radius, k, method="scan", first_block=first_block), ref
+        )
 
 
 @pytest.mark.parametrize("method", METHODS)

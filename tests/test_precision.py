@@ -39,7 +39,9 @@ def _module(tmp_path):
 
 
 def _fake_trainer(scaler):
-    return SimpleNamespace(strategy=SimpleNamespace(precision_plugin=SimpleNamespace(scaler=scaler)), global_step=0)
+    return SimpleNamespace(
+        strategy=SimpleNamespace(precision_plugin=SimpleNamespace(scaler=scaler)), global_step=0
+    )
 
 
 def test_gradient_guard_lets_grad_scaler_skip_overflow_steps(tmp_path):
@@ -81,7 +83,9 @@ def test_real_grad_scaler_on_cpu_skips_an_overflowing_step():
 def test_heads_flow_posterior_and_losses_are_float32_under_bf16_autocast(tmp_path):
     from vmfcontact.lit import VmfContactModule
 
-    cfg = compose_cfg(["experiment=smoke", "encoder=spotr", "loss=bayes", "recon=true", "logger=none"], tmp_path)
+    cfg = compose_cfg(
+        ["experiment=smoke", "encoder=spotr", "loss=bayes", "recon=true", "logger=none"], tmp_path
+    )
     module = VmfContactModule(*build_model(cfg)).eval()
     g = torch.Generator().manual_seed(0)
     xyz = torch.rand(1, 512, 3, generator=g) * 0.3
@@ -89,9 +93,19 @@ def test_heads_flow_posterior_and_losses_are_float32_under_bf16_autocast(tmp_pat
     with torch.autocast("cpu", dtype=torch.bfloat16):
         out = module.model(xyz, normals)
         cast = out.float32()
-    for name in ("baseline", "kappa", "log_density", "log_evidence", "posterior_direction", "posterior_kappa", "contacts"):
+    for name in (
+        "baseline",
+        "kappa",
+        "log_density",
+        "log_evidence",
+        "posterior_direction",
+        "posterior_kappa",
+        "contacts",
+    ):
         assert getattr(out, name).dtype == torch.float32, name
-    assert cast.patches.dtype == torch.float32  # the folding head may run in bf16; the Chamfer loss sees float32
+    assert (
+        cast.patches.dtype == torch.float32
+    )  # the folding head may run in bf16; the Chamfer loss sees float32
     assert cast.log_evidence is out.log_evidence  # float32 tensors are not copied
 
 
@@ -103,7 +117,13 @@ def test_a_gpu_trainer_without_a_visible_gpu_is_one_clear_error(tmp_path, monkey
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
     monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
     with pytest.raises(TrainConfigError, match=r"trainer.devices=2 but torch sees 1"):
-        check_trainer_config(compose_cfg(["experiment=smoke", "trainer=gpu", "trainer.devices=2", "logger=none"], tmp_path))
+        check_trainer_config(
+            compose_cfg(["experiment=smoke", "trainer=gpu", "trainer.devices=2", "logger=none"], tmp_path)
+        )
     with pytest.raises(TrainConfigError, match="trainer.precision='8-mixed'"):
-        check_trainer_config(compose_cfg(["experiment=smoke", "trainer.precision=8-mixed", "logger=none"], tmp_path))
-    check_trainer_config(compose_cfg(["experiment=smoke", "trainer.precision=bf16-mixed", "logger=none"], tmp_path))
+        check_trainer_config(
+            compose_cfg(["experiment=smoke", "trainer.precision=8-mixed", "logger=none"], tmp_path)
+        )
+    check_trainer_config(
+        compose_cfg(["experiment=smoke", "trainer.precision=bf16-mixed", "logger=none"], tmp_path)
+    )

@@ -31,12 +31,18 @@ def test_grasps_are_consistent_poses_on_input_points(predictor, scene):
     n_contacts = predictor.config["encoder"]["num_contacts"]
     assert len(g) == n_contacts and g.poses.shape == (n_contacts, 4, 4)
     R = g.poses[:, :3, :3]
-    np.testing.assert_allclose(R.transpose(0, 2, 1) @ R, np.broadcast_to(np.eye(3), R.shape), atol=1e-5)  # float32
+    np.testing.assert_allclose(
+        R.transpose(0, 2, 1) @ R, np.broadcast_to(np.eye(3), R.shape), atol=1e-5
+    )  # float32
     np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-5)
-    c, b, a = (x.numpy() for x in pose_to_contact_grasp(torch.from_numpy(g.poses), torch.from_numpy(g.widths)))
+    c, b, a = (
+        x.numpy() for x in pose_to_contact_grasp(torch.from_numpy(g.poses), torch.from_numpy(g.widths))
+    )
     np.testing.assert_allclose(c, g.contacts, atol=1e-6)
     np.testing.assert_allclose(b, g.baselines, atol=1e-6)
-    np.testing.assert_allclose(np.einsum("ij,ij->i", a, b), 0.0, atol=1e-5)  # approach perpendicular to baseline (float32)
+    np.testing.assert_allclose(
+        np.einsum("ij,ij->i", a, b), 0.0, atol=1e-5
+    )  # approach perpendicular to baseline (float32)
     # no offset head in this config: every contact is an input point (in the world frame, centre added back)
     np.testing.assert_allclose(g.contacts, scene.points[g.point_index], atol=1e-6)
     assert ((g.scores >= 0) & (g.scores <= 1)).all() and (g.kappa > 0).all()
@@ -69,7 +75,9 @@ def test_camera_frame_input_with_its_pose_gives_world_grasps(predictor, scene):
 def test_any_size_is_resampled_and_normals_are_estimated_towards_the_viewpoint(predictor, scene):
     eye = scene.camera_pose[:3, 3]
     for n in (300, 2 * predictor.num_points):
-        pts = scene.points[np.random.default_rng(0).choice(len(scene.points), n, replace=n > len(scene.points))]
+        pts = scene.points[
+            np.random.default_rng(0).choice(len(scene.points), n, replace=n > len(scene.points))
+        ]
         g = predictor.predict(pts, viewpoint=eye)
         assert len(g) == predictor.config["encoder"]["num_contacts"] and g.point_index.max() < n
         given = predictor.predict(pts, estimate_normals(pts, eye, 30))
@@ -215,7 +223,9 @@ def test_bad_inputs_give_clear_errors(predictor, tmp_path, smoke_ckpt):
         load_cloud(tmp_path / "c.xyz")
     with pytest.raises(FileNotFoundError, match="does not exist"):
         load_cloud(tmp_path / "missing.ply")
-    (tmp_path / "empty.ply").write_text("ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header\n")
+    (tmp_path / "empty.ply").write_text(
+        "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header\n"
+    )
     with pytest.raises(ValueError, match="no points"):
         load_cloud(tmp_path / "empty.ply")
     (tmp_path / "bad.npz").write_bytes(b"PK\x03\x04 not a zip")
@@ -273,8 +283,9 @@ def test_collision_check_keeps_only_grasps_whose_swept_hand_is_free(predictor, s
     free = predictor.predict(scene.points, scene.normals, seed=1, table_height=0.0, collision_check=True)
     assert len(free) < len(every)  # the floor and neighbours rule some grasps out
     opening = np.minimum(free.widths + 0.02, 0.08)
-    hit = swept_hand_collisions_reference(scene.points, free.poses, opening, clearance=predictor.clearance,
-                                          margin=predictor.collision_margin)
+    hit = swept_hand_collisions_reference(
+        scene.points, free.poses, opening, clearance=predictor.clearance, margin=predictor.collision_margin
+    )
     assert not hit.any()
     # kept grasps are the same contacts (scores, widths, baselines unchanged), each with one of its best bins
     pos = {int(i): k for k, i in enumerate(every.point_index)}

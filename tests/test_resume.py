@@ -27,7 +27,14 @@ RECIPE = ["experiment=smoke", "encoder=pointnet2", "loss=bayes", "logger=csv", "
 
 
 def _train_cmd(smoke_data, run_dir, *extra):
-    return [sys.executable, "train.py", *RECIPE, *data_overrides(smoke_data), f"hydra.run.dir={run_dir}", *extra]
+    return [
+        sys.executable,
+        "train.py",
+        *RECIPE,
+        *data_overrides(smoke_data),
+        f"hydra.run.dir={run_dir}",
+        *extra,
+    ]
 
 
 def _logged(run_dir: Path) -> dict[tuple[int, str], str]:
@@ -42,10 +49,18 @@ def _logged(run_dir: Path) -> dict[tuple[int, str], str]:
 def test_kill_9_then_resume_is_bit_identical_to_an_uninterrupted_run(smoke_data, tmp_path):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     whole, killed = tmp_path / "whole", tmp_path / "killed"
-    proc = subprocess.run(_train_cmd(smoke_data, whole), cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        _train_cmd(smoke_data, whole), cwd=ROOT, env=env, capture_output=True, text=True, timeout=600
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
 
-    p = subprocess.Popen(_train_cmd(smoke_data, killed), cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    p = subprocess.Popen(
+        _train_cmd(smoke_data, killed),
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     last = killed / "checkpoints" / "last.ckpt"
     deadline = time.time() + 300
     while not last.exists() and p.poll() is None and time.time() < deadline:
@@ -124,7 +139,9 @@ def test_missing_or_foreign_inputs_are_named(smoke_data, tmp_path):
     for d, match in ((tmp_path / "missing", "does not exist"), (tmp_path / "empty", "no scene files")):
         with pytest.raises(FileNotFoundError, match=match):
             run(compose_cfg([*base, f"data.data_dir={d}", "data.generate=null"], tmp_path / "r"))
-    foreign = ROOT / "results" / "cpu_runs" / "cpu" / "checkpoints" / "last.ckpt"  # a PointNeXt of other widths
+    foreign = (
+        ROOT / "results" / "cpu_runs" / "cpu" / "checkpoints" / "last.ckpt"
+    )  # a PointNeXt of other widths
     with pytest.raises(CheckpointError, match=f"{foreign} is of another model"):
         run(compose_cfg([*base, *data_overrides(smoke_data), f"ckpt_path={foreign}"], tmp_path / "r"))
 
@@ -136,7 +153,9 @@ def test_bad_scene_files_are_found_up_front_or_skipped_with_a_warning(smoke_data
     shutil.copy(files[0], d / "scene_copy.npz")  # not a scene name: ignored with a warning
     bad = files[-1]
     bad.write_bytes(bad.read_bytes()[:5000])
-    kw = dict(num_points=256, num_gt_points=256, batch_size=2, val_fraction=0.25, test_fraction=0.25, num_workers=0)
+    kw = dict(
+        num_points=256, num_gt_points=256, batch_size=2, val_fraction=0.25, test_fraction=0.25, num_workers=0
+    )
     dm = SceneDataModule(str(d), **kw)
     with pytest.raises(SceneFileError, match=f"{bad}: truncated"):
         dm.setup("fit")
@@ -145,7 +164,11 @@ def test_bad_scene_files_are_found_up_front_or_skipped_with_a_warning(smoke_data
     err = capsys.readouterr().err
     assert f"skipping bad scene file: {bad}" in err and "ignoring" in err and "scene_copy.npz" in err
     used = dm.splits["train"] + dm.splits["val"]
-    assert bad not in used and d / "scene_copy.npz" not in used and len(used) == len(files) - 1 - len(dm.splits["test"])
+    assert (
+        bad not in used
+        and d / "scene_copy.npz" not in used
+        and len(used) == len(files) - 1 - len(dm.splits["test"])
+    )
 
 
 def test_train_cli_errors_are_one_line(smoke_data, tmp_path):

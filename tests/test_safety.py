@@ -19,7 +19,11 @@ COMMITTED = ROOT / "results" / "cpu_runs" / "cpu" / "checkpoints" / "last.ckpt"
 
 
 def cli(module_or_script, *args, cwd=ROOT, timeout=300):
-    cmd = [sys.executable, *(["-m", module_or_script] if not module_or_script.endswith(".py") else [module_or_script]), *args]
+    cmd = [
+        sys.executable,
+        *(["-m", module_or_script] if not module_or_script.endswith(".py") else [module_or_script]),
+        *args,
+    ]
     return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout)
 
 
@@ -99,7 +103,9 @@ def test_the_allow_list_accepts_every_shipped_config(committed, tmp_path):
     check_model_config(committed["vmfcontact_config"], "committed")
     for enc in ("pointnet2", "pointnext", "spotr"):
         for flow in ("autoregressive", "coupling", "radial", "residual", "residual_truncated"):
-            cfg = compose_config([f"encoder={enc}", f"flow={flow}", "loss=bayes", "recon=true", "logger=none"], tmp_path)
+            cfg = compose_config(
+                [f"encoder={enc}", f"flow={flow}", "loss=bayes", "recon=true", "logger=none"], tmp_path
+            )
             check_model_config(OmegaConf.to_container(cfg, resolve=True), f"{enc}/{flow}")
     with pytest.raises(CheckpointError, match="does not exist"):
         read_checkpoint("/nonexistent.ckpt")
@@ -169,7 +175,10 @@ def test_generate_turns_bad_options_and_outputs_into_one_line(tmp_path):
         ([f"validate={tmp_path / 'missing'}"], "no such directory"),
         ([f"validate={tmp_path / 'empty'}"], "no scene files"),
         (["validate="], "validate="),
-        (["objects=dir", f"objects.path={tmp_path / 'empty'}", f"out_dir={tmp_path / 'o'}"], "no .urdf or .obj"),
+        (
+            ["objects=dir", f"objects.path={tmp_path / 'empty'}", f"out_dir={tmp_path / 'o'}"],
+            "no .urdf or .obj",
+        ),
     ]
     for args, needle in cases:
         assert_one_line_error(cli("vmfcontact.generate", *args), needle)
@@ -198,7 +207,9 @@ def test_bad_urdf_numbers_reject_the_object_and_empty_views_are_invalid(tmp_path
 def test_table_and_clear_refuse_bad_outputs_in_one_line(tmp_path):
     afile = tmp_path / "afile"
     afile.write_text("")
-    assert_one_line_error(cli("vmfcontact.table", f"runs_dir={ROOT / 'results' / 'cpu_runs'}", f"out={afile}"), "out=")
+    assert_one_line_error(
+        cli("vmfcontact.table", f"runs_dir={ROOT / 'results' / 'cpu_runs'}", f"out={afile}"), "out="
+    )
     assert_one_line_error(cli("vmfcontact.table", f"runs_dir={tmp_path / 'none'}"), "none")
     assert_one_line_error(cli("vmfcontact.clear", "policy=oracle", "rounds=1", f"out={afile}/x.json"), "out=")
     assert_one_line_error(cli("vmfcontact.clear", "policy=oracle", "rounds=0"), "rounds")

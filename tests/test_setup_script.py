@@ -32,7 +32,9 @@ def fake_venv(venv: Path, torch_version: str, cuda: str = "None", stamp: str | N
 def test_default_is_the_cpu_build_and_a_fresh_venv_installs(tmp_path):
     p = plan(tmp_path / "none")
     assert p["variant"] == "cpu" and p["index_url"] == "https://download.pytorch.org/whl/cpu"
-    assert p["index_mode"] == "fallback"  # pip's configured indices first (a mirror or wheel folder), then that index
+    assert (
+        p["index_mode"] == "fallback"
+    )  # pip's configured indices first (a mirror or wheel folder), then that index
     assert p["spec"] == "torch==2.13.0+cpu" and p["installed"] == "none" and p["action"] == "install"
 
 

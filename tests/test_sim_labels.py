@@ -82,8 +82,12 @@ def test_every_stored_grasp_is_within_5_degrees_of_a_bin_of_its_own_baseline(sce
 
     for d in scenes:
         bins = approach_bins(torch.as_tensor(d.grasp_baselines, dtype=torch.float64), 19)
-        cos = (bins * torch.as_tensor(d.grasp_approaches, dtype=torch.float64)[:, None]).sum(-1).max(-1).values
-        assert (cos >= np.cos(np.radians(5.0)) - 1e-6).all(), float(torch.rad2deg(torch.arccos(cos.min().clamp(-1, 1))))
+        cos = (
+            (bins * torch.as_tensor(d.grasp_approaches, dtype=torch.float64)[:, None]).sum(-1).max(-1).values
+        )
+        assert (cos >= np.cos(np.radians(5.0)) - 1e-6).all(), float(
+            torch.rad2deg(torch.arccos(cos.min().clamp(-1, 1)))
+        )
 
 
 def _distinct(points: np.ndarray, spacing: float = 0.005) -> int:
@@ -110,8 +114,10 @@ def test_labels_are_dense_on_everyday_piles():
         ids = np.unique(d.grasp_object_ids)
         labelled += len(ids)
         counts += [_distinct(d.grasp_contacts[d.grasp_object_ids == k]) for k in ids]
-    print(f"\ndistinct contacts per labelled object: median {np.median(counts)}, min {min(counts)}; "
-          f"{labelled} of 15 objects labelled")
+    print(
+        f"\ndistinct contacts per labelled object: median {np.median(counts)}, min {min(counts)}; "
+        f"{labelled} of 15 objects labelled"
+    )
     assert np.median(counts) >= 6 and labelled >= 7
 
 

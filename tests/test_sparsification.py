@@ -48,7 +48,9 @@ def test_hand_computed_case():
     assert float(r["ausc"]) == pytest.approx(0.25 * (2.5 + 3.0) / 2 + 0.25 * (3.0 + 3.0) / 2)
     assert float(r["ause"]) == pytest.approx(0.25 * (0 + 1.0) / 2 + 0.25 * (1.0 + 1.5) / 2)
     # the authors' defaults: 20 fractions 0 ... 0.95
-    assert torch.allclose(sparsification(error, unc)["fractions"], torch.arange(20, dtype=torch.float64) * 0.05)
+    assert torch.allclose(
+        sparsification(error, unc)["fractions"], torch.arange(20, dtype=torch.float64) * 0.05
+    )
 
 
 def test_constant_uncertainty_gives_a_flat_curve(generator):
@@ -68,7 +70,9 @@ def test_gap_closed_is_one_for_the_oracle_zero_for_constant_and_negative_reverse
 
 def test_gap_closed_hand_computed():
     # the hand-computed case above: random = 2.5 x 0.5 = 1.25, AUSC = 1.4375, oracle = AUSC - AUSE = 1.0
-    r = sparsification(torch.tensor([4.0, 1.0, 3.0, 2.0]), torch.tensor([0.1, 0.9, 0.5, 0.2]), fractions=[0.0, 0.25, 0.5])
+    r = sparsification(
+        torch.tensor([4.0, 1.0, 3.0, 2.0]), torch.tensor([0.1, 0.9, 0.5, 0.2]), fractions=[0.0, 0.25, 0.5]
+    )
     assert float(r["ausc_random"]) == pytest.approx(1.25)
     assert float(r["gap_closed"]) == pytest.approx((1.25 - 1.4375) / (1.25 - 1.0))
     # all errors equal: the oracle is no better than random, the fraction is undefined
@@ -133,7 +137,12 @@ def test_works_past_two_to_the_24_samples():
 def test_angular_error_deg():
     z = torch.tensor([0.0, 0.0, 1.0])
     vs = torch.tensor([[0.0, 0.0, 2.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 1.0], [1e-8, 0.0, 1.0]])
-    np.testing.assert_allclose(angular_error_deg(vs, z.expand(5, 3)).numpy(), [0, 90, 180, 45, np.degrees(1e-8)], rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(
+        angular_error_deg(vs, z.expand(5, 3)).numpy(),
+        [0, 90, 180, 45, np.degrees(1e-8)],
+        rtol=1e-5,
+        atol=1e-9,
+    )
 
 
 def test_plot_writes_png(tmp_path, generator):

@@ -53,7 +53,9 @@ class SyncCounter(TorchDispatchMode):
 
 
 def _paper_model(encoder, tmp_path):
-    cfg = compose_cfg([f"encoder={encoder}", "loss=bayes", "recon=true", "logger=none", "pretrain_steps=0"], tmp_path)
+    cfg = compose_cfg(
+        [f"encoder={encoder}", "loss=bayes", "recon=true", "logger=none", "pretrain_steps=0"], tmp_path
+    )
     return cfg, build_model(cfg)
 
 
@@ -67,7 +69,9 @@ def test_a_paper_scale_forward_syncs_once(encoder, tmp_path):
         out = model(xyz, normals)
     assert out.log_evidence.shape == (8, 2000)
     assert counter.ops > 10_000  # the forward really ran through the counter
-    assert counter.total == 1, dict(counter.syncs)  # the check of the user's xyz (NaN/inf) at the encoder's entry
+    assert counter.total == 1, dict(
+        counter.syncs
+    )  # the check of the user's xyz (NaN/inf) at the encoder's entry
 
 
 def test_a_paper_scale_train_step_syncs_a_handful(tmp_path):

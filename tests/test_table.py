@@ -20,7 +20,13 @@ def metrics(encoder, loss, recon, one_minus_cos, ausc_al=30.0, ause_al=5.0, ausc
     split = {"one_minus_cos": one_minus_cos, "angle_deg": 40.0, "ausc_al": ausc_al, "ause_al": ause_al,
              "score_ap": 0.3, "width_mae": 0.02}  # fmt: skip
     if loss == "bayes":
-        split |= {"ausc_ep": ausc_ep, "ause_ep": ause_ep, "ausc_total": 35.0, "ause_total": 10.0, "log_evidence": -4.0}
+        split |= {
+            "ausc_ep": ausc_ep,
+            "ause_ep": ause_ep,
+            "ausc_total": 35.0,
+            "ause_total": 10.0,
+            "log_evidence": -4.0,
+        }
     return {
         "config": {"encoder": encoder, "loss": loss, "recon": recon, "max_steps": 4, "pretrain_steps": 2,
                    "num_points": 2048, "num_contacts": 64, "seed": 0},
@@ -50,10 +56,16 @@ def write_run(root, name, m=None, ev=None, age=0.0):
 @pytest.fixture
 def sweep(tmp_path):
     root = tmp_path / "multirun" / "2026-01-01_00-00-00"
-    write_run(root, "pointnet2_cosine_reconFalse", metrics("pointnet2", "cosine", False, 0.30, ausc_al=1.0, ause_al=0.1))
+    write_run(
+        root,
+        "pointnet2_cosine_reconFalse",
+        metrics("pointnet2", "cosine", False, 0.30, ausc_al=1.0, ause_al=0.1),
+    )
     # an older run of the same cell (worse): superseded, listed, not in the table
     write_run(root, "old/pointnet2_cosine_reconFalse", metrics("pointnet2", "cosine", False, 0.05), age=3600)
-    write_run(root, "pointnet2_nll_reconFalse", metrics("pointnet2", "nll", False, 0.25, ausc_al=28.0, ause_al=4.0))
+    write_run(
+        root, "pointnet2_nll_reconFalse", metrics("pointnet2", "nll", False, 0.25, ausc_al=28.0, ause_al=4.0)
+    )
     m = metrics("pointnet2", "bayes", False, 0.20, ausc_al=26.0, ause_al=4.5, ausc_ep=41.0, ause_ep=21.0)
     write_run(root, "pointnet2_bayes_reconFalse", m, eval_json(m, 0.60, 0.55))
     m = metrics("pointnext", "bayes", True, 0.10, ausc_al=22.0, ause_al=2.0, ausc_ep=33.0, ause_ep=12.0)
@@ -63,7 +75,9 @@ def sweep(tmp_path):
     m = metrics("spotr", "nll", False, 0.15, ausc_al=25.0)
     del m["test"]["ause_al"]  # a metric missing from the file
     write_run(root, "spotr_nll_reconFalse", m)
-    write_run(root, "spotr_bayes_reconFalse", metrics("spotr", "bayes", False, 0.12, ausc_ep=30.0))  # no eval.json
+    write_run(
+        root, "spotr_bayes_reconFalse", metrics("spotr", "bayes", False, 0.12, ausc_ep=30.0)
+    )  # no eval.json
     crashed = write_run(root, "spotr_bayes_reconTrue")  # crashed: Hydra's .hydra/ but no metrics.json
     (crashed / ".hydra").mkdir()
     (crashed / ".hydra" / "config.yaml").write_text(
@@ -88,9 +102,19 @@ def test_table_layout_failed_missing_and_best(sweep):
     assert t["num_runs"] == 8
     # the failed run is listed with its path and cell; 18 - 6 cells with a finished run are missing
     assert [(r.path, r.encoder, r.loss, r.recon) for r in t["failed"]] == [(crashed, "spotr", "bayes", True)]
-    assert len(t["missing"]) == 12 and ("spotr", True, "bayes") in t["missing"] and ("pointnet2", False, "cosine") not in t["missing"]
-    assert [r.path.name for r in t["superseded"]] == ["pointnet2_cosine_reconFalse"] and "old" in str(t["superseded"][0].path)
-    cos, nll, bay = _row(t, "pointnet2", "cosine", False), _row(t, "pointnet2", "nll", False), _row(t, "spotr", "nll", False)
+    assert (
+        len(t["missing"]) == 12
+        and ("spotr", True, "bayes") in t["missing"]
+        and ("pointnet2", False, "cosine") not in t["missing"]
+    )
+    assert [r.path.name for r in t["superseded"]] == ["pointnet2_cosine_reconFalse"] and "old" in str(
+        t["superseded"][0].path
+    )
+    cos, nll, bay = (
+        _row(t, "pointnet2", "cosine", False),
+        _row(t, "pointnet2", "nll", False),
+        _row(t, "spotr", "nll", False),
+    )
     assert cos["1-cos↓"] == "0.300"  # the newer run, not the superseded 0.05
     # "/" = not applicable (cosine: no AL although its file has one; no EP or OOD without the Bayesian loss)
     assert [cos[h] for h in ("AUSC AL↓", "AUSE AL↓", "AUSC EP↓", "AUSE EP↓", "OOD AUROC scene↑")] == ["/"] * 5
@@ -110,9 +134,13 @@ def test_table_layout_failed_missing_and_best(sweep):
     names = [tuple(r[:3]) for r in t["rows"]]
     best = {h: sorted(names[i] for i, j in t["best"] if j == col[h]) for h in t["header"][3:12]}
     assert best["1-cos↓"] == [("pointnext", "bayes", "true")]
-    assert best["AUSC AL↓"] == [("pointnext", "bayes", "true")] and best["AUSE AL↓"] == [("pointnext", "bayes", "true")]
+    assert best["AUSC AL↓"] == [("pointnext", "bayes", "true")] and best["AUSE AL↓"] == [
+        ("pointnext", "bayes", "true")
+    ]
     assert best["OOD AUROC contact↑"] == [("pointnext", "bayes", "true")]  # 0.80 > 0.60
-    assert best["AUSC EP↓"] == [("spotr", "bayes", "false")] and best["AUSE EP↓"] == [("pointnext", "bayes", "true")]
+    assert best["AUSC EP↓"] == [("spotr", "bayes", "false")] and best["AUSE EP↓"] == [
+        ("pointnext", "bayes", "true")
+    ]
 
 
 def test_markdown_and_csv_written(sweep, tmp_path, capsys):

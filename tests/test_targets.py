@@ -37,7 +37,9 @@ def test_consistent_matching_is_nearest_consistent_within_radius(generator):
     appr = torch.nn.functional.normalize(torch.randn(B, G, 3, generator=generator), dim=-1)
     width = torch.rand(B, G, generator=generator) * 0.08
     mask = torch.rand(B, G, generator=generator) > 0.2
-    t = match_grasps(contacts, gt, base, appr, width, mask, radius=0.02, inward=inward, max_angle_deg=60.0, candidates=G)
+    t = match_grasps(
+        contacts, gt, base, appr, width, mask, radius=0.02, inward=inward, max_angle_deg=60.0, candidates=G
+    )
     n_matched = 0
     for b in range(B):
         for m in range(M):

@@ -25,7 +25,12 @@ def data_overrides(smoke_data):
     return [f"data.data_dir={smoke_data['id']}", f"data.ood_dir={smoke_data['ood']}", "data.generate=null"]
 
 
-ABLATION = [(e, l, r) for e in ("pointnet2", "pointnext", "spotr") for l in ("cosine", "nll", "bayes") for r in (False, True)]
+ABLATION = [
+    (e, l, r)
+    for e in ("pointnet2", "pointnext", "spotr")
+    for l in ("cosine", "nll", "bayes")
+    for r in (False, True)
+]
 
 
 @pytest.mark.parametrize("encoder,loss,recon", ABLATION)
@@ -43,7 +48,9 @@ def test_every_ablation_cell_trains_and_writes_metrics(encoder, loss, recon, smo
         keys = set(saved[split])
         assert {"one_minus_cos", "angle_deg", "ausc_al", "ause_al", "score_ap", "width_mae"} <= keys
         # epistemic and total uncertainty exist only where a flow gives evidence (the Bayesian loss)
-        assert ({"ausc_ep", "ause_ep", "ausc_total", "ause_total", "log_evidence"} <= keys) == (loss == "bayes")
+        assert ({"ausc_ep", "ause_ep", "ausc_total", "ause_total", "log_evidence"} <= keys) == (
+            loss == "bayes"
+        )
     v = saved["test"]["one_minus_cos"]
     assert v is None or 0.0 <= v <= 2.0
     ckpt = torch.load(tmp_path / "checkpoints" / "last.ckpt", weights_only=False)
@@ -81,7 +88,9 @@ def test_nan_batches_are_caught_with_a_clear_message(smoke_data, tmp_path):
     from vmfcontact.data.datamodule import SceneDataset, collate_scenes, scene_files
     from vmfcontact.lit import VmfContactModule
 
-    cfg = compose_cfg(["experiment=smoke", "encoder=pointnext", "loss=bayes", *data_overrides(smoke_data)], tmp_path)
+    cfg = compose_cfg(
+        ["experiment=smoke", "encoder=pointnext", "loss=bayes", *data_overrides(smoke_data)], tmp_path
+    )
     model, objective = build_model(cfg)
     module = VmfContactModule(model, objective)
     ds = SceneDataset(scene_files(smoke_data["id"])[:2], num_points=2048, num_gt_points=1024)
@@ -152,14 +161,18 @@ def test_nll_and_bayesian_means_learn_as_fast_as_the_cosine_one(smoke_data, tmp_
         module = _fit(overrides, batch, STEPS, tmp_path)
         with torch.no_grad():
             _, _, out, t = module._step(batch)
-        return float((1 - (out.baseline * t.baseline).sum(-1))[t.matched].mean()), float(out.kappa[t.matched].median())
+        return float((1 - (out.baseline * t.baseline).sum(-1))[t.matched].mean()), float(
+            out.kappa[t.matched].median()
+        )
 
     cosine, _ = mean_error(["loss=cosine"])
     nll, nll_kappa = mean_error(["loss=nll"])
     bayes, bayes_kappa = mean_error(["loss=bayes", "pretrain_steps=40"])
     joint, joint_kappa = mean_error(["loss=nll", "loss.mean_loss=joint"])
-    print(f"1 - cos of the mean after {STEPS} steps: cosine {cosine:.3f}, nll {nll:.3f} (kappa {nll_kappa:.1f}), "
-          f"bayes {bayes:.3f} (kappa {bayes_kappa:.1f}), nll joint {joint:.3f} (kappa {joint_kappa:.1f})")
+    print(
+        f"1 - cos of the mean after {STEPS} steps: cosine {cosine:.3f}, nll {nll:.3f} (kappa {nll_kappa:.1f}), "
+        f"bayes {bayes:.3f} (kappa {bayes_kappa:.1f}), nll joint {joint:.3f} (kappa {joint_kappa:.1f})"
+    )
     assert nll <= 1.1 * cosine and bayes <= 1.1 * cosine, (cosine, nll, bayes)
     assert nll_kappa > 3.0, nll_kappa
 

@@ -77,7 +77,9 @@ def test_entropy_and_log_prob_match_scipy(k, generator):
     mu = _unit(generator=generator)
     x = _unit(50, generator=generator)
     dist = stats.vonmises_fisher(mu.numpy(), k)
-    assert float(vmf.entropy(torch.tensor(k, dtype=torch.float64))) == pytest.approx(dist.entropy(), rel=1e-9, abs=1e-9)
+    assert float(vmf.entropy(torch.tensor(k, dtype=torch.float64))) == pytest.approx(
+        dist.entropy(), rel=1e-9, abs=1e-9
+    )
     got = vmf.log_prob(x, mu, torch.tensor(k, dtype=torch.float64)).numpy()
     np.testing.assert_allclose(got, dist.logpdf(x.numpy()), rtol=1e-9, atol=1e-9)
 
@@ -100,7 +102,10 @@ def test_sampling_matches_scipy_and_the_exact_cosine_law(k, generator):
         cdf = lambda t: (np.exp(k * (t - 1)) - np.exp(-2 * k)) / (-np.expm1(-2 * k))  # noqa: E731
     assert stats.kstest(w, cdf).pvalue > 1e-3
     # scipy's independent sampler (k >= 1e-12 is what scipy supports reliably)
-    ref = stats.vonmises_fisher(mu.numpy(), max(k, 1e-3)).rvs(n, random_state=np.random.default_rng(0)) @ mu.numpy()
+    ref = (
+        stats.vonmises_fisher(mu.numpy(), max(k, 1e-3)).rvs(n, random_state=np.random.default_rng(0))
+        @ mu.numpy()
+    )
     if k >= 1e-3:
         assert stats.ks_2samp(w, ref).pvalue > 1e-3
     # mean resultant: E[x] = A3(k) mu, within 5 standard errors
@@ -130,7 +135,9 @@ def test_sampling_broadcasts_and_is_reproducible():
 def test_expected_log_likelihood_matches_monte_carlo(kappa, kappa_post, generator):
     x, mu_post = _unit(generator=generator), _unit(generator=generator)
     n = 200000
-    mus = stats.vonmises_fisher(mu_post.numpy(), max(kappa_post, 1e-6)).rvs(n, random_state=np.random.default_rng(1))
+    mus = stats.vonmises_fisher(mu_post.numpy(), max(kappa_post, 1e-6)).rvs(
+        n, random_state=np.random.default_rng(1)
+    )
     # log vMF(x | mu, k) is symmetric in (x, mu): evaluate with scipy's own normaliser
     values = stats.vonmises_fisher(x.numpy(), kappa).logpdf(mus)
     mc, se = values.mean(), values.std() / math.sqrt(n)
@@ -146,7 +153,11 @@ def test_gradcheck_float64(k0, generator):
     k = torch.tensor([k0, 1.5 * k0], dtype=torch.float64, requires_grad=True)
     # below ~1e-4 log C3 and H change by less than float64 resolves; their derivatives are checked
     # against closed forms on the whole grid in test_derivatives_match_closed_forms
-    funcs = (vmf.mean_resultant_length,) if k0 < 1e-4 else (vmf.log_normalizer, vmf.mean_resultant_length, vmf.entropy)
+    funcs = (
+        (vmf.mean_resultant_length,)
+        if k0 < 1e-4
+        else (vmf.log_normalizer, vmf.mean_resultant_length, vmf.entropy)
+    )
     for f in funcs:
         assert torch.autograd.gradcheck(f, (k,), eps=min(1e-6, 1e-2 * k0), atol=1e-8, rtol=1e-6)
     k = k.detach().clamp_min(1e-3).requires_grad_()  # eps below perturbs k too: keep it positive
@@ -165,9 +176,9 @@ def test_gradcheck_float64(k0, generator):
 def test_derivatives_match_closed_forms():
     # d log C3 / dk = -A3(k);  dA3/dk = 1/k^2 - 1/sinh^2 k;  dH/dk = -k dA3/dk
     k = torch.tensor(GRID, dtype=torch.float64, requires_grad=True)
-    g_c, = torch.autograd.grad(vmf.log_normalizer(k).sum(), k)
-    g_a, = torch.autograd.grad(vmf.mean_resultant_length(k).sum(), k)
-    g_h, = torch.autograd.grad(vmf.entropy(k).sum(), k)
+    (g_c,) = torch.autograd.grad(vmf.log_normalizer(k).sum(), k)
+    (g_a,) = torch.autograd.grad(vmf.mean_resultant_length(k).sum(), k)
+    (g_h,) = torch.autograd.grad(vmf.entropy(k).sum(), k)
     for i, kk in enumerate(GRID):
         a = _mp_a3(kk)
         da = mpmath.mpf(1) / 3 if kk == 0 else 1 / mpmath.mpf(kk) ** 2 - 1 / mpmath.sinh(mpmath.mpf(kk)) ** 2
@@ -267,7 +278,9 @@ def test_natpn_interfaces_delegate(generator):
     kappa = torch.rand(5, generator=generator, dtype=torch.float64) * 10
     post = VonMisesFisherPrior(mu0, 1.0).update(mu, m)
     mu_post, k_post = vmf.posterior_update(mu0, torch.ones(5, dtype=torch.float64), mu, m)
-    torch.testing.assert_close(post.expected_log_likelihood(x, kappa), vmf.expected_log_likelihood(x, mu_post, k_post, kappa))
+    torch.testing.assert_close(
+        post.expected_log_likelihood(x, kappa), vmf.expected_log_likelihood(x, mu_post, k_post, kappa)
+    )
     torch.testing.assert_close(post.entropy(), vmf.entropy(k_post))
     assert post.sample(3).shape == (3, 5, 3)
 
@@ -282,7 +295,10 @@ def test_natpn_interfaces_delegate(generator):
         (lambda: vmf.entropy(torch.tensor([float("nan")])), "kappa"),
         (lambda: vmf.log_prob(torch.ones(4, 3), torch.ones(5, 3), torch.ones(4)), "shapes do not broadcast"),
         (lambda: vmf.log_prob(torch.ones(4, 2), torch.ones(4, 3), torch.ones(4)), "x must have shape"),
-        (lambda: vmf.log_prob(torch.full((4, 3), float("inf")), torch.ones(4, 3), torch.ones(4)), "x contains"),
+        (
+            lambda: vmf.log_prob(torch.full((4, 3), float("inf")), torch.ones(4, 3), torch.ones(4)),
+            "x contains",
+        ),
         (lambda: vmf.expected_log_likelihood(torch.ones(3), torch.ones(3), -1.0, 1.0), "kappa_post"),
         (lambda: vmf.posterior_update(torch.ones(3), 1.0, torch.ones(3), torch.tensor(-2.0)), "evidence"),
         (lambda: vmf.sample(torch.ones(2, 3), torch.ones(3), 4), "shapes do not broadcast"),
@@ -294,7 +310,9 @@ def test_bad_input_raises_value_error_naming_the_argument(call, name):
 
 
 def test_orthonormal_basis_everywhere(generator):
-    n = torch.cat([_unit(1000, generator=generator), torch.tensor([[0, 0, 1.0], [0, 0, -1.0], [1.0, 0, 0]]).double()])
+    n = torch.cat(
+        [_unit(1000, generator=generator), torch.tensor([[0, 0, 1.0], [0, 0, -1.0], [1.0, 0, 0]]).double()]
+    )
     e1, e2 = orthonormal_basis(n)
     frame = torch.stack([e1, e2, n], dim=-1)
     eye = torch.eye(3, dtype=torch.float64).expand_as(frame)
@@ -315,6 +333,10 @@ def test_predictive_circular_variance_matches_monte_carlo_and_limits():
     big = torch.tensor(1e300, dtype=torch.float64)
     k = torch.tensor([0.5, 3.0, 40.0], dtype=torch.float64)
     torch.testing.assert_close(vmf.predictive_circular_variance(k, big), 1 - vmf.mean_resultant_length(k))
-    assert float(vmf.predictive_circular_variance(torch.tensor(0.0), torch.tensor(10.0))) == pytest.approx(1.0)
-    v = vmf.predictive_circular_variance(torch.tensor(1e4, dtype=torch.float64), torch.tensor(3e6, dtype=torch.float64))
+    assert float(vmf.predictive_circular_variance(torch.tensor(0.0), torch.tensor(10.0))) == pytest.approx(
+        1.0
+    )
+    v = vmf.predictive_circular_variance(
+        torch.tensor(1e4, dtype=torch.float64), torch.tensor(3e6, dtype=torch.float64)
+    )
     assert float(v) == pytest.approx(1e-4 + 1 / 3e6, rel=1e-3)

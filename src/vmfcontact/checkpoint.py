@@ -38,7 +38,11 @@ MODEL_TARGETS = frozenset({
 })  # fmt: skip
 MODEL_SECTIONS = ("encoder", "loss", "flow", "model")
 # Hydra keys other than _target_: _args_ (positional arguments) is refused; the flags are allowed with plain values
-_FLAGS = {"_convert_": ("none", "partial", "object", "all"), "_recursive_": (True, False), "_partial_": (True, False)}
+_FLAGS = {
+    "_convert_": ("none", "partial", "object", "all"),
+    "_recursive_": (True, False),
+    "_partial_": (True, False),
+}
 
 
 class CheckpointError(ValueError):
@@ -58,11 +62,15 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
         first = str(e).strip().splitlines()
-        detail = next((ln.strip() for ln in first if "GLOBAL" in ln or "Unsupported" in ln), first[0] if first else "")
+        detail = next(
+            (ln.strip() for ln in first if "GLOBAL" in ln or "Unsupported" in ln), first[0] if first else ""
+        )
         raise CheckpointError(f"checkpoint {path} refused: it holds pickled objects that are not plain data "
                               f"(weights_only load: {detail[:200]})") from e  # fmt: skip
     except Exception as e:  # truncated or foreign files raise many different errors
-        raise CheckpointError(f"cannot read checkpoint {path}: {type(e).__name__}: {str(e).strip()[:200]}") from e
+        raise CheckpointError(
+            f"cannot read checkpoint {path}: {type(e).__name__}: {str(e).strip()[:200]}"
+        ) from e
     if not isinstance(ckpt, dict):
         raise CheckpointError(f"checkpoint {path} holds a {type(ckpt).__name__}, not a checkpoint dict")
     return ckpt
@@ -90,16 +98,22 @@ def check_model_config(cfg: Any, source: str | os.PathLike = "config") -> None:
     for key, value in _walk(cfg, ""):
         key = key.lstrip(".")
         if isinstance(value, str) and "${" in value:
-            raise CheckpointError(f"{source}: refused config key {key}: interpolation {value[:80]!r} (stored configs are resolved)")
+            raise CheckpointError(
+                f"{source}: refused config key {key}: interpolation {value[:80]!r} (stored configs are resolved)"
+            )
     for section in MODEL_SECTIONS:
         for key, node in _walk(cfg.get(section), section):
             if not isinstance(node, Mapping):
                 continue
             if "_args_" in node:
-                raise CheckpointError(f"{source}: refused config key {key}._args_ (not allowed in a stored config)")
+                raise CheckpointError(
+                    f"{source}: refused config key {key}._args_ (not allowed in a stored config)"
+                )
             for flag, allowed in _FLAGS.items():
                 if flag in node and node[flag] not in allowed:
-                    raise CheckpointError(f"{source}: refused config key {key}.{flag} = {node[flag]!r} (allowed: {allowed})")
+                    raise CheckpointError(
+                        f"{source}: refused config key {key}.{flag} = {node[flag]!r} (allowed: {allowed})"
+                    )
             if "_target_" in node and node["_target_"] not in MODEL_TARGETS:
                 raise CheckpointError(f"{source}: refused config key {key}._target_ = {str(node['_target_'])[:120]!r}: "
                                       "not one of vmfcontact's model classes")  # fmt: skip
@@ -118,7 +132,9 @@ def remove_stale_temporaries(directory: str | os.PathLike) -> list[Path]:
 class AtomicCheckpointIO(TorchCheckpointIO):
     """Lightning checkpoint IO that never leaves a partial checkpoint: temporary file beside it, fsync, rename."""
 
-    def save_checkpoint(self, checkpoint: dict[str, Any], path: str | os.PathLike, storage_options: Any = None) -> None:
+    def save_checkpoint(
+        self, checkpoint: dict[str, Any], path: str | os.PathLike, storage_options: Any = None
+    ) -> None:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
@@ -131,7 +147,9 @@ class AtomicCheckpointIO(TorchCheckpointIO):
         finally:
             tmp.unlink(missing_ok=True)
 
-    def load_checkpoint(self, path: str | os.PathLike, map_location: Any = None, weights_only: bool | None = None) -> dict[str, Any]:
+    def load_checkpoint(
+        self, path: str | os.PathLike, map_location: Any = None, weights_only: bool | None = None
+    ) -> dict[str, Any]:
         return read_checkpoint(path)
 
 
@@ -140,8 +158,13 @@ def rng_state() -> dict[str, Any]:
     kind, keys, pos, has_gauss, gauss = np.random.get_state()
     state: dict[str, Any] = {
         "python": random.getstate(),
-        "numpy": {"kind": kind, "keys": torch.from_numpy(keys.astype(np.int64)), "pos": int(pos),
-                  "has_gauss": int(has_gauss), "gauss": float(gauss)},  # fmt: skip
+        "numpy": {
+            "kind": kind,
+            "keys": torch.from_numpy(keys.astype(np.int64)),
+            "pos": int(pos),
+            "has_gauss": int(has_gauss),
+            "gauss": float(gauss),
+        },  # fmt: skip
         "torch": torch.get_rng_state(),
     }
     if torch.cuda.is_available() and torch.cuda.is_initialized():
@@ -154,7 +177,9 @@ def set_rng_state(state: Mapping[str, Any]) -> None:
     v, internal, gauss = state["python"]
     random.setstate((v, tuple(internal), gauss))
     n = state["numpy"]
-    np.random.set_state((n["kind"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["gauss"]))
+    np.random.set_state(
+        (n["kind"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["gauss"])
+    )
     torch.set_rng_state(state["torch"])
     if "cuda" in state and torch.cuda.is_available():
         torch.cuda.set_rng_state_all(state["cuda"])

@@ -40,10 +40,19 @@ def make_policy(cfg: dict[str, Any]):
     if not cfg.get("ckpt"):
         raise ValueError("policy=model needs ckpt=PATH (a checkpoint written by train.py)")
 
-    predictor = GraspPredictor.from_checkpoint(cfg["ckpt"], device=cfg.get("device", "cpu"),
-                                               collision_margin=float(cfg.get("collision_margin", 0.004)))
-    return ModelPolicy(predictor, cfg["sort"], cfg["top_k"], cfg["min_score"], cfg.get("pool"),
-                       bool(cfg.get("collision_check", True)))
+    predictor = GraspPredictor.from_checkpoint(
+        cfg["ckpt"],
+        device=cfg.get("device", "cpu"),
+        collision_margin=float(cfg.get("collision_margin", 0.004)),
+    )
+    return ModelPolicy(
+        predictor,
+        cfg["sort"],
+        cfg["top_k"],
+        cfg["min_score"],
+        cfg.get("pool"),
+        bool(cfg.get("collision_check", True)),
+    )
 
 
 def run(cfg: dict[str, Any]) -> dict[str, Any]:
@@ -71,7 +80,15 @@ def run(cfg: dict[str, Any]) -> dict[str, Any]:
     record = int(cfg["frames_round"]) if cfg.get("frames") else None
     print(f"[vmfcontact.clear] {policy.name} on {objects.name} ({cfg['scene']}): {cfg['rounds']} rounds x "
           f"{cfg['objects_per_round']} objects, seed {cfg['seed']}", flush=True)  # fmt: skip
-    res = run_clearing(policy, objects, protocol, int(cfg["rounds"]), int(cfg["seed"]), record, bool(cfg.get("progress", True)))
+    res = run_clearing(
+        policy,
+        objects,
+        protocol,
+        int(cfg["rounds"]),
+        int(cfg["seed"]),
+        record,
+        bool(cfg.get("progress", True)),
+    )
     frames = res.pop("frames", None)
     res["ckpt"] = cfg.get("ckpt") if cfg["policy"] == "model" else None
     res["sort"] = cfg["sort"] if cfg["policy"] == "model" else None

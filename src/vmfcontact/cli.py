@@ -7,7 +7,15 @@ import os
 from collections.abc import Iterable
 from pathlib import Path
 
-__all__ = ["parse_key_values", "check_output_path", "check_writable_dir", "parse_floats", "parse_int", "parse_float", "check_device"]
+__all__ = [
+    "parse_key_values",
+    "check_output_path",
+    "check_writable_dir",
+    "parse_floats",
+    "parse_int",
+    "parse_float",
+    "check_device",
+]
 
 
 def check_output_path(path: str | os.PathLike, key: str, suffixes: Iterable[str] = ()) -> Path:
@@ -87,7 +95,9 @@ def check_device(device: str, key: str = "device") -> str:
     return device
 
 
-def parse_key_values(argv: list[str], allowed: Iterable[str], required: Iterable[str] = (), usage: str = "") -> dict[str, str]:
+def parse_key_values(
+    argv: list[str], allowed: Iterable[str], required: Iterable[str] = (), usage: str = ""
+) -> dict[str, str]:
     """``["a=1", "b=x"] -> {"a": "1", "b": "x"}``; ``SystemExit`` naming an unknown or missing key."""
     allowed = set(allowed)
     args: dict[str, str] = {}

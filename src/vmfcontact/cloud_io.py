@@ -57,7 +57,9 @@ def check_ply(path: str | os.PathLike) -> int:
             if w[:1] == ["element"]:
                 elements.append([w[1], int(w[2]), 0])
             elif w[:1] == ["property"] and elements:
-                elements[-1][2] = None if w[1] == "list" or elements[-1][2] is None else elements[-1][2] + _PLY_SIZES[w[1]]
+                elements[-1][2] = (
+                    None if w[1] == "list" or elements[-1][2] is None else elements[-1][2] + _PLY_SIZES[w[1]]
+                )
         except (IndexError, KeyError, ValueError) as e:
             raise ValueError(f"{path}: malformed PLY header line {ln!r}") from e
     vertex = next((e for e in elements if e[0] == "vertex"), None)
@@ -86,9 +88,16 @@ def check_pcd(path: str | os.PathLike) -> int:
     lines, start = _header(path, b"DATA")
     fields = {ln.split()[0]: ln.split()[1:] for ln in lines if ln and not ln.startswith("#")}
     try:
-        n = int(fields["POINTS"][0]) if "POINTS" in fields else int(fields["WIDTH"][0]) * int(fields["HEIGHT"][0])
+        n = (
+            int(fields["POINTS"][0])
+            if "POINTS" in fields
+            else int(fields["WIDTH"][0]) * int(fields["HEIGHT"][0])
+        )
         data = fields["DATA"][0]
-        sizes, counts = [int(s) for s in fields["SIZE"]], [int(c) for c in fields.get("COUNT", ["1"] * len(fields["SIZE"]))]
+        sizes, counts = (
+            [int(s) for s in fields["SIZE"]],
+            [int(c) for c in fields.get("COUNT", ["1"] * len(fields["SIZE"]))],
+        )
     except (KeyError, IndexError, ValueError) as e:
         raise ValueError(f"{path}: malformed PCD header ({type(e).__name__}: {e})") from e
     if data == "ascii":

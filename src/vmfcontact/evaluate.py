@@ -48,7 +48,16 @@ from vmfcontact.nn.model import VmfContact
 from vmfcontact.objective import GraspObjective
 from vmfcontact.train import build_model
 
-__all__ = ["load_checkpoint", "evaluate_split", "ood_detection", "ood_summary", "evaluate", "main", "ENCODER_NAMES", "METRIC_KEYS"]
+__all__ = [
+    "load_checkpoint",
+    "evaluate_split",
+    "ood_detection",
+    "ood_summary",
+    "evaluate",
+    "main",
+    "ENCODER_NAMES",
+    "METRIC_KEYS",
+]
 
 # encoder class -> the config option name used in run directories and Table I
 ENCODER_NAMES = {"PointNet2Encoder": "pointnet2", "PointNeXtEncoder": "pointnext", "SPoTrEncoder": "spotr"}
@@ -57,7 +66,11 @@ METRIC_KEYS = ("one_minus_cos", "angle_deg", "ausc_al", "ause_al", "gap_al", "au
                "ausc_total", "ause_total", "gap_total", "score_ap", "width_mae", "log_evidence")  # fmt: skip
 # OOD scores per contact (higher = more likely OOD): the sparsification rankings' uncertainties (AUROC only
 # depends on their order), by the names eval.json uses
-OOD_SCORES = {"epistemic": UNCERTAINTIES["ep"], "aleatoric": UNCERTAINTIES["al"], "total": UNCERTAINTIES["total"]}
+OOD_SCORES = {
+    "epistemic": UNCERTAINTIES["ep"],
+    "aleatoric": UNCERTAINTIES["al"],
+    "total": UNCERTAINTIES["total"],
+}
 
 
 def _finite_or_none(v: Any) -> Any:
@@ -77,21 +90,28 @@ def load_checkpoint(path: str | Path) -> tuple[VmfContact, GraspObjective, dict[
         raise FileNotFoundError(f"checkpoint {path} does not exist")
     ckpt = read_checkpoint(path)  # weights_only: a pickled object is refused, never constructed
     if "vmfcontact_config" not in ckpt or "state_dict" not in ckpt:
-        raise ValueError(f"checkpoint {path} has no 'vmfcontact_config'/'state_dict' (not written by vmfcontact.train)")
+        raise ValueError(
+            f"checkpoint {path} has no 'vmfcontact_config'/'state_dict' (not written by vmfcontact.train)"
+        )
     cfg = ckpt["vmfcontact_config"]
     check_model_config(cfg, path)  # only this package's model classes are instantiated
     try:
         model, objective = build_model(OmegaConf.create(cfg))
     except Exception as e:  # a stored config of another version: wrong or missing arguments
-        raise ValueError(f"checkpoint {path}: its stored config does not build a model: {type(e).__name__}: {str(e)[:200]}") from e
+        raise ValueError(
+            f"checkpoint {path}: its stored config does not build a model: {type(e).__name__}: {str(e)[:200]}"
+        ) from e
     state = {k[len("model.") :]: v for k, v in ckpt["state_dict"].items() if k.startswith("model.")}
     try:
         model.load_state_dict(state, strict=True)
     except RuntimeError as e:
         lines = [ln.strip() for ln in str(e).splitlines()[1:] if ln.strip()] or [str(e)]
         more = f" ... ({len(lines) - 3} more)" if len(lines) > 3 else ""
-        raise ValueError(f"checkpoint {path}: weights do not match its config (a checkpoint of another config?): "
-                         + "; ".join(lines[:3]) + more) from e
+        raise ValueError(
+            f"checkpoint {path}: weights do not match its config (a checkpoint of another config?): "
+            + "; ".join(lines[:3])
+            + more
+        ) from e
     model.eval()
     return model, objective, cfg, int(ckpt.get("global_step", -1))
 
@@ -107,7 +127,9 @@ def evaluate_split(
     every contact on an object point, with its scene and object; ``epistemic`` only with a flow).
     """
     with_flow = model.flow is not None
-    metrics = EvalMetrics(with_flow, None, sync=False)  # this process's data only, also under a DDP process group
+    metrics = EvalMetrics(
+        with_flow, None, sync=False
+    )  # this process's data only, also under a DDP process group
     scores = ContactScores()
     num_matched = 0
     for batch in loader:
@@ -116,7 +138,9 @@ def evaluate_split(
         metrics.update(out, t, objective.score_target(t))
         num_matched += int(t.matched.sum())
         names = [n for n in OOD_SCORES if with_flow or n != "epistemic"]
-        scores.add({n: OOD_SCORES[n](out) for n in names}, torch.gather(batch["point_object_ids"], 1, out.index))
+        scores.add(
+            {n: OOD_SCORES[n](out) for n in names}, torch.gather(batch["point_object_ids"], 1, out.index)
+        )
     vals, curves = metrics.compute()
     res: dict[str, float | None] = {k: _finite_or_none(vals.get(k)) for k in METRIC_KEYS}
     res["num_scenes"], res["num_matched"] = scores.num_scenes, num_matched
@@ -156,8 +180,14 @@ def _set_names(dirs: list[Path]) -> list[str]:
 
 
 def _loader(files: list[Path], data_cfg: dict[str, Any], batch_size: int) -> DataLoader:
-    ds = SceneDataset(files, data_cfg.get("num_points", 20000), data_cfg.get("num_gt_points", 8192), rotate=False, jitter=0.0,
-                      min_height=data_cfg.get("min_height"))
+    ds = SceneDataset(
+        files,
+        data_cfg.get("num_points", 20000),
+        data_cfg.get("num_gt_points", 8192),
+        rotate=False,
+        jitter=0.0,
+        min_height=data_cfg.get("min_height"),
+    )
     return DataLoader(ds, batch_size=batch_size, shuffle=False, num_workers=0, collate_fn=collate_scenes)
 
 
@@ -232,12 +262,16 @@ def evaluate(
     scores: dict[str, ContactScores] = {}
     vals_by: dict[str, dict[str, Any]] = {}
     for split, files in sets.items():
-        torch.manual_seed(seed)  # the point subsets of each cloud: a set's numbers do not depend on the others
+        torch.manual_seed(
+            seed
+        )  # the point subsets of each cloud: a set's numbers do not depend on the others
         vals_by[split], curves, scores[split] = evaluate_split(model, objective, _loader(files, data_cfg, bs))
         if curves and len(curves["al"]["curve"]) and not torch.isnan(curves["al"]["curve"]).all():
             tag = "ood" if split == (names[0] if names else None) else split
             png = out_path.parent / f"sparsification_{tag}.png"
-            fig = plot_sparsification(curves, png, title=f"{split} sparsification", ylabel="angular error (deg)")
+            fig = plot_sparsification(
+                curves, png, title=f"{split} sparsification", ylabel="angular error (deg)"
+            )
             plt.close(fig)
             result["plots"][tag] = png.name
     first = names[0] if names else None
@@ -245,7 +279,9 @@ def evaluate(
     result["ood_sets"] = {n: {"dir": str(d), "metrics": vals_by[n], "ood_detection": _detection(scores["test"], scores[n])}
                           for n, d in zip(names, ood_dirs)}  # fmt: skip
     null = {g: {"auroc": None, "aupr": None} for g in GROUPINGS}
-    result["ood_detection"] = result["ood_sets"][first]["ood_detection"] if first else {"score": "-log_evidence", **null}
+    result["ood_detection"] = (
+        result["ood_sets"][first]["ood_detection"] if first else {"score": "-log_evidence", **null}
+    )
     if model.flow is not None and names:
         png = out_path.parent / "log_evidence.png"
         ood_ev = {n: -scores[n].grouped("epistemic")["per_contact"] for n in names}
@@ -259,23 +295,33 @@ def evaluate(
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """CLI: ``python -m vmfcontact.evaluate ckpt=PATH|run_dir=DIR [data_dir= ood_dir=DIR[,DIR...] batch_size= out= seed=]``."""
-    a = parse_key_values(sys.argv[1:] if argv is None else argv, ("ckpt", "run_dir", "data_dir", "ood_dir", "batch_size", "out", "seed"))
+    a = parse_key_values(
+        sys.argv[1:] if argv is None else argv,
+        ("ckpt", "run_dir", "data_dir", "ood_dir", "batch_size", "out", "seed"),
+    )
     try:
         res = evaluate(a.get("ckpt"), a.get("run_dir"), a.get("data_dir"), a.get("ood_dir"),
                        int(a["batch_size"]) if "batch_size" in a else None, a.get("out"), int(a.get("seed", 0)))  # fmt: skip
     except (OSError, ValueError) as e:  # FileNotFoundError, PermissionError, CheckpointError, SceneFileError
         raise SystemExit(f"[vmfcontact.evaluate] error: {e}") from e
     c = res["config"]
-    print(f"[vmfcontact.evaluate] {c['encoder']} loss={c['loss']} recon={c['recon']} (step {c['global_step']})")
+    print(
+        f"[vmfcontact.evaluate] {c['encoder']} loss={c['loss']} recon={c['recon']} (step {c['global_step']})"
+    )
     for split in ("test", "ood"):
         if res[split]:
-            print(f"  {split}: " + ", ".join(f"{k}={v:.4g}" for k, v in res[split].items() if isinstance(v, float)))
+            print(
+                f"  {split}: "
+                + ", ".join(f"{k}={v:.4g}" for k, v in res[split].items() if isinstance(v, float))
+            )
     for line in ood_summary(res):
         print(f"  {line}")
     return res
 
 
-def ood_summary(result: dict[str, Any], scores: tuple[str, ...] = ("epistemic", "aleatoric", "total")) -> list[str]:
+def ood_summary(
+    result: dict[str, Any], scores: tuple[str, ...] = ("epistemic", "aleatoric", "total")
+) -> list[str]:
     """One line per OOD set and score of an :func:`evaluate` result: its AUROC per contact, object and scene."""
     lines = []
     for name, st in result["ood_sets"].items():

@@ -117,7 +117,9 @@ def _read_manifest(path: Path) -> dict[str, Any]:
             return m
         raise ValueError("keys seed/start_index/num_scenes/sim missing")
     except (ValueError, OSError) as e:  # JSONDecodeError is a ValueError
-        raise GenerateError(f"{path} is corrupt ({e}); delete it (the scene files are kept and re-checked)") from e
+        raise GenerateError(
+            f"{path} is corrupt ({e}); delete it (the scene files are kept and re-checked)"
+        ) from e
 
 
 def _int_option(cfg: dict[str, Any], key: str, minimum: int) -> int:
@@ -292,7 +294,11 @@ def main() -> None:
                     raise GenerateError("validate= needs a directory (validate=DIR)")
                 sys.exit(1 if validate_dir(cfg.validate) else 0)
             run(OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True))
-        except (OSError, ValueError, RuntimeError) as e:  # GenerateError, MeshError, SceneFileError are ValueErrors
+        except (
+            OSError,
+            ValueError,
+            RuntimeError,
+        ) as e:  # GenerateError, MeshError, SceneFileError are ValueErrors
             sys.exit(f"[vmfcontact.generate] error: {e}")
 
     _main()

@@ -32,7 +32,9 @@ def _reduce(loss: Tensor, weight: Tensor | None, reduction: str) -> Tensor:
         try:
             weight = weight.to(loss.dtype).expand_as(loss)
         except RuntimeError:
-            raise ValueError(f"weight of shape {tuple(weight.shape)} does not match the loss {tuple(loss.shape)}") from None
+            raise ValueError(
+                f"weight of shape {tuple(weight.shape)} does not match the loss {tuple(loss.shape)}"
+            ) from None
         loss = loss * weight
     if reduction == "none":
         return loss
@@ -45,7 +47,9 @@ def _reduce(loss: Tensor, weight: Tensor | None, reduction: str) -> Tensor:
         # denominator instead would scale the gradient by ~1e38, overflow, and turn 0 * inf into NaN.
         den = weight.sum()
         empty = den <= 0
-        return torch.where(empty, loss.sum() * 0.0, loss.sum() / torch.where(empty, torch.ones_like(den), den))
+        return torch.where(
+            empty, loss.sum() * 0.0, loss.sum() / torch.where(empty, torch.ones_like(den), den)
+        )
     raise ValueError(f"reduction must be 'mean', 'sum' or 'none', got {reduction!r}")
 
 
@@ -84,7 +88,11 @@ def bayesian_loss(
 
 
 def approach_bin_loss(
-    scores: Tensor, approach: Tensor, bin_vectors: Tensor, weight: Tensor | None = None, reduction: str = "mean"
+    scores: Tensor,
+    approach: Tensor,
+    bin_vectors: Tensor,
+    weight: Tensor | None = None,
+    reduction: str = "mean",
 ) -> Tensor:
     """Soft approach-bin regression ``sum_t (delta_t - a.a_t)^2``.
 
@@ -105,16 +113,30 @@ def width_loss(pred: Tensor, target: Tensor, weight: Tensor | None = None, reduc
     return _reduce((pred - target).abs(), weight, reduction)
 
 
-def score_loss(logits: Tensor, target: Tensor, weight: Tensor | None = None, reduction: str = "mean") -> Tensor:
+def score_loss(
+    logits: Tensor, target: Tensor, weight: Tensor | None = None, reduction: str = "mean"
+) -> Tensor:
     """Binary cross-entropy of the grasp score. logits: ``(...)`` pre-sigmoid; target: ``(...)`` in [0, 1]
     (1 for contacts matched to a ground-truth grasp, 0 for unmatched ones)."""
-    return _reduce(F.binary_cross_entropy_with_logits(logits, target.to(logits.dtype), reduction="none"), weight, reduction)
+    return _reduce(
+        F.binary_cross_entropy_with_logits(logits, target.to(logits.dtype), reduction="none"),
+        weight,
+        reduction,
+    )
 
 
 def _check_chamfer(pred: Tensor, target: Tensor, pred_mask: Tensor | None, target_mask: Tensor | None,
                    point_reduction: str) -> tuple[Tensor, Tensor]:  # fmt: skip
-    if pred.ndim != 3 or target.ndim != 3 or pred.shape[-1] != 3 or target.shape[-1] != 3 or len(pred) != len(target):
-        raise ValueError(f"pred (B, P, 3) and target (B, Q, 3) expected, got {tuple(pred.shape)} and {tuple(target.shape)}")
+    if (
+        pred.ndim != 3
+        or target.ndim != 3
+        or pred.shape[-1] != 3
+        or target.shape[-1] != 3
+        or len(pred) != len(target)
+    ):
+        raise ValueError(
+            f"pred (B, P, 3) and target (B, Q, 3) expected, got {tuple(pred.shape)} and {tuple(target.shape)}"
+        )
     if point_reduction not in ("mean", "sum"):
         raise ValueError(f"point_reduction must be 'mean' or 'sum', got {point_reduction!r}")
     b, p, _ = pred.shape

@@ -116,7 +116,9 @@ class GraspObjective:
         parts: dict[str, Tensor] = {
             "width": losses.width_loss(out.width, t.width, weight=w),
             "score": losses.score_loss(out.score_logit, self.score_target(t).to(out.score_logit.dtype)),
-            "approach": losses.approach_bin_loss(out.approach_scores, t.approach, out.approach_bins.detach(), weight=w),
+            "approach": losses.approach_bin_loss(
+                out.approach_scores, t.approach, out.approach_bins.detach(), weight=w
+            ),
         }
         decoupled = self.baseline != "cosine" and self.mean_loss == "cosine"
         mean = out.baseline.detach() if decoupled else out.baseline
@@ -125,8 +127,12 @@ class GraspObjective:
         elif self.baseline == "nll" or not self.flow_active(step) or out.posterior_kappa is None:
             parts["baseline"] = losses.nll_loss(mean, out.kappa, t.baseline, weight=w)
         else:
-            post_dir, post_kappa = out.posterior(mean) if decoupled else (out.posterior_direction, out.posterior_kappa)
-            parts["baseline"] = losses.bayesian_loss(post_dir, post_kappa, out.kappa, t.baseline, self.entropy_weight, weight=w)
+            post_dir, post_kappa = (
+                out.posterior(mean) if decoupled else (out.posterior_direction, out.posterior_kappa)
+            )
+            parts["baseline"] = losses.bayesian_loss(
+                post_dir, post_kappa, out.kappa, t.baseline, self.entropy_weight, weight=w
+            )
         if decoupled:
             parts["mean_cosine"] = losses.cosine_loss(out.baseline, t.baseline, weight=w)
         ws = self.weights
@@ -140,9 +146,15 @@ class GraspObjective:
             parts["flow"] = flow_loss
             total = total + ws.flow * flow_loss
         if out.patches is not None and self.reconstruction_active(step):
-            gt, mask = surface_patches(out.contacts.detach(), batch["gt_points"], self.patch_points, self.patch_radius)
+            gt, mask = surface_patches(
+                out.contacts.detach(), batch["gt_points"], self.patch_points, self.patch_radius
+            )
             b, m, p, _ = out.patches.shape
-            cd = losses.chamfer_distance(out.patches.reshape(b * m, p, 3), gt.reshape(b * m, -1, 3), target_mask=mask.reshape(b * m, -1))
+            cd = losses.chamfer_distance(
+                out.patches.reshape(b * m, p, 3),
+                gt.reshape(b * m, -1, 3),
+                target_mask=mask.reshape(b * m, -1),
+            )
             has = mask.reshape(b * m, -1).any(-1).to(cd.dtype)
             parts["reconstruction"] = (cd * has).sum() / has.sum().clamp_min(1.0)
             total = total + ws.reconstruction * parts["reconstruction"]

@@ -37,7 +37,14 @@ from typing import Any
 import numpy as np
 import torch
 
-from vmfcontact.cli import check_device, check_output_path, parse_float, parse_floats, parse_int, parse_key_values
+from vmfcontact.cli import (
+    check_device,
+    check_output_path,
+    parse_float,
+    parse_floats,
+    parse_int,
+    parse_key_values,
+)
 from vmfcontact.distributions import vmf
 from vmfcontact.geometry import contact_grasp_to_pose
 from vmfcontact.geometry.collision import swept_hand_collisions
@@ -49,7 +56,9 @@ __all__ = ["Grasps", "GraspPredictor", "load_cloud", "match_to_ground_truth", "m
 CLOUD_EXTENSIONS = (".ply", ".pcd", ".npy", ".npz")
 RANKINGS = ("score", "uncertainty", "expected")
 EXPECTED_TOLERANCE_DEG = 15.0  # sort=expected: the baseline error a grasp is taken to tolerate
-PREGRASP_CLEARANCE = 0.02  # m: the hand opens to width + this (clipped to the hand's opening) before closing, as in clearing
+PREGRASP_CLEARANCE = (
+    0.02  # m: the hand opens to width + this (clipped to the hand's opening) before closing, as in clearing
+)
 
 
 @dataclass
@@ -85,7 +94,12 @@ class Grasps:
         """Grasps from contact-grasp arrays ``(G, 3)`` x 3 and widths ``(G,)`` (e.g. ground truth or a scripted
         policy); scores default to 1, the uncertainty fields are NaN, point_index is -1."""
         t = lambda x: torch.as_tensor(np.asarray(x, dtype=np.float64).copy())  # noqa: E731
-        c, b, a, w = t(contacts).reshape(-1, 3), t(baselines).reshape(-1, 3), t(approaches).reshape(-1, 3), t(widths).reshape(-1)
+        c, b, a, w = (
+            t(contacts).reshape(-1, 3),
+            t(baselines).reshape(-1, 3),
+            t(approaches).reshape(-1, 3),
+            t(widths).reshape(-1),
+        )
         poses = contact_grasp_to_pose(c, b, a, w)
         g = len(w)
         nan = np.full(g, np.nan)
@@ -149,7 +163,10 @@ class Grasps:
         return self[self.order(by)]
 
     def threshold(
-        self, min_score: float | None = None, min_certainty: float | None = None, min_log_evidence: float | None = None
+        self,
+        min_score: float | None = None,
+        min_certainty: float | None = None,
+        min_log_evidence: float | None = None,
     ) -> Grasps:
         """The grasps with score >= ``min_score``, certainty >= ``min_certainty`` and log m >= ``min_log_evidence``
         (each test skipped when None; a NaN evidence fails its test)."""
@@ -162,7 +179,9 @@ class Grasps:
             keep &= self.log_evidence >= min_log_evidence
         return self[keep]
 
-    def select(self, k: int = 10, by: str = "score", generator: np.random.Generator | int | None = None) -> Grasps:
+    def select(
+        self, k: int = 10, by: str = "score", generator: np.random.Generator | int | None = None
+    ) -> Grasps:
         """One grasp drawn uniformly among the ``k`` best by ``by`` (the paper's rule against stagnation).
 
         Returns a ``Grasps`` of length 1 (length 0 when there is none). ``generator``: a NumPy generator or seed.
@@ -239,7 +258,9 @@ class GraspPredictor:
         self.config: dict[str, Any] = {}
 
     @classmethod
-    def from_checkpoint(cls, path: str | os.PathLike, device: str | torch.device = "cpu", **kwargs: Any) -> GraspPredictor:
+    def from_checkpoint(
+        cls, path: str | os.PathLike, device: str | torch.device = "cpu", **kwargs: Any
+    ) -> GraspPredictor:
         """Load a checkpoint written by ``train.py``; errors name the file and the problem."""
         from vmfcontact.evaluate import load_checkpoint
 
@@ -307,7 +328,9 @@ class GraspPredictor:
 
             def n(index: torch.Tensor) -> torch.Tensor:
                 at = pick[index[0].cpu().numpy()]
-                return torch.as_tensor(estimate_normals(pts, eye, knn, at=at), dtype=torch.float32, device=self.device)[None]
+                return torch.as_tensor(
+                    estimate_normals(pts, eye, knn, at=at), dtype=torch.float32, device=self.device
+                )[None]
         else:
             n = torch.as_tensor(nrm[pick], dtype=torch.float32, device=self.device)[None]
         out = self.model(xyz, n, use_folding=False)
@@ -382,7 +405,9 @@ def load_cloud(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | None, 
     path = Path(path)
     ext = path.suffix.lower()
     if ext not in CLOUD_EXTENSIONS:
-        raise ValueError(f"{path}: unknown point-cloud extension {ext!r}; supported: {', '.join(CLOUD_EXTENSIONS)}")
+        raise ValueError(
+            f"{path}: unknown point-cloud extension {ext!r}; supported: {', '.join(CLOUD_EXTENSIONS)}"
+        )
     if not path.is_file():
         raise FileNotFoundError(f"point-cloud file {path} does not exist")
     if ext in (".ply", ".pcd"):
@@ -398,7 +423,9 @@ def load_cloud(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | None, 
         if len(pts) != announced:
             raise ValueError(f"{path}: the header announces {announced} points, {len(pts)} were read")
         if not np.isfinite(pts).all():
-            raise ValueError(f"{path}: {int((~np.isfinite(pts)).any(1).sum())} point(s) with NaN or infinite coordinates")
+            raise ValueError(
+                f"{path}: {int((~np.isfinite(pts)).any(1).sum())} point(s) with NaN or infinite coordinates"
+            )
         return pts, (np.asarray(pc.normals) if pc.has_normals() else None), None
     try:
         if ext == ".npy":
@@ -422,7 +449,9 @@ def load_cloud(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | None, 
         raise ValueError(f"{path}: cannot read: {type(e).__name__}: {e}") from e
 
 
-def match_to_ground_truth(grasps: Grasps, gt_contacts: np.ndarray, gt_baselines: np.ndarray, radius: float = 0.02) -> dict[str, Any]:
+def match_to_ground_truth(
+    grasps: Grasps, gt_contacts: np.ndarray, gt_baselines: np.ndarray, radius: float = 0.02
+) -> dict[str, Any]:
     """Nearest ground-truth contact of each grasp: distances (m), baseline angles (degrees), summary.
 
     Returns ``{"distance": (G,), "angle_deg": (G,), "nearest": (G,), "within_radius": fraction of grasps whose
@@ -454,7 +483,9 @@ def _read_pose(path: str) -> np.ndarray:
     except (OSError, ValueError, EOFError) as e:
         raise ValueError(f"camera_pose={path}: not a .npy array ({type(e).__name__}: {e})") from None
     if not isinstance(pose, np.ndarray) or pose.shape != (4, 4):
-        raise ValueError(f"camera_pose={path}: expected a 4x4 array, got shape {getattr(pose, 'shape', None)}")
+        raise ValueError(
+            f"camera_pose={path}: expected a 4x4 array, got shape {getattr(pose, 'shape', None)}"
+        )
     if not np.isfinite(pose).all():
         raise ValueError(f"camera_pose={path}: the pose has NaN or infinite entries")
     return pose.astype(np.float64)
@@ -462,20 +493,29 @@ def _read_pose(path: str) -> np.ndarray:
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """CLI (see the module docstring). Prints the top grasps; returns a summary dict."""
-    a = parse_key_values(sys.argv[1:] if argv is None else argv, _ARGS, ("ckpt", "input"),
-                         "python -m vmfcontact.predict ckpt=PATH input=FILE [out=grasps.npz] [render=grasps.png]")
+    a = parse_key_values(
+        sys.argv[1:] if argv is None else argv,
+        _ARGS,
+        ("ckpt", "input"),
+        "python -m vmfcontact.predict ckpt=PATH input=FILE [out=grasps.npz] [render=grasps.png]",
+    )
     try:
         sort = a.get("sort", "score")
         if sort not in RANKINGS:
             raise ValueError(f"sort must be one of {RANKINGS}, got {sort!r}")
         top = parse_int(a.get("top", "20"), "top", 0)
-        min_score, seed = parse_float(a.get("min_score", "0"), "min_score"), parse_int(a.get("seed", "0"), "seed")
+        min_score, seed = (
+            parse_float(a.get("min_score", "0"), "min_score"),
+            parse_int(a.get("seed", "0"), "seed"),
+        )
         viewpoint = parse_floats(a["viewpoint"], "viewpoint", 3) if "viewpoint" in a else None
         camera_pose = _read_pose(a["camera_pose"]) if "camera_pose" in a else None
         check = a.get("collision_check", "true").lower()
         if check not in ("true", "false"):
             raise ValueError(f"collision_check must be true or false, got {a['collision_check']!r}")
-        table_height = None if a.get("table_height", "fit") == "fit" else parse_float(a["table_height"], "table_height")
+        table_height = (
+            None if a.get("table_height", "fit") == "fit" else parse_float(a["table_height"], "table_height")
+        )
         device = check_device(a.get("device", "cpu"))
         if "out" in a:  # outputs are checked before any work: nothing is half-written
             check_output_path(a["out"], "out", (".npz",))
@@ -513,9 +553,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         if "render" in a:
             from vmfcontact.viz import render_grasps
 
-            gt = None if scene is None else (scene.grasp_contacts, scene.grasp_baselines, scene.grasp_approaches, scene.grasp_widths)
+            gt = (
+                None
+                if scene is None
+                else (scene.grasp_contacts, scene.grasp_baselines, scene.grasp_approaches, scene.grasp_widths)
+            )
             world = points if camera_pose is None else points @ camera_pose[:3, :3].T + camera_pose[:3, 3]
-            summary["render"] = str(render_grasps(world, shown, a["render"], gt=gt, title=Path(a["input"]).name))
+            summary["render"] = str(
+                render_grasps(world, shown, a["render"], gt=gt, title=Path(a["input"]).name)
+            )
             print(f"  picture: {summary['render']}")
         if "out" in a:
             summary["out"] = str(grasps.ranked(sort).save(a["out"]))

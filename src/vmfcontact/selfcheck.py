@@ -28,7 +28,9 @@ def _vmf_check() -> str:
 
     k = 10.0
     mu = torch.tensor([0.0, 0.6, 0.8], dtype=torch.float64)
-    x = vmf.sample(mu, torch.tensor(k, dtype=torch.float64), 100_000, generator=torch.Generator().manual_seed(0))
+    x = vmf.sample(
+        mu, torch.tensor(k, dtype=torch.float64), 100_000, generator=torch.Generator().manual_seed(0)
+    )
     mean_cos = float((x @ mu).mean())
     a3 = float(vmf.mean_resultant_length(torch.tensor(k, dtype=torch.float64)))
     integral = 2 * math.pi * integrate.quad(lambda t: math.exp(k * t), -1, 1)[0]

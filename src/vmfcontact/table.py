@@ -24,7 +24,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["PAPER_TABLE_I", "COLUMNS", "RunRow", "find_run_dirs", "read_run", "build_table", "write_table", "main"]
+__all__ = [
+    "PAPER_TABLE_I",
+    "COLUMNS",
+    "RunRow",
+    "find_run_dirs",
+    "read_run",
+    "build_table",
+    "write_table",
+    "main",
+]
 
 ENCODERS = ("pointnet2", "pointnext", "spotr")  # the paper's order
 LOSSES = ("cosine", "nll", "bayes")
@@ -211,7 +220,15 @@ def build_table(runs_dir: str | Path) -> dict[str, Any]:
         if vals:
             target = (max if c.higher_is_better else min)(v for _, v in vals)
             best |= {(i, j) for i, v in vals if v == target}
-    header = ["encoder", "loss", "recon", *[c.header for c in COLUMNS], *[f"paper {c.header}" for c in COLUMNS[:5]], "source", "run"]
+    header = [
+        "encoder",
+        "loss",
+        "recon",
+        *[c.header for c in COLUMNS],
+        *[f"paper {c.header}" for c in COLUMNS[:5]],
+        "source",
+        "run",
+    ]
     out_rows = []
     for i, cell in enumerate(cells):
         r = by_cell[cell]
@@ -219,14 +236,19 @@ def build_table(runs_dir: str | Path) -> dict[str, Any]:
         paper = PAPER_TABLE_I.get(cell)
         theirs = [NA if paper is not None and paper[k] is None else ("" if paper is None else _fmt(paper[k], c.digits))
                   for k, c in enumerate(COLUMNS[:5])]  # fmt: skip
-        out_rows.append([str(r.encoder), str(r.loss), str(r.recon).lower(), *ours, *theirs, str(r.source), str(r.path)])
+        out_rows.append(
+            [str(r.encoder), str(r.loss), str(r.recon).lower(), *ours, *theirs, str(r.source), str(r.path)]
+        )
     return {"header": header, "rows": out_rows, "best": best, "failed": failed, "superseded": superseded,
             "missing": missing, "num_runs": len(rows), "runs_dir": str(runs_dir)}  # fmt: skip
 
 
 def _marked(t: dict[str, Any], mark) -> list[list[str]]:
     """Rows with the best cells of our columns passed through ``mark``."""
-    return [[mark(v) if (i, j - 3) in t["best"] else v for j, v in enumerate(row)] for i, row in enumerate(t["rows"])]
+    return [
+        [mark(v) if (i, j - 3) in t["best"] else v for j, v in enumerate(row)]
+        for i, row in enumerate(t["rows"])
+    ]
 
 
 def to_markdown(t: dict[str, Any]) -> str:
@@ -238,10 +260,16 @@ def to_markdown(t: dict[str, Any]) -> str:
               "AUSC/AUSE in degrees (angular error of the predicted baseline), test split; OOD columns by the "
               "epistemic score -log evidence (eval.json only). `paper` = the paper's Table I."]  # fmt: skip
     lines += ["", f"## Failed runs ({len(t['failed'])})"] + [f"- {r.path}: {r.error}" for r in t["failed"]]
-    lines += ["", f"## Missing grid cells ({len(t['missing'])} of {len(ENCODERS) * len(LOSSES) * len(RECONS)})"]
+    lines += [
+        "",
+        f"## Missing grid cells ({len(t['missing'])} of {len(ENCODERS) * len(LOSSES) * len(RECONS)})",
+    ]
     lines += [f"- {e} loss={l} recon={str(rc).lower()}" for e, rc, l in t["missing"]]
     if t["superseded"]:
-        lines += ["", f"## Superseded runs ({len(t['superseded'])}; a newer run of the same cell is in the table)"]
+        lines += [
+            "",
+            f"## Superseded runs ({len(t['superseded'])}; a newer run of the same cell is in the table)",
+        ]
         lines += [f"- {r.path}" for r in t["superseded"]]
     return "\n".join(lines) + "\n"
 
@@ -291,7 +319,9 @@ def main(argv: list[str] | None = None) -> str:
     for a in sys.argv[1:] if argv is None else argv:
         key, sep, value = a.partition("=")
         if not sep or key not in ("runs_dir", "out"):
-            raise SystemExit(f"unknown argument {a!r}; usage: python -m vmfcontact.table runs_dir=DIR [out=DIR]")
+            raise SystemExit(
+                f"unknown argument {a!r}; usage: python -m vmfcontact.table runs_dir=DIR [out=DIR]"
+            )
         args[key] = value
     if "runs_dir" not in args:
         raise SystemExit("usage: python -m vmfcontact.table runs_dir=DIR [out=DIR]")

@@ -24,13 +24,29 @@ from lightning.pytorch.callbacks import ModelCheckpoint
 from omegaconf import DictConfig, OmegaConf
 
 from vmfcontact import CONF_DIR
-from vmfcontact.checkpoint import AtomicCheckpointIO, CheckpointError, read_checkpoint, remove_stale_temporaries
+from vmfcontact.checkpoint import (
+    AtomicCheckpointIO,
+    CheckpointError,
+    read_checkpoint,
+    remove_stale_temporaries,
+)
 from vmfcontact.cli import check_writable_dir
 from vmfcontact.lit import VmfContactModule
 from vmfcontact.nn.model import VmfContact
 
-__all__ = ["run", "build_model", "compose_config", "wandb_offline_default", "check_run_config", "check_trainer_config", "precision_setup", "strategy_setup",
-           "resume_checkpoint", "launch_rank", "TrainConfigError"]
+__all__ = [
+    "run",
+    "build_model",
+    "compose_config",
+    "wandb_offline_default",
+    "check_run_config",
+    "check_trainer_config",
+    "precision_setup",
+    "strategy_setup",
+    "resume_checkpoint",
+    "launch_rank",
+    "TrainConfigError",
+]
 
 
 class TrainConfigError(ValueError):
@@ -71,7 +87,9 @@ def build_model(cfg: DictConfig) -> tuple[VmfContact, Any]:
     objective = hydra.utils.instantiate(cfg.loss, _convert_="all")
     model = VmfContact(
         encoder=hydra.utils.instantiate(cfg.encoder),
-        heads=hydra.utils.instantiate(cfg.model.heads, _convert_="all", detach_concentration=objective.mean_loss == "cosine"),
+        heads=hydra.utils.instantiate(
+            cfg.model.heads, _convert_="all", detach_concentration=objective.mean_loss == "cosine"
+        ),
         flow=hydra.utils.instantiate(cfg.flow, _convert_="all") if objective.uses_flow else None,
         folding=hydra.utils.instantiate(cfg.model.folding) if cfg.recon else None,
         prior_concentration=cfg.model.prior_concentration,
@@ -119,10 +137,14 @@ def check_run_config(cfg: DictConfig, out_dir: Path) -> None:
     _positive_int(cfg, "data.batch_size")
     _positive_int(cfg, "data.num_points")
     if OmegaConf.select(cfg, "trainer.max_steps") not in (None, max_steps):
-        raise TrainConfigError(f"trainer.max_steps ({cfg.trainer.max_steps}) differs from max_steps ({max_steps}): set max_steps only")
+        raise TrainConfigError(
+            f"trainer.max_steps ({cfg.trainer.max_steps}) differs from max_steps ({max_steps}): set max_steps only"
+        )
     ckpt = cfg.get("ckpt_path")
     if ckpt not in (None, "last") and not Path(str(ckpt)).is_file():
-        raise TrainConfigError(f"ckpt_path={ckpt}: no such checkpoint file (ckpt_path=last resumes this run directory's last.ckpt)")
+        raise TrainConfigError(
+            f"ckpt_path={ckpt}: no such checkpoint file (ckpt_path=last resumes this run directory's last.ckpt)"
+        )
     check_writable_dir(out_dir, "run directory (hydra.run.dir)", TrainConfigError)
 
 
@@ -137,13 +159,19 @@ def resume_checkpoint(ckpt_path: Any, ckpt_dir: Path, module: L.LightningModule)
     if ckpt_path == "last":
         last = ckpt_dir / "last.ckpt"
         if not last.is_file():
-            print(f"[vmfcontact] warning: ckpt_path=last but {last} does not exist; training starts at step 0", file=sys.stderr, flush=True)
+            print(
+                f"[vmfcontact] warning: ckpt_path=last but {last} does not exist; training starts at step 0",
+                file=sys.stderr,
+                flush=True,
+            )
             return None
         ckpt_path = last
     path = Path(str(ckpt_path))
     ckpt = read_checkpoint(path)
     if "state_dict" not in ckpt or "loops" not in ckpt:
-        raise CheckpointError(f"checkpoint {path} is not a resumable training checkpoint (no state_dict/loops)")
+        raise CheckpointError(
+            f"checkpoint {path} is not a resumable training checkpoint (no state_dict/loops)"
+        )
     want = {k: tuple(v.shape) for k, v in module.state_dict().items()}
     have = {k: tuple(v.shape) for k, v in ckpt["state_dict"].items() if isinstance(v, torch.Tensor)}
     missing, extra = sorted(set(want) - set(have)), sorted(set(have) - set(want))
@@ -155,8 +183,19 @@ def resume_checkpoint(ckpt_path: Any, ckpt_dir: Path, module: L.LightningModule)
     return str(path)
 
 
-PRECISIONS = ("32-true", "16-mixed", "bf16-mixed", "16-true", "bf16-true", "64-true", "transformer-engine",
-              "32", "16", "bf16", "64")  # the last four: Lightning's legacy aliases
+PRECISIONS = (
+    "32-true",
+    "16-mixed",
+    "bf16-mixed",
+    "16-true",
+    "bf16-true",
+    "64-true",
+    "transformer-engine",
+    "32",
+    "16",
+    "bf16",
+    "64",
+)  # the last four: Lightning's legacy aliases
 
 
 def launch_rank() -> int:
@@ -206,7 +245,9 @@ def strategy_setup(trainer_cfg: Any, model: VmfContact) -> dict[str, Any]:
     """Trainer keyword overrides for ``trainer.strategy``: plain ``ddp`` becomes
     ``DDPStrategy(find_unused_parameters=True)`` when the model has a flow or a FoldingNet head, which get no
     gradient before ``pretrain_steps`` (DDP's reducer refuses unused parameters otherwise, at step 2)."""
-    if str(trainer_cfg.get("strategy", "auto")) == "ddp" and (model.flow is not None or model.folding is not None):
+    if str(trainer_cfg.get("strategy", "auto")) == "ddp" and (
+        model.flow is not None or model.folding is not None
+    ):
         from lightning.pytorch.strategies import DDPStrategy
 
         return {"strategy": DDPStrategy(find_unused_parameters=True)}
@@ -220,7 +261,11 @@ def _clean(d: dict[str, float]) -> dict[str, float | None]:
 def run(cfg: DictConfig) -> dict[str, Any]:
     """Train (or resume) one configuration; returns what it writes to ``<run dir>/metrics.json``."""
     t0 = time.time()
-    out_dir = Path(HydraConfig.get().runtime.output_dir) if HydraConfig.initialized() else Path(cfg.get("out_dir", "."))
+    out_dir = (
+        Path(HydraConfig.get().runtime.output_dir)
+        if HydraConfig.initialized()
+        else Path(cfg.get("out_dir", "."))
+    )
     check_run_config(cfg, out_dir)
     check_trainer_config(cfg)
     L.seed_everything(cfg.seed, workers=True)
@@ -238,8 +283,10 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     datamodule.prepare_data()
     datamodule.setup("fit")  # finds missing or bad scene files now, not mid-training
     ckpt_dir = out_dir / "checkpoints"
-    for stale in (remove_stale_temporaries(ckpt_dir) if launch_rank() == 0 else ()):  # rank 0 owns the files
-        print(f"[vmfcontact] removed {stale}, left by a run killed while writing a checkpoint", file=sys.stderr)
+    for stale in remove_stale_temporaries(ckpt_dir) if launch_rank() == 0 else ():  # rank 0 owns the files
+        print(
+            f"[vmfcontact] removed {stale}, left by a run killed while writing a checkpoint", file=sys.stderr
+        )
     ckpt_path = resume_checkpoint(cfg.get("ckpt_path"), ckpt_dir, module)
     every = min(int(cfg.get("checkpoint_every") or 500), int(cfg.max_steps))
     checkpoint = ModelCheckpoint(dirpath=ckpt_dir, save_last=True, save_top_k=0, every_n_train_steps=every)
@@ -249,8 +296,12 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                                       **strategy_setup(cfg.trainer, model))  # fmt: skip
     # the evaluation metrics are pooled over DDP ranks by torchmetrics before they are logged
     warnings.filterwarnings("ignore", message=r"It is recommended to use `self.log\('(val|test|ood)/")
-    if getattr(datamodule, "sample_seed", None) is not None:  # ResumableSampler resumes mid-epoch (Lightning can't tell)
-        warnings.filterwarnings("ignore", message="You're resuming from a checkpoint that ended before the epoch ended")
+    if (
+        getattr(datamodule, "sample_seed", None) is not None
+    ):  # ResumableSampler resumes mid-epoch (Lightning can't tell)
+        warnings.filterwarnings(
+            "ignore", message="You're resuming from a checkpoint that ended before the epoch ended"
+        )
     trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path, weights_only=True)
     trainer.validate(module, datamodule=datamodule, verbose=False)
     if cfg.get("run_test", True):
@@ -328,7 +379,11 @@ def clearing_check(ckpt: Path, clear_cfg: Any, out_dir: Path) -> dict[str, Any]:
     lines = [f"\n[vmfcontact] clearing check: {clear_cfg.rounds} rounds of {clear_cfg.objects} ({clear_cfg.scene}), seed {clear_cfg.seed}",
              "| policy | success % (95% Wilson) | attempts | clearing % |", "|---|---|---|---|"]  # fmt: skip
     for name, r in rows.items():
-        sr = "/" if r["success_rate"] is None else f"{100 * r['success_rate']:.1f} ({100 * r['wilson_95'][0]:.0f}-{100 * r['wilson_95'][1]:.0f})"
+        sr = (
+            "/"
+            if r["success_rate"] is None
+            else f"{100 * r['success_rate']:.1f} ({100 * r['wilson_95'][0]:.0f}-{100 * r['wilson_95'][1]:.0f})"
+        )
         cr = "/" if r["clearing_rate"] is None else f"{100 * r['clearing_rate']:.1f}"
         lines.append(f"| {name} | {sr} | {r['attempts']} | {cr} |")
     print("\n".join(lines), flush=True)

@@ -76,7 +76,11 @@ def render_grasps(
             for pose, w in zip(*gt_poses):
                 ax.plot(*gripper_outline(pose, w).T, color="tab:green", lw=0.8, alpha=0.7)
         for i in range(len(grasps))[::-1]:  # best drawn last (on top)
-            ax.plot(*gripper_outline(grasps.poses[i], grasps.widths[i]).T, color=cmap(norm(grasps.scores[i])), lw=1.6)
+            ax.plot(
+                *gripper_outline(grasps.poses[i], grasps.widths[i]).T,
+                color=cmap(norm(grasps.scores[i])),
+                lw=1.6,
+            )
         if len(grasps):
             ax.scatter(*grasps.contacts.T, s=sizes, c="tab:red", alpha=0.6, depthshade=False)
         lo, hi = pts.min(0), pts.max(0)
@@ -102,4 +106,3 @@ def render_grasps(
     fig.savefig(tmp, dpi=110)
     tmp.replace(path)
     return path
-

@@ -36,8 +36,15 @@ from torch.utils.data import DataLoader, Dataset, DistributedSampler
 
 from vmfcontact.data.scene import SceneData, SceneFileError, load_scene
 
-__all__ = ["SceneDataset", "SceneDataModule", "ResumableSampler", "collate_scenes", "scene_files", "ensure_dataset",
-           "check_scene_files"]
+__all__ = [
+    "SceneDataset",
+    "SceneDataModule",
+    "ResumableSampler",
+    "collate_scenes",
+    "scene_files",
+    "ensure_dataset",
+    "check_scene_files",
+]
 
 GRASP_KEYS = ("grasp_contacts", "grasp_baselines", "grasp_approaches", "grasp_widths")
 
@@ -46,10 +53,15 @@ def scene_files(directory: str | Path) -> list[Path]:
     """Sorted scene files (``scene_*.npz``) of a directory; a clear error when there are none."""
     d = Path(directory)
     if not d.is_dir():
-        raise FileNotFoundError(f"scene directory {d} does not exist (generate one: python -m vmfcontact.generate out_dir={d})")
+        raise FileNotFoundError(
+            f"scene directory {d} does not exist (generate one: python -m vmfcontact.generate out_dir={d})"
+        )
     files = sorted(d.glob("scene_*.npz"))
     for f in [f for f in files if not _is_scene_name(f)]:
-        print(f"[vmfcontact] warning: ignoring {f}: not a scene file name (scene_<index>_v<view>.npz)", file=sys.stderr)
+        print(
+            f"[vmfcontact] warning: ignoring {f}: not a scene file name (scene_<index>_v<view>.npz)",
+            file=sys.stderr,
+        )
     files = [f for f in files if _is_scene_name(f)]
     if not files:
         raise FileNotFoundError(f"no scene files (scene_*.npz) in {d}")
@@ -63,7 +75,11 @@ def _scene_index(path: Path) -> int:
 def _is_scene_name(path: Path) -> bool:
     """``scene_<digits>[_v<digits>].npz`` (not e.g. ``scene_copy.npz``)."""
     parts = path.stem.split("_")
-    return len(parts) in (2, 3) and parts[1].isdigit() and (len(parts) == 2 or (parts[2][:1] == "v" and parts[2][1:].isdigit()))
+    return (
+        len(parts) in (2, 3)
+        and parts[1].isdigit()
+        and (len(parts) == 2 or (parts[2][:1] == "v" and parts[2][1:].isdigit()))
+    )
 
 
 def check_scene_files(files: Sequence[Path], on_error: str = "raise") -> tuple[list[Path], list[str]]:
@@ -82,7 +98,9 @@ def check_scene_files(files: Sequence[Path], on_error: str = "raise") -> tuple[l
             bad.append(str(e))
     if bad and on_error == "raise":
         more = f" (and {len(bad) - 1} more bad file(s))" if len(bad) > 1 else ""
-        raise SceneFileError(f"{bad[0]}{more}; regenerate (python -m vmfcontact.generate) or set data.on_bad_file=skip")
+        raise SceneFileError(
+            f"{bad[0]}{more}; regenerate (python -m vmfcontact.generate) or set data.on_bad_file=skip"
+        )
     for b in bad:
         print(f"[vmfcontact] warning: skipping bad scene file: {b}", file=sys.stderr, flush=True)
     return good, bad
@@ -103,7 +121,9 @@ class ResumableSampler(DistributedSampler):
     epoch follows from the step).
     """
 
-    def __init__(self, n: int, batch_size: int, seed: int, start_step: Any = None, num_replicas: int = 1, rank: int = 0) -> None:
+    def __init__(
+        self, n: int, batch_size: int, seed: int, start_step: Any = None, num_replicas: int = 1, rank: int = 0
+    ) -> None:
         if not 0 <= rank < num_replicas:
             raise ValueError(f"rank {rank} outside 0..{num_replicas - 1}")
         self.n, self.batch_size, self.seed = int(n), int(batch_size), int(seed)
@@ -139,7 +159,9 @@ class ResumableSampler(DistributedSampler):
             yield (int(i), epoch)
 
 
-def ensure_dataset(directory: str | Path, num_scenes: int, objects: str, seed: int, extra: Sequence[str] = ()) -> Path:
+def ensure_dataset(
+    directory: str | Path, num_scenes: int, objects: str, seed: int, extra: Sequence[str] = ()
+) -> Path:
     """Generate ``num_scenes`` scenes into ``directory`` with the generator CLI unless they exist (resumable)."""
     d = Path(directory)
     have = {_scene_index(p) for p in d.glob("scene_*.npz")} if d.is_dir() else set()
@@ -205,7 +227,9 @@ class SceneDataset(Dataset):
             i = int(key)
             words = [i]
         if self.seed is None:
-            return i, np.random.default_rng(int(torch.randint(0, 2**62, ()).item()))  # follows torch/Lightning seeding
+            return i, np.random.default_rng(
+                int(torch.randint(0, 2**62, ()).item())
+            )  # follows torch/Lightning seeding
         return i, np.random.default_rng([self.seed, *words])
 
     def __getitem__(self, key: int | tuple[int, int]) -> dict[str, Tensor]:
@@ -227,7 +251,11 @@ class SceneDataset(Dataset):
         pick = rng.choice(pool, self.num_points, replace=len(pool) < self.num_points)
         pts, nrm, ids = scene.points[pick], scene.normals[pick], scene.point_object_ids[pick]
         gt = scene.gt_points
-        gt = gt[rng.choice(len(gt), self.num_gt_points, replace=len(gt) < self.num_gt_points)] if len(gt) else np.zeros((0, 3), np.float32)
+        gt = (
+            gt[rng.choice(len(gt), self.num_gt_points, replace=len(gt) < self.num_gt_points)]
+            if len(gt)
+            else np.zeros((0, 3), np.float32)
+        )
         center = pts.mean(0)
         rot = _rotation_z(rng.uniform(0, 2 * math.pi)) if self.rotate else np.eye(3, dtype=np.float32)
 
@@ -239,7 +267,9 @@ class SceneDataset(Dataset):
 
         pts = place(pts)
         if self.jitter > 0:
-            pts = pts + np.clip(rng.normal(0, self.jitter, pts.shape), -3 * self.jitter, 3 * self.jitter).astype(np.float32)
+            pts = pts + np.clip(
+                rng.normal(0, self.jitter, pts.shape), -3 * self.jitter, 3 * self.jitter
+            ).astype(np.float32)
         return {
             "points": torch.from_numpy(pts),
             "normals": torch.from_numpy(turn(nrm)),
@@ -257,7 +287,10 @@ class SceneDataset(Dataset):
 
 def collate_scenes(items: list[dict[str, Tensor]]) -> dict[str, Tensor]:
     """Stack fixed-size fields; pad the ragged grasp arrays to the batch's largest G with ``grasp_mask``."""
-    out = {k: torch.stack([it[k] for it in items]) for k in ("points", "normals", "point_object_ids", "gt_points", "center", "rotation", "scene_index")}
+    out = {
+        k: torch.stack([it[k] for it in items])
+        for k in ("points", "normals", "point_object_ids", "gt_points", "center", "rotation", "scene_index")
+    }
     g = max(len(it["grasp_widths"]) for it in items)
     b = len(items)
     out["grasp_mask"] = torch.zeros(b, g, dtype=torch.bool)
@@ -307,7 +340,11 @@ class SceneDataModule(L.LightningDataModule):
         cache_scenes: bool = False,
     ) -> None:
         super().__init__()
-        for key, v in (("batch_size", batch_size), ("num_points", num_points), ("num_gt_points", num_gt_points)):
+        for key, v in (
+            ("batch_size", batch_size),
+            ("num_points", num_points),
+            ("num_gt_points", num_gt_points),
+        ):
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"data.{key} must be a positive integer, got {v!r}")
         if isinstance(num_workers, bool) or not isinstance(num_workers, int) or num_workers < 0:
@@ -336,7 +373,13 @@ class SceneDataModule(L.LightningDataModule):
         extra = list(g.get("extra", []))
         ensure_dataset(self.data_dir, g["num_scenes"], g["objects"], g.get("seed", 0), extra)
         if self.ood_dir and g.get("ood_objects"):
-            ensure_dataset(self.ood_dir, g.get("ood_num_scenes", g["num_scenes"]), g["ood_objects"], g.get("seed", 0) + 1, extra)
+            ensure_dataset(
+                self.ood_dir,
+                g.get("ood_num_scenes", g["num_scenes"]),
+                g["ood_objects"],
+                g.get("seed", 0) + 1,
+                extra,
+            )
 
     def setup(self, stage: str | None = None) -> None:
         files = scene_files(self.data_dir)
@@ -356,7 +399,9 @@ class SceneDataModule(L.LightningDataModule):
         }
         if self.ood_dir:
             self.splits["ood"] = scene_files(self.ood_dir)
-        needed = {"fit": ("train", "val"), "validate": ("val",), "test": ("test", "ood")}.get(stage or "", tuple(self.splits))
+        needed = {"fit": ("train", "val"), "validate": ("val",), "test": ("test", "ood")}.get(
+            stage or "", tuple(self.splits)
+        )
         for split in needed:
             if split in self.splits:
                 self.splits[split] = self._good(self.splits[split])
@@ -380,7 +425,9 @@ class SceneDataModule(L.LightningDataModule):
         sampler = None
         if train and self.sample_seed is not None:
             world, rank = _world()
-            sampler = ResumableSampler(len(ds), self.batch_size, self.sample_seed, self._start_step, world, rank)
+            sampler = ResumableSampler(
+                len(ds), self.batch_size, self.sample_seed, self._start_step, world, rank
+            )
         return DataLoader(ds, batch_size=self.batch_size, shuffle=train and sampler is None, sampler=sampler,
                           num_workers=self.num_workers, collate_fn=collate_scenes, drop_last=False,
                           persistent_workers=self.num_workers > 0)  # fmt: skip

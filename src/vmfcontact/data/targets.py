@@ -57,7 +57,9 @@ def match_grasps(
     b, m = contacts.shape[:2]
     if gt_contacts.shape[1] == 0:
         z = contacts.new_zeros(b, m)
-        return GraspTargets(z.bool(), z.long(), contacts.new_zeros(b, m, 3), contacts.new_zeros(b, m, 3), z, z + _FAR)
+        return GraspTargets(
+            z.bool(), z.long(), contacts.new_zeros(b, m, 3), contacts.new_zeros(b, m, 3), z, z + _FAR
+        )
     parked = torch.where(gt_mask[..., None], gt_contacts, torch.full_like(gt_contacts, _FAR))
     k = 1 if max_angle_deg is None else min(candidates, gt_contacts.shape[1])
     d2, idx = knn(parked, contacts, k)  # (B, M, k), nearest first
@@ -71,7 +73,9 @@ def match_grasps(
     matched = first < k
     pick = first.clamp_max(k - 1).unsqueeze(-1)
     d2 = torch.gather(d2, 2, pick).squeeze(-1)
-    idx = torch.where(matched, torch.gather(idx, 2, pick).squeeze(-1), torch.zeros_like(matched, dtype=idx.dtype))
+    idx = torch.where(
+        matched, torch.gather(idx, 2, pick).squeeze(-1), torch.zeros_like(matched, dtype=idx.dtype)
+    )
 
     def take(x: Tensor) -> Tensor:
         return torch.gather(x, 1, idx.view(b, m, *([1] * (x.ndim - 2))).expand(b, m, *x.shape[2:]))

@@ -126,7 +126,9 @@ def _a3(kappa: Tensor) -> Tensor:
     ks = torch.where(small, kappa, torch.zeros_like(kappa))
     kl = torch.where(small, torch.ones_like(kappa), kappa)
     k2 = ks * ks
-    series = ks * (1.0 / 3.0 - k2 * (1.0 / 45.0 - k2 * (2.0 / 945.0 - k2 * (1.0 / 4725.0 - k2 * 2.0 / 93555.0))))
+    series = ks * (
+        1.0 / 3.0 - k2 * (1.0 / 45.0 - k2 * (2.0 / 945.0 - k2 * (1.0 / 4725.0 - k2 * 2.0 / 93555.0)))
+    )
     e = torch.exp(-2.0 * kl)
     coth = (1.0 + e) / (-torch.expm1(-2.0 * kl))
     return torch.where(small, series, coth - 1.0 / kl)
@@ -184,7 +186,13 @@ def entropy(kappa: Tensor | float) -> Tensor:
     k2 = ks * ks
     series = _LOG_4PI - k2 * (1.0 / 6.0 - k2 * (1.0 / 60.0 - k2 / 567.0))
     one_minus_e = -torch.expm1(-2.0 * kl)
-    closed = _LOG_2PI - torch.log(kl) + 1.0 + torch.log(one_minus_e) - 2.0 * kl * torch.exp(-2.0 * kl) / one_minus_e
+    closed = (
+        _LOG_2PI
+        - torch.log(kl)
+        + 1.0
+        + torch.log(one_minus_e)
+        - 2.0 * kl * torch.exp(-2.0 * kl) / one_minus_e
+    )
     return torch.where(small, series, closed).to(kappa.dtype)
 
 
@@ -203,7 +211,9 @@ def log_prob(x: Tensor, mu: Tensor, kappa: Tensor | float) -> Tensor:
     return (_log_normalizer_plus_kappa(k) - k * (1.0 - cos)).to(dtype)
 
 
-def expected_log_likelihood(x: Tensor, mu_post: Tensor, kappa_post: Tensor | float, kappa: Tensor | float) -> Tensor:
+def expected_log_likelihood(
+    x: Tensor, mu_post: Tensor, kappa_post: Tensor | float, kappa: Tensor | float
+) -> Tensor:
     """``E_{mu ~ vMF(mu_post, kappa_post)}[log vMF(x | mu, kappa)] = log C3(kappa) + kappa A3(kappa_post) x.mu_post``.
 
     x: ``(..., 3)`` unit observations (ground-truth baselines); mu_post: ``(..., 3)`` posterior mean
@@ -285,5 +295,7 @@ def sample(mu: Tensor, kappa: Tensor | float, n: int, generator: torch.Generator
     w = w.clamp(-1.0, 1.0)
     e1, e2 = orthonormal_basis(_work(mu))
     s = torch.sqrt((1.0 - w * w).clamp_min(0.0)).unsqueeze(-1)
-    x = w.unsqueeze(-1) * _work(mu) + s * (torch.cos(phi).unsqueeze(-1) * e1 + torch.sin(phi).unsqueeze(-1) * e2)
+    x = w.unsqueeze(-1) * _work(mu) + s * (
+        torch.cos(phi).unsqueeze(-1) * e1 + torch.sin(phi).unsqueeze(-1) * e2
+    )
     return torch.nn.functional.normalize(x, dim=-1).to(mu.dtype)

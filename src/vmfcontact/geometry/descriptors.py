@@ -39,7 +39,9 @@ def descriptor_dim(radii: Sequence[float]) -> int:
 
 def _check(xyz: Tensor, normals: Tensor, index: Tensor, radii: Sequence[float], k: int) -> None:
     if xyz.ndim != 3 or xyz.shape[-1] != 3 or normals.shape != xyz.shape:
-        raise ValueError(f"xyz and normals must both be (B, N, 3), got {tuple(xyz.shape)} and {tuple(normals.shape)}")
+        raise ValueError(
+            f"xyz and normals must both be (B, N, 3), got {tuple(xyz.shape)} and {tuple(normals.shape)}"
+        )
     if index.ndim != 2 or index.shape[0] != xyz.shape[0]:
         raise ValueError(f"index must be (B, M) with B = {xyz.shape[0]}, got {tuple(index.shape)}")
     if not radii or any(float(r) <= 0 for r in radii):
@@ -102,6 +104,11 @@ def local_shape_descriptor_reference(
                 ev = torch.linalg.eigvalsh(q.T @ q / len(sel)).clamp_min(0.0)
                 total = max(float(ev.sum()), _EPS)
                 spread = 1.0 - float((nr[sel] @ nr[i]).abs().mean())
-                row += [float(ev[1]) / total, float(ev[0]) / total, spread, float(torch.log1p(torch.tensor(len(sel))))]
+                row += [
+                    float(ev[1]) / total,
+                    float(ev[0]) / total,
+                    spread,
+                    float(torch.log1p(torch.tensor(len(sel)))),
+                ]
             out[b, j] = torch.tensor(row, dtype=torch.float64)
     return out

@@ -67,7 +67,9 @@ def contact_grasp_to_pose(
     return pose
 
 
-def pose_to_contact_grasp(pose: Tensor, width: Tensor, depth: float = FRANKA_DEPTH) -> tuple[Tensor, Tensor, Tensor]:
+def pose_to_contact_grasp(
+    pose: Tensor, width: Tensor, depth: float = FRANKA_DEPTH
+) -> tuple[Tensor, Tensor, Tensor]:
     """Inverse of :func:`contact_grasp_to_pose`: ``(contact, baseline, approach)``, each ``(..., 3)``."""
     b, a = pose[..., :3, 0], pose[..., :3, 2]
     c = pose[..., :3, 3] - 0.5 * width.unsqueeze(-1) * b + depth * a

@@ -34,7 +34,9 @@ def _pca_normals(points: np.ndarray, at: np.ndarray, knn: int) -> np.ndarray:
     return n / np.linalg.norm(n, axis=1, keepdims=True)
 
 
-def estimate_normals(points: np.ndarray, eye: np.ndarray, knn: int = 30, at: np.ndarray | None = None) -> np.ndarray:
+def estimate_normals(
+    points: np.ndarray, eye: np.ndarray, knn: int = 30, at: np.ndarray | None = None
+) -> np.ndarray:
     """Unit normals of a cloud ``(N, 3)`` (metres) by local PCA over ``knn`` neighbours, flipped to point
     towards the viewpoint ``eye (3,)`` (the camera centre, same frame as the points).
 

@@ -27,7 +27,11 @@ def all_ranks_any(flag: Tensor) -> bool:
     """``flag`` (a 0-d bool tensor) OR-ed over the DDP ranks (a collective: every rank must call it);
     the flag itself without a process group. So an error seen on one rank is raised on all of them,
     instead of leaving the others waiting in the next collective."""
-    if torch.distributed.is_available() and torch.distributed.is_initialized() and torch.distributed.get_world_size() > 1:
+    if (
+        torch.distributed.is_available()
+        and torch.distributed.is_initialized()
+        and torch.distributed.get_world_size() > 1
+    ):
         t = flag.detach().to(torch.int32).reshape(1)
         if torch.distributed.get_backend() == "gloo":
             t = t.cpu()
@@ -88,7 +92,11 @@ class EvalMetrics(torch.nn.Module):
         with warnings.catch_warnings():  # compute() before update() on a rank with an empty shard: expected
             warnings.filterwarnings("ignore", message=".*compute.*before.*update.*")
             warnings.filterwarnings("ignore", message=".*No positive samples.*")
-            for name, metric in (("one_minus_cos", self.one_minus_cos), ("angle_deg", self.angle_deg), ("width_mae", self.width_mae)):
+            for name, metric in (
+                ("one_minus_cos", self.one_minus_cos),
+                ("angle_deg", self.angle_deg),
+                ("width_mae", self.width_mae),
+            ):
                 vals[name] = float(metric.compute())  # NaN (0 / 0) when no rank had a matched contact
             # AP is undefined without a positive (matched) contact; one_minus_cos is updated exactly when there is one
             ap = float(self.score_ap.compute())
@@ -98,7 +106,9 @@ class EvalMetrics(torch.nn.Module):
             for k in self.kinds:
                 r = self.sparsification[k].compute()
                 vals[f"ausc_{k}"], vals[f"ause_{k}"] = float(r["ausc"]), float(r["ause"])
-                vals[f"gap_{k}"] = float(r["gap_closed"])  # part of the random-to-oracle gap the ranking closes
+                vals[f"gap_{k}"] = float(
+                    r["gap_closed"]
+                )  # part of the random-to-oracle gap the ranking closes
                 curves[k] = r
         return vals, curves
 
@@ -146,12 +156,16 @@ class VmfContactModule(L.LightningModule):
         self.lipschitz_iterations = lipschitz_iterations
         self.plot_dir, self.num_logged_clouds = plot_dir, num_logged_clouds
         with_flow = model.flow is not None
-        self.eval_metrics = torch.nn.ModuleDict({s: EvalMetrics(with_flow, fractions) for s in ("val", "test", "ood")})
+        self.eval_metrics = torch.nn.ModuleDict(
+            {s: EvalMetrics(with_flow, fractions) for s in ("val", "test", "ood")}
+        )
         self.final_metrics: dict[str, dict[str, float]] = {}
         self.run_config: dict | None = None  # the composed Hydra config, stored in checkpoints
         self.start_step = 0  # the step training (re)started from
         self._eval_rng: dict[str, Any] | None = None  # training's RNG states while evaluating
-        self._resume_rng: dict[str, Any] | None = None  # RNG states of a loaded checkpoint, applied at train start
+        self._resume_rng: dict[str, Any] | None = (
+            None  # RNG states of a loaded checkpoint, applied at train start
+        )
         self._pending_plots: list[tuple[dict, Path, str]] = []  # validation PNGs, written at the end of fit
         self._scaler_skips = 0  # consecutive GradScaler overflow steps (16-mixed)
         self.save_hyperparameters(ignore=["model", "objective"])
@@ -211,7 +225,9 @@ class VmfContactModule(L.LightningModule):
     # ----------------------------------------------------------------------------------- training
     def training_step(self, batch: dict[str, Tensor], batch_idx: int) -> Tensor:
         loss, parts, _, _ = self._step(batch)
-        if all_ranks_any(~torch.isfinite(loss)):  # every rank raises together (none waits in backward's all-reduce)
+        if all_ranks_any(
+            ~torch.isfinite(loss)
+        ):  # every rank raises together (none waits in backward's all-reduce)
             bad = [k for k, v in parts.items() if not torch.isfinite(v)]
             where = f" on this rank ({bad})" if bad else " on another DDP rank"
             raise FloatingPointError(
@@ -231,7 +247,11 @@ class VmfContactModule(L.LightningModule):
     def _grad_scaler(self) -> Any:
         """The precision plugin's GradScaler (``16-mixed``), or None."""
         trainer = self._trainer
-        plugin = getattr(getattr(trainer, "strategy", None), "precision_plugin", None) if trainer is not None else None
+        plugin = (
+            getattr(getattr(trainer, "strategy", None), "precision_plugin", None)
+            if trainer is not None
+            else None
+        )
         return getattr(plugin, "scaler", None)
 
     def on_before_optimizer_step(self, optimizer: torch.optim.Optimizer) -> None:
@@ -244,7 +264,9 @@ class VmfContactModule(L.LightningModule):
         if not grads or bool(torch.isfinite(torch.stack(torch._foreach_norm(grads, 1.0))).all()):
             self._scaler_skips = 0
             return  # one fused test; an L1 norm overflowing on finite entries falls through to the exact test below
-        bad = [n for n, p in self.named_parameters() if p.grad is not None and not torch.isfinite(p.grad).all()]
+        bad = [
+            n for n, p in self.named_parameters() if p.grad is not None and not torch.isfinite(p.grad).all()
+        ]
         if not bad:
             self._scaler_skips = 0
             return
@@ -293,7 +315,13 @@ class VmfContactModule(L.LightningModule):
     def _eval_step(self, split: str, batch: dict[str, Tensor]) -> GraspOutput:
         loss, _, out, targets = self._step(batch)
         # synchronised: the plateau scheduler monitors val/loss, and every rank must step its learning rate alike
-        self.log(f"{split}/loss", loss, batch_size=batch["points"].shape[0], add_dataloader_idx=False, sync_dist=True)
+        self.log(
+            f"{split}/loss",
+            loss,
+            batch_size=batch["points"].shape[0],
+            add_dataloader_idx=False,
+            sync_dist=True,
+        )
         self.eval_metrics[split].update(out, targets, self.objective.score_target(targets))
         return out
 
@@ -341,14 +369,18 @@ class VmfContactModule(L.LightningModule):
     def _log_pictures(self, curves: dict[str, dict[str, Tensor]]) -> None:
         if not curves or not len(curves["al"]["curve"]) or torch.isnan(curves["al"]["curve"]).all():
             return
-        if not self.trainer.is_global_zero:  # one writer per file; the pooled curves are the same on every rank
+        if (
+            not self.trainer.is_global_zero
+        ):  # one writer per file; the pooled curves are the same on every rank
             return
         out_dir = Path(self.plot_dir or (self.trainer.log_dir or "."))
         path = out_dir / "plots" / f"sparsification_step{self.global_step:07d}.png"
         title = f"val sparsification (step {self.global_step})"
         wandb_run = _wandb_run(self.logger)
         if wandb_run is None:  # a file only: drawn after training, off the training loop (~0.1 s each)
-            self._pending_plots.append(({k: {n: v.detach().cpu() for n, v in r.items()} for k, r in curves.items()}, path, title))
+            self._pending_plots.append(
+                ({k: {n: v.detach().cpu() for n, v in r.items()} for k, r in curves.items()}, path, title)
+            )
             return
         _plot_file(curves, path, title)
         import wandb

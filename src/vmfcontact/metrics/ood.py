@@ -35,7 +35,12 @@ def ood_detection(id_score: Tensor, ood_score: Tensor) -> dict[str, float | int 
 
     Higher score = more likely OOD. Null when either set is empty.
     """
-    res: dict[str, float | int | None] = {"auroc": None, "aupr": None, "num_id": len(id_score), "num_ood": len(ood_score)}
+    res: dict[str, float | int | None] = {
+        "auroc": None,
+        "aupr": None,
+        "num_id": len(id_score),
+        "num_ood": len(ood_score),
+    }
     if len(id_score) == 0 or len(ood_score) == 0:
         return res
     score = torch.cat([id_score, ood_score]).float()
@@ -69,7 +74,9 @@ class ContactScores:
 
     def add(self, scores: Mapping[str, Tensor], object_ids: Tensor) -> None:
         on_object = object_ids >= 0
-        scene = torch.arange(self.num_scenes, self.num_scenes + len(object_ids))[:, None].expand_as(object_ids)
+        scene = torch.arange(self.num_scenes, self.num_scenes + len(object_ids))[:, None].expand_as(
+            object_ids
+        )
         self.num_scenes += len(object_ids)
         self.scene.append(scene[on_object])
         self.obj.append(object_ids[on_object].long())
@@ -89,7 +96,9 @@ class ContactScores:
         return {"per_contact": s, "per_object": per_object, "per_scene": _group_means(s, scene)}
 
 
-def detect(id_scores: ContactScores, ood_scores: ContactScores, name: str) -> dict[str, dict[str, float | int | None]]:
+def detect(
+    id_scores: ContactScores, ood_scores: ContactScores, name: str
+) -> dict[str, dict[str, float | int | None]]:
     """:func:`ood_detection` of score ``name`` for every grouping in :data:`GROUPINGS`."""
     a, b = id_scores.grouped(name), ood_scores.grouped(name)
     return {g: ood_detection(a[g], b[g]) for g in GROUPINGS}

@@ -29,7 +29,13 @@ from torch import Tensor
 from torchmetrics import Metric
 from torchmetrics.utilities import dim_zero_cat
 
-__all__ = ["Sparsification", "sparsification", "default_fractions", "angular_error_deg", "plot_sparsification"]
+__all__ = [
+    "Sparsification",
+    "sparsification",
+    "default_fractions",
+    "angular_error_deg",
+    "plot_sparsification",
+]
 
 
 def default_fractions(num: int = 20, stop: float = 1.0) -> Tensor:
@@ -48,7 +54,13 @@ def angular_error_deg(a: Tensor, b: Tensor) -> Tensor:
 
 def _check_fractions(fractions: Tensor) -> Tensor:
     f = torch.as_tensor(fractions, dtype=torch.float64).flatten()
-    if f.numel() < 2 or not bool(torch.isfinite(f).all()) or f.min() < 0 or f.max() >= 1 or not bool((f.diff() > 0).all()):
+    if (
+        f.numel() < 2
+        or not bool(torch.isfinite(f).all())
+        or f.min() < 0
+        or f.max() >= 1
+        or not bool((f.diff() > 0).all())
+    ):
         raise ValueError(f"fractions must be >= 2 increasing values in [0, 1), got {f.tolist()}")
     return f
 
@@ -82,7 +94,9 @@ def sparsification(
     order = torch.argsort(u, stable=True)
     u_sorted, e_by_u = u[order], e[order]
     _, inverse, counts = torch.unique_consecutive(u_sorted, return_inverse=True, return_counts=True)
-    tie_mean = torch.zeros(len(counts), dtype=e.dtype, device=e.device).index_add_(0, inverse, e_by_u) / counts
+    tie_mean = (
+        torch.zeros(len(counts), dtype=e.dtype, device=e.device).index_add_(0, inverse, e_by_u) / counts
+    )
     curve = _kept_means(tie_mean[inverse], n_keep)
     oracle = _kept_means(torch.sort(e).values, n_keep)
     if normalize:
@@ -91,7 +105,11 @@ def sparsification(
     ausc, ause = torch.trapezoid(curve, f), torch.trapezoid(curve - oracle, f)
     random = (torch.ones_like(e[0]) if normalize else e.mean()) * (f[-1] - f[0])  # a flat curve at the mean
     span = random - (ausc - ause)  # random minus oracle
-    gap = (random - ausc) / span if float(span) > 1e-12 * max(1.0, float(random)) else torch.full_like(ausc, math.nan)
+    gap = (
+        (random - ausc) / span
+        if float(span) > 1e-12 * max(1.0, float(random))
+        else torch.full_like(ausc, math.nan)
+    )
     return {
         "ausc": ausc,
         "ause": ause,
@@ -115,9 +133,13 @@ class Sparsification(Metric):
     higher_is_better = False
     full_state_update = False
 
-    def __init__(self, fractions: Sequence[float] | Tensor | None = None, normalize: bool = False, **kwargs) -> None:
+    def __init__(
+        self, fractions: Sequence[float] | Tensor | None = None, normalize: bool = False, **kwargs
+    ) -> None:
         super().__init__(**kwargs)
-        self.fractions = _check_fractions(default_fractions() if fractions is None else torch.as_tensor(fractions))
+        self.fractions = _check_fractions(
+            default_fractions() if fractions is None else torch.as_tensor(fractions)
+        )
         self.normalize = normalize
         self.add_state("error", default=[], dist_reduce_fx="cat")
         self.add_state("uncertainty", default=[], dist_reduce_fx="cat")
@@ -144,7 +166,11 @@ class Sparsification(Metric):
         super()._sync_dist(*args, **kwargs)
 
     def compute(self) -> dict[str, Tensor]:  # type: ignore[override]
-        e = dim_zero_cat(self.error) if len(self.error) else torch.zeros(0, dtype=torch.float64, device=self.device)
+        e = (
+            dim_zero_cat(self.error)
+            if len(self.error)
+            else torch.zeros(0, dtype=torch.float64, device=self.device)
+        )
         u = dim_zero_cat(self.uncertainty) if len(self.uncertainty) else torch.zeros_like(e)
         out = sparsification(e, u, self.fractions, self.normalize)
         out["num_samples"] = torch.tensor(e.numel())
@@ -175,8 +201,17 @@ def plot_sparsification(
         color = f"C{i}"
         f = r["fractions"].cpu().numpy()
         name = f"{label} " if label else ""
-        ax.plot(f, r["curve"].cpu().numpy(), "-o", ms=3, color=color, label=f"{name}AUSC {float(r['ausc']):.3g}")
-        ax.plot(f, r["oracle"].cpu().numpy(), "--", color=color, alpha=0.6, label=f"{name}oracle (AUSE {float(r['ause']):.3g})")
+        ax.plot(
+            f, r["curve"].cpu().numpy(), "-o", ms=3, color=color, label=f"{name}AUSC {float(r['ausc']):.3g}"
+        )
+        ax.plot(
+            f,
+            r["oracle"].cpu().numpy(),
+            "--",
+            color=color,
+            alpha=0.6,
+            label=f"{name}oracle (AUSE {float(r['ause']):.3g})",
+        )
     return finish_figure(fig, ax, "fraction of samples removed", ylabel, title, path)
 
 

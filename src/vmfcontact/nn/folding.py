@@ -27,7 +27,9 @@ class FoldingHead(nn.Module):
     Args: in_dim (C), grid_size (patch points P = grid_size^2), hidden_dim, radius (metres, the patch extent).
     """
 
-    def __init__(self, in_dim: int = 240, grid_size: int = 6, hidden_dim: int = 128, radius: float = 0.02) -> None:
+    def __init__(
+        self, in_dim: int = 240, grid_size: int = 6, hidden_dim: int = 128, radius: float = 0.02
+    ) -> None:
         super().__init__()
         g = torch.linspace(-1.0, 1.0, grid_size)
         self.register_buffer("grid", torch.stack(torch.meshgrid(g, g, indexing="ij"), dim=-1).reshape(-1, 2))
@@ -67,5 +69,7 @@ def _split_first_layer(mlp: nn.Sequential, features: Tensor, extra: Tensor) -> T
     ``(B, N, P, E)``, with the first linear layer applied to each part separately -> ``(B, N, P, out)``."""
     first = mlp[0]
     c = features.shape[-1]
-    h = F.linear(features, first.weight[:, :c]).unsqueeze(2) + F.linear(extra, first.weight[:, c:], first.bias)
+    h = F.linear(features, first.weight[:, :c]).unsqueeze(2) + F.linear(
+        extra, first.weight[:, c:], first.bias
+    )
     return mlp[1:](h)

@@ -32,7 +32,9 @@ class HeadOutput:
 
 
 def _mlp(c_in: int, hidden: int, c_out: int) -> nn.Sequential:
-    return nn.Sequential(nn.Linear(c_in, hidden), nn.LayerNorm(hidden), nn.ReLU(inplace=True), nn.Linear(hidden, c_out))
+    return nn.Sequential(
+        nn.Linear(c_in, hidden), nn.LayerNorm(hidden), nn.ReLU(inplace=True), nn.Linear(hidden, c_out)
+    )
 
 
 class ContactHeads(nn.Module):

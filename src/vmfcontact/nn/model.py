@@ -78,7 +78,9 @@ class GraspOutput:
         if self.log_evidence is None:
             raise ValueError("no evidence: the model has no flow, or it was skipped")
         k0 = torch.full_like(self.log_evidence, self.prior_kappa)
-        return vmf.posterior_update(self.prior_direction, k0, mean, self.log_evidence.exp(), exact=self.exact_posterior)
+        return vmf.posterior_update(
+            self.prior_direction, k0, mean, self.log_evidence.exp(), exact=self.exact_posterior
+        )
 
     @property
     def total_uncertainty(self) -> Tensor:
@@ -127,7 +129,11 @@ class VmfContact(nn.Module):
         self.exact_posterior = bool(exact_posterior)
 
     def forward(
-        self, xyz: Tensor, normals: Tensor | Callable[[Tensor], Tensor], use_flow: bool = True, use_folding: bool = True
+        self,
+        xyz: Tensor,
+        normals: Tensor | Callable[[Tensor], Tensor],
+        use_flow: bool = True,
+        use_folding: bool = True,
     ) -> GraspOutput:
         """xyz, normals ``(B, N, 3)`` (metres; unit normals towards the camera) -> :class:`GraspOutput`.
 
@@ -147,7 +153,9 @@ class VmfContact(nn.Module):
             out.patches = self.folding(out.features, out.contacts)
         return out
 
-    def _heads_and_evidence(self, xyz: Tensor, normals: Tensor | Callable[[Tensor], Tensor], enc: Any, use_flow: bool) -> GraspOutput:
+    def _heads_and_evidence(
+        self, xyz: Tensor, normals: Tensor | Callable[[Tensor], Tensor], enc: Any, use_flow: bool
+    ) -> GraspOutput:
         given = not callable(normals)
         feats = to_float32(enc.features)
         h = self.heads(feats)

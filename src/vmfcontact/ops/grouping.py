@@ -315,9 +315,7 @@ def knn_reference(xyz: Tensor, centers: Tensor, k: int) -> tuple[Tensor, Tensor]
     return dist, idx
 
 
-def knn(
-    xyz: Tensor, centers: Tensor, k: int, chunk_elems: int | None = None
-) -> tuple[Tensor, Tensor]:
+def knn(xyz: Tensor, centers: Tensor, k: int, chunk_elems: int | None = None) -> tuple[Tensor, Tensor]:
     """k nearest neighbours: ``xyz (B, N, 3)``, ``centers (B, M, 3)`` -> ``(sq_dist, index)``, both (B, M, k).
 
     Squared distances (metres^2) ascending, indices int64 into ``xyz``. The order among exactly equal

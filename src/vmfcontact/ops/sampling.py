@@ -134,13 +134,19 @@ def _fps_cuda_graph(xyz: Tensor, m: int, start: int) -> Tensor:
 def _fps_cuda(xyz: Tensor, m: int, start: int) -> Tensor:
     """CUDA FPS: the graph-captured loop, or the plain loop when graphs are off or a capture failed."""
     global _graphs_failed
-    if _graphs_failed or os.environ.get("VMFCONTACT_FPS_CUDA_GRAPH", "1") == "0" or torch.cuda.is_current_stream_capturing():
+    if (
+        _graphs_failed
+        or os.environ.get("VMFCONTACT_FPS_CUDA_GRAPH", "1") == "0"
+        or torch.cuda.is_current_stream_capturing()
+    ):
         return _fps_torch(xyz, m, start)
     try:
         return _fps_cuda_graph(xyz, m, start)
     except RuntimeError as e:  # e.g. a driver without graph support
         _graphs_failed = True
-        warnings.warn(f"FPS CUDA graph capture failed ({str(e).splitlines()[0]}); using the plain loop", stacklevel=3)
+        warnings.warn(
+            f"FPS CUDA graph capture failed ({str(e).splitlines()[0]}); using the plain loop", stacklevel=3
+        )
         return _fps_torch(xyz, m, start)
 
 

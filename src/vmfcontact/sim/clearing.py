@@ -103,7 +103,9 @@ class ModelPolicy:
         self.predictor, self.sort, self.top_k, self.min_score = predictor, sort, int(top_k), float(min_score)
         self.pool = None if pool is None else int(pool)
         self.collision_check = bool(collision_check)
-        self.name = f"model[{sort}|top{pool}]" if sort == "uncertainty" and pool is not None else f"model[{sort}]"
+        self.name = (
+            f"model[{sort}|top{pool}]" if sort == "uncertainty" and pool is not None else f"model[{sort}]"
+        )
         if not self.collision_check:
             self.name += "[no collision check]"
 
@@ -142,7 +144,9 @@ class OraclePolicy:
             hand.remove()
         if len(acc) == 0:
             return None
-        return Grasps.from_arrays(acc.contacts, acc.baselines, acc.approaches, acc.widths, acc.scores).select(self.top_k, "score", rng)
+        return Grasps.from_arrays(acc.contacts, acc.baselines, acc.approaches, acc.widths, acc.scores).select(
+            self.top_k, "score", rng
+        )
 
 
 class RandomPolicy:
@@ -165,7 +169,9 @@ class RandomPolicy:
         return Grasps.from_arrays(c[None], b[None], a[None], np.array([rng.uniform(0.01, 0.08)]))
 
 
-def attempt_grasp(scene: SimScene, grasp: Grasps, cfg: ClearingConfig, record: bool = False) -> tuple[str, int | None, np.ndarray | None]:
+def attempt_grasp(
+    scene: SimScene, grasp: Grasps, cfg: ClearingConfig, record: bool = False
+) -> tuple[str, int | None, np.ndarray | None]:
     """Execute ``grasp`` (length 1) in the scene: ``(outcome, object index or None, frame)``.
 
     outcome: "held" (the object is lifted and held; it is then removed from the scene), "collision" (the
@@ -217,7 +223,9 @@ def run_round(
     """One clearing round (see the module docstring); returns its record (and ``frames`` when ``record``)."""
     from .camera import quiet_stdout
 
-    rng_scene, rng_view, rng_policy = (np.random.default_rng(s) for s in np.random.SeedSequence([seed, index]).spawn(3))
+    rng_scene, rng_view, rng_policy = (
+        np.random.default_rng(s) for s in np.random.SeedSequence([seed, index]).spawn(3)
+    )
     sim = cfg.sim
     scene = build_scene(objects, sim.scene, rng_scene, egl=sim.camera.renderer != "tiny")
     t0 = time.perf_counter()

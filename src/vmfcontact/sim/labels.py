@@ -37,7 +37,9 @@ from .scene import SimScene
 class LabelConfig:
     """Grasp sampler options (lengths in metres, angles in radians)."""
 
-    pairs_per_object: int = 32  # antipodal pairs kept per object with >= 1 collision-free approach (after the check)
+    pairs_per_object: int = (
+        32  # antipodal pairs kept per object with >= 1 collision-free approach (after the check)
+    )
     candidates_per_object: int = 256  # surface samples tried per object
     num_approaches: int = 12  # rotations about the baseline over 0-180 deg
     max_tilt: float = float(np.pi / 16)
@@ -45,8 +47,12 @@ class LabelConfig:
     min_width: float = 0.002
     max_width: float = MAX_WIDTH
     pregrasp_clearance: float = 0.02  # pre-grasp opening = min(width + clearance, max_width)
-    collision_margin: float = 0.004  # the open hand keeps this far from everything (robust to a few mm of error)
-    approach_clearance: float = 0.05  # the way in is checked too: the hand from this far back along the approach
+    collision_margin: float = (
+        0.004  # the open hand keeps this far from everything (robust to a few mm of error)
+    )
+    approach_clearance: float = (
+        0.05  # the way in is checked too: the hand from this far back along the approach
+    )
     gt_points: int = 20000  # ground-truth surface samples per scene (area-weighted over objects)
 
 
@@ -126,7 +132,9 @@ def label_grasps(
             continue
         side, down = (x.numpy() for x in approach_frame(torch.as_tensor(pairs["b"])))
         kept = 0
-        for i, (c1, c2, b, w, s) in enumerate(zip(pairs["c1"], pairs["c2"], pairs["b"], pairs["w"], pairs["score"])):
+        for i, (c1, c2, b, w, s) in enumerate(
+            zip(pairs["c1"], pairs["c2"], pairs["b"], pairs["w"], pairs["score"])
+        ):
             if kept >= cfg.pairs_per_object:
                 break
             pre = min(w + cfg.pregrasp_clearance, cfg.max_width)
@@ -145,7 +153,9 @@ def label_grasps(
     return Grasps.stack(acc), Grasps.stack(rej)
 
 
-def _hand_collides(hand: FrankaHand, R: np.ndarray, t: np.ndarray, opening: float, others: set[int], cfg: LabelConfig) -> bool:
+def _hand_collides(
+    hand: FrankaHand, R: np.ndarray, t: np.ndarray, opening: float, others: set[int], cfg: LabelConfig
+) -> bool:
     """Whether the open hand at (R, t), or on its way in along the approach (checked at the final pose first,
     then at 1 cm steps back to ``cfg.approach_clearance``, as the clearing benchmark executes it), comes
     within ``cfg.collision_margin`` of any body in ``others``."""

@@ -181,7 +181,9 @@ def mesh_cache_dir() -> Path:
     d.mkdir(mode=0o700, exist_ok=True)
     st = d.stat()
     if hasattr(os, "getuid") and (st.st_uid != os.getuid() or st.st_mode & 0o022):
-        raise MeshError(f"mesh cache {d} belongs to another user or is writable by others; set VMFCONTACT_CACHE_DIR")
+        raise MeshError(
+            f"mesh cache {d} belongs to another user or is writable by others; set VMFCONTACT_CACHE_DIR"
+        )
     return d
 
 

@@ -182,7 +182,9 @@ class PointNeXtEncoder(PointEncoder):
         self._build_head(channels[1], channels[-1], attention, attention_args)
 
     def encode(self, xyz: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
-        pts, feats, index = run_stages(self.stages, xyz, self.stem(xyz), stage_sizes(self.num_contacts, self.strides))
+        pts, feats, index = run_stages(
+            self.stages, xyz, self.stem(xyz), stage_sizes(self.num_contacts, self.strides)
+        )
         return pts[0], self.decoder(pts, feats), index, pts[-1], feats[-1]
 
 

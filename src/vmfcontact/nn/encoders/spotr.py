@@ -88,7 +88,9 @@ class SPoTrSetAbstraction(nn.Module):
         # self-positioning points
         # in float32 under autocast: the self-positioning points are coordinates (bf16: ~mm at 0.5 m)
         with float32_region(p):
-            sem = torch.softmax(torch.einsum("bmc,sc->bsm", to_float32(fi), to_float32(self.z)), dim=-1)  # (B, S, M)
+            sem = torch.softmax(
+                torch.einsum("bmc,sc->bsm", to_float32(fi), to_float32(self.z)), dim=-1
+            )  # (B, S, M)
             p_sp = sem @ p  # (B, S, 3)
             d2 = (p_sp.unsqueeze(2) - p.unsqueeze(1)).pow(2).sum(-1)  # (B, S, M)
             w = sem * torch.exp(-self.gamma * d2)
@@ -184,5 +186,7 @@ class SPoTrEncoder(PointEncoder):
         self._build_head(channels[1], channels[-1], attention, attention_args)
 
     def encode(self, xyz: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
-        pts, feats, index = run_stages(self.stages, xyz, self.stem(xyz), stage_sizes(self.num_contacts, self.strides))
+        pts, feats, index = run_stages(
+            self.stages, xyz, self.stem(xyz), stage_sizes(self.num_contacts, self.strides)
+        )
         return pts[0], self.decoder(pts, feats), index, pts[-1], feats[-1]
