@@ -327,3 +327,32 @@ def test_every_flow_option_gives_the_same_evidence_twice_in_the_whole_model(opti
     if model.flow.family == "residual":  # normflows' own eval estimator would not pass the test above
         u = model.flow.latent(a.features[0])
         assert not torch.equal(model.flow.flow.log_prob(u), model.flow.flow.log_prob(u))
+
+
+def test_centered_budget_gives_a_typical_training_contact_the_target_evidence():
+    """budget=centered: after training-mode passes, a training contact's mean log m is the target (the running
+    mean of log f converges on fixed data), OOD inputs get less, and only that budget stores the buffer."""
+    torch.manual_seed(0)
+    flow = DensityFlow(in_dim=6, latent_dim=4, budget="centered", target_log_evidence=2.0, family="autoregressive")
+    x = torch.randn(400, 6)
+    with torch.no_grad():
+        for _ in range(600):  # the running mean forgets its start as 0.99^600 ~ 2e-3
+            flow.log_evidence(x)
+    flow.eval()
+    with torch.no_grad():
+        le = flow.log_evidence(x)
+        far = flow.log_evidence(x + 6.0)
+    center = float(flow.log_prob_center)
+    assert abs(center - float(flow.log_prob(x).mean())) < 0.05, center
+    assert abs(float(le.mean()) - 2.0) < 0.05, float(le.mean())
+    assert float(far.mean()) < float(le.mean()) - 5.0
+    assert "log_prob_center" in flow.state_dict()
+    assert "log_prob_center" not in DensityFlow(in_dim=6, latent_dim=4, family="autoregressive").state_dict()
+
+
+def test_centered_budget_before_any_training_step_is_the_target_plus_log_f():
+    flow = DensityFlow(in_dim=6, latent_dim=4, budget="centered", target_log_evidence=1.5, family="coupling").eval()
+    x = torch.randn(8, 6)
+    with torch.no_grad():
+        torch.testing.assert_close(flow.log_evidence(x), (1.5 + flow.log_prob(x)).clamp(-30, 30))
+    assert torch.isnan(flow.log_prob_center)

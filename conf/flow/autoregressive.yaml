@@ -8,6 +8,7 @@ num_blocks: 4              # MAF layers
 hidden_dim: 64             # MADE width
 n_modes: 20
 budget: normal
+target_log_evidence: 3.0     # budget=centered: log m of a typical training contact
 log_evidence_range: [-30.0, 30.0]
 detach_input: true
 evidence_gradient: false

@@ -7,6 +7,7 @@ num_blocks: 8              # radial layers
 hidden_dim: 0              # unused (radial layers have no network); kept so experiment presets can set it
 n_modes: 20
 budget: normal
+target_log_evidence: 3.0     # budget=centered: log m of a typical training contact
 log_evidence_range: [-30.0, 30.0]
 detach_input: true
 evidence_gradient: false

@@ -12,7 +12,8 @@ lipschitz_const: 0.97
 eval_terms: 4              # used by estimator=truncated only
 eval_probes: 1
 probe_seed: 0
-budget: normal             # log N_H: constant | half_dim | dim | normal
+budget: normal             # log N_H: constant | half_dim | dim | normal | centered
+target_log_evidence: 3.0     # budget=centered: log m of a typical training contact
 log_evidence_range: [-30.0, 30.0]
 detach_input: true         # the flow models the features; it does not reshape the encoder
 evidence_gradient: false   # true: the Bayesian loss also trains the flow (NatPN); see nn/flow.py

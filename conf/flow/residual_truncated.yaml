@@ -15,6 +15,7 @@ eval_terms: 4
 eval_probes: 1
 probe_seed: 0
 budget: normal
+target_log_evidence: 3.0     # budget=centered: log m of a typical training contact
 log_evidence_range: [-30.0, 30.0]
 detach_input: true
 evidence_gradient: false

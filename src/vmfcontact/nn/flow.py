@@ -28,7 +28,14 @@ All families evaluate deterministically in eval mode. ``benchmarks/evidence.py``
 
 Evidence: ``log m = clamp(log N_H + log f(u))`` with a clamp that keeps the gradient (straight-through),
 and NatPN's budgets for ``log N_H``: ``constant`` (0), ``half_dim`` (H/2), ``dim`` (H), ``normal``
-(``0.5 log(4 pi) H``), H the latent dimension.
+(``0.5 log(4 pi) H``), H the latent dimension; or ``centered``: ``log N_H = target_log_evidence - r``, r a
+running mean of the training contacts' ``log f(u)`` (a buffer, updated in training mode like batch norm's), so
+that a typical training contact gets ``log m = target_log_evidence`` whatever the latent's dimension.
+
+Why ``centered``: the posterior over the mean direction has concentration ~ k0 + m. With NatPN's budgets at
+the 48-d or 240-d features a training contact gets log m ~ 30 (m ~ 1e13): the posterior is the likelihood,
+the total uncertainty equals the aleatoric one, and the Bayesian loss's gradient into the evidence
+(~ kappa A3'(k') ~ kappa / k'^2) vanishes, so the evidence cannot learn where the prediction fails.
 """
 
 from __future__ import annotations
@@ -57,7 +64,9 @@ BUDGETS = {
     "half_dim": lambda h: 0.5 * h,
     "dim": lambda h: float(h),
     "normal": lambda h: 0.5 * math.log(4 * math.pi) * h,
+    "centered": lambda h: 0.0,  # plus target_log_evidence minus a running mean of log f (see the module docstring)
 }
+CENTER_MOMENTUM = 0.01  # weight of each training batch in the running mean of the ``centered`` budget
 ESTIMATORS = ("exact", "truncated")  # eval-mode log-det of the residual family
 # |log-scale| bound of each coupling layer (tanh): densities stay finite far from the data
 COUPLING_LOG_SCALE_BOUND = 3.0
@@ -157,7 +166,9 @@ class DensityFlow(nn.Module):
         n_modes: components of the trainable Gaussian-mixture base (20 in the paper).
         lipschitz_const: Lipschitz bound of each residual block's MLP (< 1 keeps it invertible).
         budget: certainty budget ``log N_H``, one of :data:`BUDGETS`.
-        log_evidence_range: clamp of ``log m`` (straight-through).
+        target_log_evidence: ``budget="centered"`` only: log m of a typical training contact (nats).
+        log_evidence_range: clamp of ``log m`` (straight-through). The upper end must stay below ~44 nats:
+            the exact posterior update squares ``k0 mu0 + m mu`` in float32.
         detach_input: the flow sees detached features, so neither its density loss nor the evidence reshapes
             the encoder (the encoder is trained by the prediction losses; the flow models what it produces).
         evidence_gradient: let the Bayesian loss's gradient reach the flow through the evidence (NatPN).
@@ -183,6 +194,7 @@ class DensityFlow(nn.Module):
         n_modes: int = 20,
         lipschitz_const: float = 0.97,
         budget: str = "normal",
+        target_log_evidence: float = 3.0,
         log_evidence_range: tuple[float, float] = (-30.0, 30.0),
         detach_input: bool = True,
         evidence_gradient: bool = False,
@@ -226,6 +238,10 @@ class DensityFlow(nn.Module):
         self.register_buffer("probes", probe_vectors(d, eval_probes, probe_seed), persistent=False)
         self.budget = budget
         self.log_budget = BUDGETS[budget](d)
+        self.target_log_evidence = float(target_log_evidence)
+        # running mean of the training log-density (budget="centered"); NaN until the first training batch.
+        # Stored in checkpoints only for that budget (checkpoints of the other budgets keep their keys).
+        self.register_buffer("log_prob_center", torch.tensor(float("nan")), persistent=budget == "centered")
         self.log_evidence_range = (float(log_evidence_range[0]), float(log_evidence_range[1]))
 
     def latent(self, features: Tensor) -> Tensor:
@@ -279,8 +295,23 @@ class DensityFlow(nn.Module):
 
     def evidence_from_log_prob(self, log_prob: Tensor) -> Tensor:
         """``log m`` from an already computed :meth:`log_prob` (one flow pass serves evidence and loss)."""
-        log_m = straight_through_clamp(self.log_budget + log_prob, *self.log_evidence_range)
+        log_m = straight_through_clamp(self.log_budget_of(log_prob) + log_prob, *self.log_evidence_range)
         return log_m if self.evidence_gradient else log_m.detach()
+
+    def log_budget_of(self, log_prob: Tensor) -> Tensor | float:
+        """``log N_H`` for this batch's ``log_prob (...)``: a constant, or for ``budget="centered"``
+        ``target_log_evidence`` minus the running mean (updated here from ``log_prob`` in training mode)."""
+        if self.budget != "centered":
+            return self.log_budget
+        if self.training and log_prob.numel():
+            lp = log_prob.detach().float()
+            finite = lp.isfinite()
+            batch = torch.where(finite, lp, 0.0).sum() / finite.sum().clamp(min=1)  # no host sync
+            c = self.log_prob_center
+            new = torch.where(c.isnan(), batch, c + CENTER_MOMENTUM * (batch - c))
+            self.log_prob_center.copy_(torch.where(finite.any(), new, c))
+        center = self.log_prob_center.nan_to_num(0.0)  # never trained: no centring
+        return self.target_log_evidence - center
 
     def loss(self, features: Tensor) -> Tensor:
         """Forward KL to the data, up to a constant: ``-mean log f(u)``."""
