@@ -17,6 +17,8 @@ import tempfile
 from pathlib import Path
 from types import SimpleNamespace
 
+from vmfcontact import CONF_DIR
+
 ROOT = Path(__file__).resolve().parents[1]
 PKG = "vmfcontact"
 
@@ -90,5 +92,5 @@ def compose(overrides: list[str]):
     from hydra import compose as _compose
     from hydra import initialize_config_dir
 
-    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):
         return _compose("train", overrides=overrides)

@@ -34,6 +34,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ops import round_robin, table  # noqa: E402
 
+from vmfcontact import CONF_DIR
 from vmfcontact.geometry import contact_grasp_to_pose  # noqa: E402
 from vmfcontact.geometry.collision import swept_hand_collisions, swept_hand_collisions_reference  # noqa: E402
 from vmfcontact.predict import GraspPredictor  # noqa: E402
@@ -53,7 +54,7 @@ def load_scene_cloud(path: str | None) -> tuple[object, str]:
     from vmfcontact.sim.objects import load_object_set
     from vmfcontact.sim.pipeline import GenConfig, generate_scene
 
-    objects = load_object_set(OmegaConf.to_container(OmegaConf.load(ROOT / "conf/objects/everyday.yaml")))
+    objects = load_object_set(OmegaConf.to_container(OmegaConf.load(Path(CONF_DIR, "objects/everyday.yaml"))))
     cfg = GenConfig()  # 640 x 480 camera, floor kept, at most 20000 points
     cfg.camera.renderer = "tiny"
     cfg.scene.min_objects = cfg.scene.max_objects = 5

@@ -32,11 +32,12 @@ import json, os, resource, sys, time
 import torch
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
+from vmfcontact import CONF_DIR
 a = sys.argv
 cfg_name, overrides, b, n, device = a[1], json.loads(a[2]), int(a[3]), int(a[4]), a[5]
 threads, repeats, do_train = int(a[6]), int(a[7]), a[8] == "1"
 torch.set_num_threads(threads)
-cfg = OmegaConf.merge(OmegaConf.load(f"conf/encoder/{cfg_name}.yaml"), overrides)
+cfg = OmegaConf.merge(OmegaConf.load(os.path.join(CONF_DIR, "encoder", f"{cfg_name}.yaml")), overrides)
 torch.manual_seed(0)
 enc = instantiate(cfg).to(device)
 g = torch.Generator().manual_seed(0)

@@ -53,20 +53,21 @@ from omegaconf import DictConfig, open_dict
 from torch import Tensor
 from torch.utils.data import DataLoader
 
+from vmfcontact import CONF_DIR
 from vmfcontact.data.datamodule import SceneDataModule, SceneDataset, collate_scenes
 from vmfcontact.distributions import vmf
 from vmfcontact.nn.flow import DensityFlow, probe_vectors
 from vmfcontact.nn.model import GraspOutput, VmfContact
 
 ROOT = Path(__file__).resolve().parents[1]
-OPTIONS = sorted(p.stem for p in (ROOT / "conf" / "flow").glob("*.yaml"))
+OPTIONS = sorted(p.stem for p in (Path(CONF_DIR) / "flow").glob("*.yaml"))
 # per-option overrides for the smoke-scale quality run (the demo preset sets latent_dim 8 for every flow):
 # residual_truncated is about the full features, so keep them
 SMOKE_OVERRIDES = {"residual_truncated": ["flow.latent_dim=null"]}
 
 
 def _compose(overrides: list[str], out_dir: str | None = None) -> DictConfig:
-    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):
         cfg = compose("train", overrides=overrides, return_hydra_config=out_dir is not None)
     if out_dir is not None:  # run() reads its run directory from the Hydra config
         with open_dict(cfg):

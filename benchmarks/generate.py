@@ -15,6 +15,8 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
+from vmfcontact import CONF_DIR
+
 ROOT = Path(__file__).resolve().parents[1]
 TARGET = 1600 / 60  # scenes per minute
 
@@ -31,10 +33,10 @@ def main() -> None:
 
     from vmfcontact.generate import run
 
-    base = OmegaConf.load(ROOT / "conf" / "generate.yaml")
+    base = OmegaConf.load(Path(CONF_DIR) / "generate.yaml")
     base.pop("defaults")
     base.pop("hydra", None)
-    base.objects = OmegaConf.load(ROOT / "conf" / "objects" / f"{args.objects}.yaml")
+    base.objects = OmegaConf.load(Path(CONF_DIR) / "objects" / f"{args.objects}.yaml")
     base.sim.camera.renderer = args.renderer
     base.sim.scene.layout = args.layout
     rows = []

@@ -25,6 +25,7 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
+from vmfcontact import CONF_DIR
 from vmfcontact.data.targets import match_grasps
 from vmfcontact.metrics import wilson_interval
 from vmfcontact.ops import farthest_point_sample
@@ -76,9 +77,9 @@ def main() -> None:
     torch.set_num_threads(1)
 
     objects = load_object_set(
-        OmegaConf.to_container(OmegaConf.load(ROOT / f"conf/objects/{args.objects}.yaml"))
+        OmegaConf.to_container(OmegaConf.load(Path(CONF_DIR, f"objects/{args.objects}.yaml")))
     )
-    sim = GenConfig.from_dict(OmegaConf.to_container(OmegaConf.load(ROOT / "conf/sim/default.yaml")))
+    sim = GenConfig.from_dict(OmegaConf.to_container(OmegaConf.load(Path(CONF_DIR, "sim/default.yaml"))))
     sim.scene.min_objects = sim.scene.max_objects = 5
     sim.camera.noise = args.noise
     options = (

@@ -17,10 +17,9 @@ import glob
 import statistics
 from pathlib import Path
 
+import _baseline
 import numpy as np
 import torch
-
-import _baseline
 
 ROOT = Path(__file__).resolve().parents[1]
 

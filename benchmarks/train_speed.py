@@ -21,9 +21,8 @@ import glob
 import statistics
 from pathlib import Path
 
-import torch
-
 import _baseline
+import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -37,9 +37,9 @@ import torch
 from torch import Tensor
 
 from vmfcontact.data.datamodule import SceneDataModule
+from vmfcontact.distributions import vmf
 from vmfcontact.evaluate import _loader, load_checkpoint
 from vmfcontact.geometry.descriptors import local_shape_descriptor
-from vmfcontact.distributions import vmf
 from vmfcontact.metrics import angular_error_deg, sparsification
 from vmfcontact.metrics.ood import ContactScores, detect
 from vmfcontact.ops import gather_points, knn

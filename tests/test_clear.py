@@ -3,13 +3,15 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pybullet as p
 import pytest
 import torch
-
 from test_train import ROOT
+
+from vmfcontact import CONF_DIR
 from vmfcontact.geometry import contact_grasp_to_pose, pose_to_contact_grasp
 from vmfcontact.sim.clearing import ClearingConfig, ModelPolicy, OraclePolicy, RandomPolicy, run_clearing
 from vmfcontact.sim.gripper import FrankaHand, grasp_and_lift, hand_pose, hand_pose_from_grasp_pose
@@ -90,7 +92,7 @@ def everyday():
     from omegaconf import OmegaConf
 
     return load_object_set(
-        OmegaConf.to_container(OmegaConf.load(ROOT / "conf/objects/everyday.yaml"), resolve=True)
+        OmegaConf.to_container(OmegaConf.load(Path(CONF_DIR, "objects/everyday.yaml")), resolve=True)
     )
 
 

@@ -10,10 +10,11 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
+from vmfcontact import CONF_DIR
 from vmfcontact.nn.encoders import EncoderOutput, PointNet2Encoder, PointNeXtEncoder, SPoTrEncoder
 from vmfcontact.ops import gather_points
 
-CONF = Path(__file__).resolve().parents[1] / "conf" / "encoder"
+CONF = Path(CONF_DIR) / "encoder"
 TINY_ATTENTION = {"num_layers": 1, "num_heads": 2}
 TINY = {
     "pointnet2": {

@@ -7,8 +7,8 @@ import sys
 
 import pytest
 import torch
-
 from test_train import FAST, ROOT, compose_cfg, data_overrides
+
 from vmfcontact.evaluate import METRIC_KEYS, evaluate, load_checkpoint
 from vmfcontact.train import run
 

@@ -13,6 +13,7 @@ import pytest
 import torch
 from hydra import compose, initialize_config_dir
 
+from vmfcontact import CONF_DIR
 from vmfcontact.nn.flow import (
     BUDGETS,
     FAMILIES,
@@ -25,7 +26,7 @@ from vmfcontact.nn.flow import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
-FLOW_OPTIONS = sorted(p.stem for p in (ROOT / "conf" / "flow").glob("*.yaml"))
+FLOW_OPTIONS = sorted(p.stem for p in (Path(CONF_DIR) / "flow").glob("*.yaml"))
 
 
 def _trained_flow(latent_dim, in_dim=6, steps=30, seed=0, **kwargs):
@@ -275,7 +276,7 @@ def test_residual_checkpoint_keys_do_not_depend_on_the_estimator():
 
 
 def _smoke_cfg(option):
-    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):
         return compose(
             "train",
             overrides=[
@@ -290,7 +291,7 @@ def _smoke_cfg(option):
 
 @pytest.mark.parametrize("option", FLOW_OPTIONS)
 def test_every_flow_option_instantiates_at_paper_scale(option):
-    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):
         cfg = compose("train", overrides=[f"flow={option}"])
     flow = hydra.utils.instantiate(cfg.flow, _convert_="all")
     assert isinstance(flow, DensityFlow) and flow.in_dim == 240 and flow.family == cfg.flow.family

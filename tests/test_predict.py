@@ -6,12 +6,12 @@ import sys
 import numpy as np
 import pytest
 import torch
-
 from test_train import ROOT
+
 from vmfcontact.data.scene import load_scene
 from vmfcontact.geometry import pose_to_contact_grasp
 from vmfcontact.geometry.normals import estimate_normals
-from vmfcontact.predict import Grasps, GraspPredictor, load_cloud, main, match_to_ground_truth
+from vmfcontact.predict import GraspPredictor, Grasps, load_cloud, main, match_to_ground_truth
 from vmfcontact.viz import FINGER_BASE, FINGER_TIP, gripper_outline
 
 

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
+from vmfcontact import CONF_DIR
 from vmfcontact.data import SceneData, SceneFileError, load_scene, save_scene, scene_filename
 from vmfcontact.sim.objects import load_object_set
 from vmfcontact.sim.pipeline import GenConfig, generate_scene
@@ -33,7 +34,7 @@ SMALL = [
 
 
 def _small_cfg() -> GenConfig:
-    cfg = GenConfig.from_dict(OmegaConf.to_container(OmegaConf.load(ROOT / "conf" / "sim" / "default.yaml")))
+    cfg = GenConfig.from_dict(OmegaConf.to_container(OmegaConf.load(Path(CONF_DIR) / "sim" / "default.yaml")))
     cfg.camera.width, cfg.camera.height, cfg.camera.fx, cfg.camera.fy = 160, 120, 135.0, 135.0
     cfg.camera.renderer = "tiny"
     cfg.scene.min_objects, cfg.scene.max_objects = 2, 3
@@ -44,7 +45,7 @@ def _small_cfg() -> GenConfig:
 @pytest.fixture(scope="module")
 def objects():
     return load_object_set(
-        OmegaConf.to_container(OmegaConf.load(ROOT / "conf" / "objects" / "everyday.yaml"))
+        OmegaConf.to_container(OmegaConf.load(Path(CONF_DIR) / "objects" / "everyday.yaml"))
     )
 
 

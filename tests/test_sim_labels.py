@@ -10,6 +10,7 @@ from omegaconf import OmegaConf
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
+from vmfcontact import CONF_DIR
 from vmfcontact.sim.gripper import FINGER_Z, FrankaHand, _mesh_dir, execute_grasp, hand_pose
 from vmfcontact.sim.labels import LabelConfig, label_grasps
 from vmfcontact.sim.mesh import load_mesh, sample_surface, signed_distance
@@ -17,7 +18,7 @@ from vmfcontact.sim.objects import load_object_set
 from vmfcontact.sim.pipeline import GenConfig, generate_scene, rebuild_scene
 from vmfcontact.sim.scene import SceneConfig, build_scene
 
-CONF = Path(__file__).resolve().parents[1] / "conf" / "objects"
+CONF = Path(CONF_DIR) / "objects"
 
 
 def small_config() -> GenConfig:

@@ -8,10 +8,11 @@ import pybullet as p
 import pytest
 from omegaconf import OmegaConf
 
+from vmfcontact import CONF_DIR
 from vmfcontact.sim.mesh import MeshError, load_mesh, ray_cast, sample_surface, signed_distance, write_obj
 from vmfcontact.sim.objects import load_object_set, resolve_path, spec_from_urdf
 
-CONF = Path(__file__).resolve().parents[1] / "conf" / "objects"
+CONF = Path(CONF_DIR) / "objects"
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "objects"
 
 

@@ -9,13 +9,14 @@ import pytest
 from omegaconf import OmegaConf
 from scipy.spatial.transform import Rotation
 
+from vmfcontact import CONF_DIR
 from vmfcontact.sim.camera import CameraConfig, back_project, dex_noise, intrinsics, load_egl, look_at, render
 from vmfcontact.sim.mesh import signed_distance
 from vmfcontact.sim.objects import load_object_set
 from vmfcontact.sim.pipeline import GenConfig, generate_scene
 from vmfcontact.sim.scene import SceneConfig, build_scene
 
-CONF = Path(__file__).resolve().parents[1] / "conf" / "objects"
+CONF = Path(CONF_DIR) / "objects"
 
 
 @pytest.fixture(scope="module")

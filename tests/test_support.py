@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
+from vmfcontact import CONF_DIR
 from vmfcontact.geometry.support import Plane, correct_depth_scale, fit_support_plane, height_above
 
 
@@ -55,7 +56,7 @@ def test_generated_views_agree_with_their_ground_truth_after_the_correction():
     from vmfcontact.sim.objects import load_object_set
     from vmfcontact.sim.pipeline import GenConfig, generate_scene
 
-    conf = Path(__file__).resolve().parents[1] / "conf"
+    conf = Path(CONF_DIR)
     objs = load_object_set(OmegaConf.to_container(OmegaConf.load(conf / "objects" / "everyday.yaml")))
     errors = {}
     for corr in (True, False):

@@ -8,12 +8,14 @@ from hydra import compose, initialize_config_dir
 from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 from hydra.core.override_parser.overrides_parser import OverridesParser
 
+from vmfcontact import CONF_DIR
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _jobs(experiment: str) -> list[list[str]]:
     """The job override lists Hydra's basic sweeper makes for ``python train.py -m experiment=<experiment>``."""
-    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):
         cfg = compose("train", overrides=[f"experiment={experiment}"], return_hydra_config=True)
     params = cfg.hydra.sweeper.params
     overrides = OverridesParser.create().parse_overrides([f"{k}={v}" for k, v in params.items()])
@@ -25,7 +27,7 @@ def _jobs(experiment: str) -> list[list[str]]:
 def test_multirun_composes_exactly_the_18_cells(experiment):
     jobs = _jobs(experiment)
     cells = set()
-    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):
         for job in jobs:
             cfg = compose("train", overrides=[f"experiment={experiment}", *job])
             cells.add((cfg.encoder._target_.rsplit(".", 1)[1], cfg.loss.baseline, cfg.recon))
@@ -35,7 +37,7 @@ def test_multirun_composes_exactly_the_18_cells(experiment):
 
 
 def test_slurm_preset_uses_submitit_and_ddp():
-    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):
         cfg = compose("train", overrides=["experiment=ablation_slurm"], return_hydra_config=True)
     assert cfg.hydra.launcher._target_.endswith("SlurmLauncher")
     assert cfg.trainer.strategy == "ddp" and cfg.trainer.devices == cfg.hydra.launcher.tasks_per_node

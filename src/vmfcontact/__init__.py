@@ -1,8 +1,9 @@
 """vmfcontact: uncertainty-aware 6-DoF grasp learning with von Mises-Fisher contact grasps."""
 
-from pathlib import Path as _Path
+from importlib.resources import files as _files
 
 __version__ = "0.1.0"
 
-# the Hydra configs (conf/ at the repository root; the package is installed editable from the checkout)
-CONF_DIR = str(_Path(__file__).resolve().parents[2] / "conf")
+# the Hydra configs ship inside the package (vmfcontact/conf/, package data): found the same way in a
+# checkout, an editable install and a wheel
+CONF_DIR = str(_files("vmfcontact") / "conf")

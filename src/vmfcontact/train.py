@@ -1,6 +1,7 @@
 """Training entry: compose the model from the Hydra config, fit, test, write ``metrics.json``.
 
-``train.py`` at the repository root calls :func:`run`; see ``conf/train.yaml`` for every option.
+``python -m vmfcontact.train <overrides>`` (or ``train.py`` at the repository root) runs :func:`main`, which
+calls :func:`run`; ``vmfcontact/conf/train.yaml`` lists every option.
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ __all__ = [
     "strategy_setup",
     "resume_checkpoint",
     "launch_rank",
+    "main",
     "TrainConfigError",
 ]
 
@@ -411,3 +413,23 @@ def summary(result: dict[str, Any], out_dir: Path) -> str:
     elif (out_dir / "wandb").is_dir():
         lines.append("dashboard:  online wandb run (see the link printed above)")
     return "\n".join(lines)
+
+
+def _cli(cfg: DictConfig) -> None:
+    # expected failures (a bad option, a missing or corrupt scene file or checkpoint, an unwritable run
+    # directory, a diverged loss) end in one line naming the key or file and exit status 1; the ValueErrors
+    # include TrainConfigError, SceneFileError and CheckpointError
+    try:
+        run(cfg)
+    except (OSError, ValueError, FloatingPointError) as e:
+        sys.exit(f"[vmfcontact.train] error: {e}")
+
+
+def main() -> None:
+    """The Hydra CLI: ``python -m vmfcontact.train encoder=pointnext loss=bayes recon=true`` (also the
+    repository's ``train.py``); the task function is module-level so launchers (joblib, submitit) pickle it."""
+    hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="train")(_cli)()
+
+
+if __name__ == "__main__":
+    main()
