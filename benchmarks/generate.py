@@ -13,6 +13,7 @@ import argparse
 import tempfile
 from pathlib import Path
 
+from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from vmfcontact import CONF_DIR
@@ -33,12 +34,13 @@ def main() -> None:
 
     from vmfcontact.generate import run
 
-    base = OmegaConf.load(Path(CONF_DIR) / "generate.yaml")
-    base.pop("defaults")
-    base.pop("hydra", None)
-    base.objects = OmegaConf.load(Path(CONF_DIR) / "objects" / f"{args.objects}.yaml")
-    base.sim.camera.renderer = args.renderer
-    base.sim.scene.layout = args.layout
+    overrides = [
+        f"objects={args.objects}",
+        f"sim.camera.renderer={args.renderer}",
+        f"sim.scene.layout={args.layout}",
+    ]
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):  # python -m vmfcontact.generate <overrides>
+        base = compose("generate", overrides)
     rows = []
     for w in args.workers:
         with tempfile.TemporaryDirectory() as tmp:

@@ -30,8 +30,6 @@ from pathlib import Path
 from vmfcontact.metrics import wilson_interval
 
 ROOT = Path(__file__).resolve().parents[1]
-# the camera of the table2 training data (conf/experiment/table2.yaml: experiment=cpu's data) is the clear CLI's default
-CAMERA: list[str] = []
 CONDITIONS = {  # name: (recon, clear.py overrides)
     "none": ("false", ["sort=score"]),
     "recon": ("true", ["sort=score"]),
@@ -64,12 +62,13 @@ def train(runs: Path, recon: str, extra: list[str]) -> Path:
 
 
 def clear(out: Path, name: str, objects: str, args: argparse.Namespace, policy: list[str]) -> dict:
-    """One clearing run (skipped when its JSON exists)."""
+    """One clearing run (skipped when its JSON exists), with the clear CLI's default camera: that of the
+    table2 training data (experiment=table2 has experiment=cpu's data, conf/sim/default.yaml)."""
     path = out / f"clear_{name.replace(' + ', '_').replace(', ', '_').replace(' ', '_')}_{objects}.json"
     if not path.exists():
         cmd = [sys.executable, "-m", "vmfcontact.clear", *policy, f"objects={objects}", f"scene={args.scene}",
                f"rounds={args.rounds}", f"objects_per_round={args.objects_per_round}", f"seed={args.seed}",
-               f"top_k={args.top_k}", f"min_score={args.min_score}", f"out={path}", "progress=false", *CAMERA]  # fmt: skip
+               f"top_k={args.top_k}", f"min_score={args.min_score}", f"out={path}", "progress=false"]  # fmt: skip
         print("[table2] " + " ".join(cmd[1:]), flush=True)
         subprocess.run(cmd, check=True, cwd=ROOT)
     return json.loads(path.read_text())

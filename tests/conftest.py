@@ -18,21 +18,24 @@ def generator() -> torch.Generator:
     return torch.Generator().manual_seed(0)
 
 
-SMOKE_SIM = [
-    "sim.camera.width=320", "sim.camera.height=240", "sim.camera.fx=270", "sim.camera.fy=270",
-    "sim.labels.pairs_per_object=8", "sim.labels.gt_points=4000", "sim.scene.max_objects=4",
-]  # fmt: skip
+def sim_config(option: str = "small") -> dict:
+    """``conf/sim/<option>.yaml`` as the generator composes it (``python -m vmfcontact.generate sim=<option>``)."""
+    from vmfcontact.data.datamodule import sim_settings
+
+    return sim_settings(option)
 
 
 @pytest.fixture(scope="session")
 def smoke_data(tmp_path_factory):
-    """Small real datasets made by the pybullet generator: ``{"id": dir (8 scenes), "ood": dir (2 scenes)}``."""
+    """Small real datasets made by the pybullet generator (``sim=small``, the smoke preset's):
+    ``{"id": dir (8 scenes), "ood": dir (2 scenes)}``."""
     from vmfcontact.data.datamodule import ensure_dataset
 
     root = tmp_path_factory.mktemp("scenes")
+    sim = sim_config("small")
     return {
-        "id": ensure_dataset(root / "everyday", 8, "everyday", 0, SMOKE_SIM),
-        "ood": ensure_dataset(root / "blobs", 2, "blobs", 1, SMOKE_SIM),
+        "id": ensure_dataset(root / "everyday", 8, "everyday", 0, sim),
+        "ood": ensure_dataset(root / "blobs", 2, "blobs", 1, sim),
     }
 
 

@@ -9,6 +9,7 @@ import numpy as np
 import pybullet as p
 import pytest
 import torch
+from conftest import sim_config
 from test_train import ROOT
 
 from vmfcontact import CONF_DIR
@@ -19,7 +20,7 @@ from vmfcontact.sim.objects import load_object_set
 from vmfcontact.sim.pipeline import GenConfig
 from vmfcontact.sim.scene import add_floor, new_client
 
-SMOKE_CAMERA = {"width": 320, "height": 240, "fx": 270.0, "fy": 270.0}
+SMALL_CAMERA = sim_config("small")["camera"]  # conf/sim/small.yaml's 320 x 240 camera
 
 
 def test_pose_to_contact_to_pose_round_trip():
@@ -99,8 +100,18 @@ def everyday():
 def _cfg(n=3):
     return ClearingConfig(
         objects_per_round=n,
-        sim=GenConfig.from_dict({"camera": SMOKE_CAMERA, "labels": {"pairs_per_object": 8}}),
+        sim=GenConfig.from_dict({"camera": SMALL_CAMERA, "labels": {"pairs_per_object": 8}}),
     )
+
+
+def test_clearing_config_keeps_the_sim_settings_it_is_given():
+    sim = GenConfig.from_dict({"camera": SMALL_CAMERA, "scene": {"min_objects": 2, "max_objects": 6}})
+    cfg = ClearingConfig(objects_per_round=3, sim=sim)
+    assert cfg.sim is sim
+    assert (sim.scene.min_objects, sim.scene.max_objects) == (2, 6)
+    rounds = cfg.round_sim()  # every round's scene has objects_per_round objects
+    assert (rounds.scene.min_objects, rounds.scene.max_objects) == (3, 3)
+    assert rounds.camera == sim.camera
 
 
 def _check_protocol(res, cfg):
@@ -156,9 +167,8 @@ def test_rounds_are_reproducible_from_the_seed(everyday, smoke_ckpt):
 
 def test_cli_writes_json_and_frames_and_rejects_bad_options(tmp_path):
     out, gif = tmp_path / "clear.json", tmp_path / "round.png"
-    cam = [f"sim.camera.{k}={v}" for k, v in SMOKE_CAMERA.items()]
     cmd = [sys.executable, "-m", "vmfcontact.clear", "policy=oracle", "rounds=1", "objects_per_round=2", "scene=packed",
-           f"out={out}", f"frames={gif}", "sim.labels.pairs_per_object=8", *cam]  # fmt: skip
+           f"out={out}", f"frames={gif}", "sim=small"]  # fmt: skip
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr[-2000:]
     res = json.loads(out.read_text())

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import shutil
 import time
 from pathlib import Path
 
 import pytest
 import torch
+from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
@@ -15,48 +17,52 @@ from vmfcontact.nn.encoders import EncoderOutput, PointNet2Encoder, PointNeXtEnc
 from vmfcontact.ops import gather_points
 
 CONF = Path(CONF_DIR) / "encoder"
-TINY_ATTENTION = {"num_layers": 1, "num_heads": 2}
+# the encoders at scale=tiny, as train.py composes them (conf/encoder_scale/<encoder>_tiny.yaml), and the
+# settings each test case adds on top
 TINY = {
-    "pointnet2": {
-        "num_contacts": 256,
-        "out_dim": 24,
-        "npoints": [64, 16],
-        "nsamples": [[8, 16, 16], [16, 16, 16], [16, 16, 16]],
-        "width_multiplier": 0.125,
-        "attention_args": TINY_ATTENTION,
-    },
-    "pointnext": {
-        "num_contacts": 256,
-        "out_dim": 24,
-        "width": 8,
-        "nsample": 16,
-        "attention_args": TINY_ATTENTION,
-    },
-    "pointnext_s": {
-        "num_contacts": 256,
-        "out_dim": 24,
-        "variant": "s",
-        "width": 8,
-        "nsample": 16,
-        "attention_args": TINY_ATTENTION,
-    },
-    "spotr": {
-        "num_contacts": 256,
-        "out_dim": 24,
-        "width": 8,
-        "blocks": [2, 2, 2, 2],
-        "nsample": 16,
-        "attention_args": TINY_ATTENTION,
-    },
+    "pointnet2": ("pointnet2", {}),
+    "pointnext": ("pointnext", {"variant": "b"}),  # the tiny PointNeXt is an S; B's blocks too
+    "pointnext_s": ("pointnext", {}),
+    "spotr": ("spotr", {}),
 }
 CLASSES = {"pointnet2": PointNet2Encoder, "pointnext": PointNeXtEncoder, "spotr": SPoTrEncoder}
 
 
+def tiny_config(encoder: str):
+    """``encoder=<encoder> scale=tiny``'s encoder config."""
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):
+        return compose("train", [f"encoder={encoder}", "scale=tiny"]).encoder
+
+
 def build(name: str, **extra):
-    cfg = OmegaConf.load(CONF / f"{name.split('_')[0]}.yaml")
-    cfg = OmegaConf.merge(cfg, TINY[name], extra)
+    encoder, case = TINY[name]
+    cfg = OmegaConf.merge(tiny_config(encoder), case, extra)
     torch.manual_seed(0)
     return instantiate(cfg)
+
+
+def test_every_encoder_has_a_tiny_and_a_paper_scale():
+    names = sorted(p.stem for p in CONF.glob("*.yaml"))
+    scales = Path(CONF_DIR) / "encoder_scale"
+    assert names == sorted(CLASSES)
+    for name in names:
+        assert (scales / f"{name}_tiny.yaml").is_file()
+        assert (scales / f"{name}_paper.yaml").is_file()
+
+
+def test_an_encoder_without_a_tiny_form_is_a_composition_error(tmp_path):
+    """A new encoder that has no conf/encoder_scale/<encoder>_tiny.yaml fails at compose time under
+    scale=tiny (it does not silently run at paper size)."""
+    from hydra.errors import MissingConfigException
+
+    conf = tmp_path / "conf"
+    shutil.copytree(CONF_DIR, conf)
+    shutil.copy(conf / "encoder" / "pointnext.yaml", conf / "encoder" / "newnet.yaml")
+    shutil.copy(conf / "encoder_scale" / "pointnext_paper.yaml", conf / "encoder_scale" / "newnet_paper.yaml")
+    with initialize_config_dir(str(conf), version_base="1.3"):
+        assert compose("train", ["encoder=newnet"]).encoder.num_contacts == 2000
+        with pytest.raises(MissingConfigException, match="newnet_tiny"):
+            compose("train", ["encoder=newnet", "scale=tiny"])
 
 
 def _scene(generator: torch.Generator, b: int = 2, n: int = 2048) -> torch.Tensor:

@@ -19,11 +19,23 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
     monkeypatch.setenv("VMFCONTACT_QUICKSTART_DIR", str(tmp_path / "work"))
     monkeypatch.setenv("MPLBACKEND", "Agg")
     nb = nbformat.read(path, as_version=4)
+    # allow_errors: every cell runs and an error is reported below with its cell (execute() would raise first)
     NotebookClient(
-        nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+        nb,
+        timeout=900,
+        kernel_name="python3",
+        allow_errors=True,
+        resources={"metadata": {"path": str(tmp_path)}},
     ).execute()
+    errors = [
+        (i, o.get("ename"), o.get("evalue"))
+        for i, c in enumerate(nb.cells)
+        if c.cell_type == "code"
+        for o in c.get("outputs", [])
+        if o.output_type == "error"
+    ]
+    assert errors == []
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
-    assert not [o for o in outputs if o.output_type == "error"]
     if path.name == "quickstart.ipynb":
         text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
         images = [o for o in outputs if o.output_type == "display_data" and "image/png" in o.get("data", {})]

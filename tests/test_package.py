@@ -80,3 +80,14 @@ def test_hydra_clis_compose_their_configs_from_another_folder(installed, args, e
 def test_key_value_clis_start_from_another_folder(installed, module, expect):
     r = _run(["-m", module], installed)
     assert expect in r.stdout + r.stderr
+
+
+def test_generate_makes_a_small_scene_from_another_folder(installed):
+    _, elsewhere, _ = installed
+    r = _run(
+        ["-m", "vmfcontact.generate", "out_dir=scenes", "num_scenes=1", "sim=small", "progress=false"],
+        installed,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "done: 1 scene(s) generated" in r.stdout
+    assert (elsewhere / "scenes" / "scene_000000_v00.npz").is_file()

@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 import pytest
+from conftest import sim_config
 from omegaconf import OmegaConf
 from scipy.spatial.transform import Rotation
 
@@ -64,7 +65,7 @@ def _view_errors(objects, data):
 
 def _cfg(noise: str, renderer: str = "tiny") -> GenConfig:
     cfg = GenConfig()
-    cfg.camera.width, cfg.camera.height, cfg.camera.fx, cfg.camera.fy = 320, 240, 270.0, 270.0
+    cfg.camera = GenConfig.from_dict({"camera": sim_config("small")["camera"]}).camera  # 320 x 240
     cfg.camera.noise, cfg.camera.renderer = noise, renderer
     cfg.scene.min_objects = cfg.scene.max_objects = 3
     cfg.labels.pairs_per_object = 2

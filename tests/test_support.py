@@ -3,6 +3,7 @@ the generator's views agreeing with their world-frame ground truth after the cor
 
 import numpy as np
 import pytest
+from conftest import sim_config
 from omegaconf import OmegaConf
 
 from vmfcontact import CONF_DIR
@@ -60,8 +61,7 @@ def test_generated_views_agree_with_their_ground_truth_after_the_correction():
     objs = load_object_set(OmegaConf.to_container(OmegaConf.load(conf / "objects" / "everyday.yaml")))
     errors = {}
     for corr in (True, False):
-        cfg = GenConfig.from_dict(OmegaConf.to_container(OmegaConf.load(conf / "sim" / "default.yaml")))
-        cfg.camera.width, cfg.camera.height, cfg.camera.fx, cfg.camera.fy = 320, 240, 270.0, 270.0
+        cfg = GenConfig.from_dict({**sim_config("default"), "camera": sim_config("small")["camera"]})
         cfg.labels.pairs_per_object, cfg.labels.gt_points, cfg.depth_correction = 1, 8000, corr
         med = []
         for i in range(3):

@@ -2,14 +2,14 @@
 # Groups mirror the code: conf/<group>/<option>.yaml instantiates with _target_.
 defaults:
   - encoder: pointnext     # pointnet2 | pointnext | spotr
-  - scale: paper           # paper | tiny (applies conf/encoder_scale/<encoder>_tiny.yaml)
-  - optional encoder_scale@encoder: ${encoder}_${scale}
   - loss: bayes            # cosine | nll | bayes
   - flow: autoregressive   # the density flow (loss=bayes only): autoregressive | coupling | radial | residual | residual_truncated
   - data: scenes
   - logger: wandb          # wandb (offline unless logged in) | csv | none
   - trainer: cpu           # cpu | gpu | ddp
   - _self_
+  - scale: paper           # paper | tiny: conf/scale/<scale>.yaml (heads, flow, folding, data) on top of the above
+  - encoder_scale@encoder: ${encoder}_${scale}   # and conf/encoder_scale/<encoder>_<scale>.yaml (required)
   - experiment: null       # e.g. experiment=smoke
 
 recon: false               # FoldingNet reconstruction head (a plain boolean: recon=true, recon=false,true)

@@ -23,10 +23,10 @@ workers. Evaluation items use ``(sample_seed, index)``: the same points every ep
 from __future__ import annotations
 
 import math
-import subprocess
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import lightning as L
 import numpy as np
@@ -43,6 +43,8 @@ __all__ = [
     "collate_scenes",
     "scene_files",
     "ensure_dataset",
+    "sim_settings",
+    "check_generate_config",
     "check_scene_files",
 ]
 
@@ -159,19 +161,86 @@ class ResumableSampler(DistributedSampler):
             yield (int(i), epoch)
 
 
+GENERATE_KEYS = ("num_scenes", "objects", "seed", "ood_num_scenes", "ood_objects", "workers", "sim")
+
+
+def sim_settings(option: str = "default") -> dict[str, Any]:
+    """``conf/sim/<option>.yaml`` composed (its defaults list applied), as the generator's ``sim=<option>``
+    gives it: a plain dict for :func:`ensure_dataset` or ``GenConfig.from_dict``."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from omegaconf import OmegaConf
+
+    from vmfcontact import CONF_DIR
+
+    if GlobalHydra.instance().is_initialized():  # inside a Hydra app (its search path has CONF_DIR)
+        cfg = compose("generate", [f"sim={option}"])
+    else:
+        with initialize_config_dir(CONF_DIR, version_base="1.3"):
+            cfg = compose("generate", [f"sim={option}"])
+    return OmegaConf.to_container(cfg.sim, resolve=True)
+
+
 def ensure_dataset(
-    directory: str | Path, num_scenes: int, objects: str, seed: int, extra: Sequence[str] = ()
+    directory: str | Path,
+    num_scenes: int,
+    objects: str | Mapping[str, Any],
+    seed: int,
+    sim: str | Mapping[str, Any] | None = None,
+    workers: int = 1,
 ) -> Path:
-    """Generate ``num_scenes`` scenes into ``directory`` with the generator CLI unless they exist (resumable)."""
+    """Generate ``num_scenes`` scenes into ``directory`` (``vmfcontact.generate.run``) unless they exist
+    (resumable). ``objects``: a set's name (``conf/objects/<name>.yaml``) or its config; ``sim``: an option of
+    ``conf/sim`` (e.g. ``"small"``) or simulation settings as :func:`sim_settings` gives them (keys left out
+    take the ``GenConfig`` defaults, which are ``conf/sim/default.yaml``'s)."""
     d = Path(directory)
     have = {_scene_index(p) for p in d.glob("scene_*.npz")} if d.is_dir() else set()
     if len(have) >= num_scenes:
         return d
-    cmd = [sys.executable, "-m", "vmfcontact.generate", f"out_dir={d}", f"num_scenes={num_scenes}",
-           f"objects={objects}", f"seed={seed}", "progress=false", *extra]  # fmt: skip
-    print(f"[vmfcontact] generating {num_scenes} scenes into {d}: {' '.join(cmd[1:])}", flush=True)
-    subprocess.run(cmd, check=True)
+    from vmfcontact import CONF_DIR
+    from vmfcontact.generate import run
+    from vmfcontact.sim.pipeline import GenConfig
+
+    if isinstance(objects, str):
+        from omegaconf import OmegaConf
+
+        name = objects
+        objects = OmegaConf.to_container(
+            OmegaConf.load(Path(CONF_DIR, "objects", f"{name}.yaml")), resolve=True
+        )
+    else:
+        name = objects.get("name", "objects")
+    if isinstance(sim, str):
+        sim = sim_settings(sim)
+    print(f"[vmfcontact] generating {num_scenes} scenes of {name} into {d} (seed {seed})", flush=True)
+    run({"objects": dict(objects), "out_dir": str(d), "num_scenes": int(num_scenes), "start_index": 0,
+         "seed": int(seed), "workers": int(workers), "validate": None, "compress": False, "progress": False,
+         "sim": GenConfig.from_dict(dict(sim or {})).to_dict()})  # fmt: skip
     return d
+
+
+def check_generate_config(generate: Mapping[str, Any]) -> dict[str, Any]:
+    """``data.generate`` checked before any work: known keys, the set names, the simulation settings
+    (``GenConfig``); ``ValueError`` naming the key."""
+    g = dict(generate)
+    unknown = sorted(set(g) - set(GENERATE_KEYS))
+    if unknown:
+        raise ValueError(f"unknown option(s) data.generate.{unknown}; allowed: {list(GENERATE_KEYS)}")
+    for key in ("num_scenes", "objects"):
+        if g.get(key) is None:
+            raise ValueError(f"data.generate.{key} is not set")
+    from vmfcontact import CONF_DIR
+    from vmfcontact.sim.pipeline import GenConfig
+
+    for key in ("objects", "ood_objects"):
+        v = g.get(key)
+        if isinstance(v, str) and not Path(CONF_DIR, "objects", f"{v}.yaml").is_file():
+            raise ValueError(f"data.generate.{key}={v}: no object set conf/objects/{v}.yaml")
+    try:
+        GenConfig.from_dict(dict(g.get("sim") or {}))
+    except (TypeError, ValueError) as e:
+        raise ValueError(str(e).replace("sim.", "data.generate.sim.", 1)) from e
+    return g
 
 
 def _world() -> tuple[int, int]:
@@ -312,8 +381,9 @@ class SceneDataModule(L.LightningDataModule):
     """Train/val/test splits by scene of ``data_dir``, plus an optional OOD test set from ``ood_dir``.
 
     ``test_dataloader`` returns ``[in-distribution, out-of-distribution]`` loaders (the second only when
-    ``ood_dir`` is set). ``generate`` (a dict: ``num_scenes``, ``objects``, ``seed``, ``ood_objects``,
-    ``extra``) makes missing data on the fly with the generator CLI (used by ``experiment=smoke``).
+    ``ood_dir`` is set). ``generate`` (a dict: ``num_scenes``, ``objects``, ``seed``, ``ood_num_scenes``,
+    ``ood_objects``, ``workers``, ``sim``: the simulation settings, checked here) makes missing data on the fly
+    with :func:`ensure_dataset` (used by ``experiment=smoke``).
     ``sample_seed``: reproducible, resumable sampling (see the module docstring; None: torch's global RNG and a
     shuffling loader). Scene files of the splits a stage uses are loaded once up front: a bad one raises
     (``on_bad_file=raise``) or is skipped with a warning naming it (``skip``).
@@ -362,7 +432,7 @@ class SceneDataModule(L.LightningDataModule):
         self.num_points, self.num_gt_points, self.batch_size = num_points, num_gt_points, batch_size
         self.val_fraction, self.test_fraction = val_fraction, test_fraction
         self.num_workers, self.rotate, self.jitter, self.split_seed = num_workers, rotate, jitter, split_seed
-        self.generate = dict(generate) if generate else None
+        self.generate = check_generate_config(generate) if generate else None
         self.min_height, self.cache_scenes = min_height, cache_scenes
         self.splits: dict[str, list[Path]] = {}
 
@@ -370,16 +440,11 @@ class SceneDataModule(L.LightningDataModule):
         if not self.generate:
             return
         g = self.generate
-        extra = list(g.get("extra", []))
-        ensure_dataset(self.data_dir, g["num_scenes"], g["objects"], g.get("seed", 0), extra)
+        seed, sim, workers = g.get("seed", 0), g.get("sim"), g.get("workers", 1)
+        ensure_dataset(self.data_dir, g["num_scenes"], g["objects"], seed, sim, workers)
         if self.ood_dir and g.get("ood_objects"):
-            ensure_dataset(
-                self.ood_dir,
-                g.get("ood_num_scenes", g["num_scenes"]),
-                g["ood_objects"],
-                g.get("seed", 0) + 1,
-                extra,
-            )
+            n = g.get("ood_num_scenes") or g["num_scenes"]
+            ensure_dataset(self.ood_dir, n, g["ood_objects"], seed + 1, sim, workers)
 
     def setup(self, stage: str | None = None) -> None:
         files = scene_files(self.data_dir)

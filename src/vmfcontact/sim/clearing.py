@@ -16,7 +16,7 @@ views and the policy), and every round runs in its own fresh client.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
@@ -40,7 +40,8 @@ __all__ = [
 
 @dataclass
 class ClearingConfig:
-    """Protocol options (lengths in metres). ``sim`` holds the scene, camera and label options."""
+    """Protocol options (lengths in metres). ``sim`` holds the scene, camera and label options, kept as
+    given; every round's scene has ``objects_per_round`` objects (:meth:`round_sim`)."""
 
     objects_per_round: int = 5
     max_consecutive_failures: int = 2
@@ -53,7 +54,11 @@ class ClearingConfig:
     def __post_init__(self) -> None:
         if self.objects_per_round < 1 or self.max_consecutive_failures < 1:
             raise ValueError("objects_per_round and max_consecutive_failures must be >= 1")
-        self.sim.scene.min_objects = self.sim.scene.max_objects = self.objects_per_round
+
+    def round_sim(self) -> GenConfig:
+        """The simulation settings a round uses: ``sim`` with ``objects_per_round`` objects in the scene."""
+        n = self.objects_per_round
+        return replace(self.sim, scene=replace(self.sim.scene, min_objects=n, max_objects=n))
 
 
 @dataclass
@@ -226,7 +231,7 @@ def run_round(
     rng_scene, rng_view, rng_policy = (
         np.random.default_rng(s) for s in np.random.SeedSequence([seed, index]).spawn(3)
     )
-    sim = cfg.sim
+    sim = cfg.round_sim()
     scene = build_scene(objects, sim.scene, rng_scene, egl=sim.camera.renderer != "tiny")
     t0 = time.perf_counter()
     try:
@@ -304,7 +309,7 @@ def run_clearing(
         "success_rate": successes / attempts if attempts else None,
         "clearing_rate": successes / placed if placed else None,
         "outcomes": {k: outcomes.count(k) for k in ("held", "dropped", "collision")},
-        "config": {k: v for k, v in asdict(cfg).items() if k != "sim"}, "sim": cfg.sim.to_dict(),
+        "config": {k: v for k, v in asdict(cfg).items() if k != "sim"}, "sim": cfg.round_sim().to_dict(),
         "seconds": round(time.perf_counter() - t0, 1), "round_records": recs,
     }  # fmt: skip
     if record_round is not None:

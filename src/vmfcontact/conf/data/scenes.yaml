@@ -12,7 +12,8 @@ rotate: true               # random rotation about the vertical
 jitter: 0.001              # m
 split_seed: 0
 min_height: 0.01           # m: sample only points this far above the table (null: all, table included)
-generate: null             # {num_scenes, objects, seed, ood_objects, extra}: make missing data on the fly
+generate: null             # make missing data on the fly: {num_scenes, objects, seed, ood_num_scenes, ood_objects,
+                           # workers, sim} (sim: conf/sim/<option>.yaml, e.g. defaults /sim@data.generate.sim: small)
 sample_seed: ${seed}       # item randomness and training order drawn from (seed, epoch, index): exact resume (null: torch's RNG)
 on_bad_file: raise         # a bad scene file found by the up-front check: raise | skip (with a warning naming it)
 cache_scenes: false        # keep scenes in memory after their first read (per process; ~the files' size): ~9 ms a view less

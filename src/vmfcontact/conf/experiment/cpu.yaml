@@ -7,9 +7,11 @@
 # A small PointNeXt (2048 points above the table -> 256 contact candidates), Bayesian loss with the mean
 # trained by the cosine loss, the autoregressive flow, no reconstruction head.
 defaults:
+  - /sim@data.generate.sim: default   # conf/sim/default.yaml, with the changes under data.generate.sim
   - override /encoder: pointnext
   - override /loss: bayes
   - override /logger: csv
+  - _self_
 
 recon: false
 max_steps: 7500
@@ -56,7 +58,11 @@ data:
     objects: everyday
     ood_objects: blobs
     seed: 0
-    extra: ["sim.num_views=2", "sim.scene.min_objects=2", "workers=2"]
+    workers: 2
+    sim:
+      num_views: 2
+      scene:
+        min_objects: 2
 
 trainer:
   log_every_n_steps: 50

@@ -17,7 +17,8 @@ data:
   generate:
     num_scenes: 24
     ood_num_scenes: 4
-    extra: ["sim.scene.min_objects=2", "workers=2"]
+    sim:
+      num_views: 1           # experiment=cpu's 2-5 objects a scene, one view each
 
 clearing:
   rounds: 4
