@@ -12,8 +12,10 @@ demo: setup
 	$(PY) -m vmfcontact.selfcheck
 	$(PY) train.py experiment=demo
 
-## test: set up, then run the whole test suite
+## test: set up, then check the format and lint (ruff) and run the whole test suite
 test: setup
+	$(PY) -m ruff format --check .
+	$(PY) -m ruff check .
 	$(PY) -m pytest
 
 selfcheck: setup

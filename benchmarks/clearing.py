@@ -27,8 +27,19 @@ def run(out: Path, policy: str, objects: str, layout: str, args: argparse.Namesp
     path = out / f"clear_{policy}_{objects}_{layout}.json"
     if not path.exists():
         how = [f"ckpt={args.ckpt}"] if policy == "model" else [f"policy={policy}"]
-        cmd = [sys.executable, "-m", "vmfcontact.clear", *how, f"objects={objects}", f"scene={layout}",
-               f"rounds={args.rounds}", f"seed={args.seed}", f"out={path}", "progress=false", *args.extra]  # fmt: skip
+        cmd = [
+            sys.executable,
+            "-m",
+            "vmfcontact.clear",
+            *how,
+            f"objects={objects}",
+            f"scene={layout}",
+            f"rounds={args.rounds}",
+            f"seed={args.seed}",
+            f"out={path}",
+            "progress=false",
+            *args.extra,
+        ]
         print("[clearing] " + " ".join(cmd[1:]), flush=True)
         subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
     return json.loads(path.read_text())
@@ -56,16 +67,22 @@ def main() -> None:
     if "model" in args.policies.split(",") and not args.ckpt:
         ap.error("--ckpt is needed for policy model")
     args.out.mkdir(parents=True, exist_ok=True)
-    lines = [f"Clearing, {args.rounds} rounds x 5 objects, seed {args.seed}; rates in % with 95% Wilson intervals\n",
-             "| objects | layout | policy | success % | clearing % | attempts | held / dropped / collision |",
-             "|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        f"Clearing, {args.rounds} rounds x 5 objects, seed {args.seed}; rates in % with 95% Wilson "
+        "intervals\n",
+        "| objects | layout | policy | success % | clearing % | attempts | held / dropped / collision |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for setting in args.settings.split(","):
         objects, layout = setting.split(":")
         for policy in args.policies.split(","):
             r = run(args.out, policy, objects, layout, args)
             o = r["outcomes"]
-            lines.append(f"| {objects} | {layout} | {r['policy']} | {rate(r['successes'], r['attempts'])} | "
-                         f"{rate(r['cleared'], r['placed'])} | {r['attempts']} | {o['held']} / {o['dropped']} / {o['collision']} |")  # fmt: skip
+            lines.append(
+                f"| {objects} | {layout} | {r['policy']} | {rate(r['successes'], r['attempts'])} | "
+                f"{rate(r['cleared'], r['placed'])} | {r['attempts']} | {o['held']} / {o['dropped']} / "
+                f"{o['collision']} |"
+            )
     table = "\n".join(lines)
     (args.out / "table.md").write_text(table + "\n")
     print(table)

@@ -32,12 +32,12 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ops import round_robin, table  # noqa: E402
+from ops import round_robin, table
 
 from vmfcontact import CONF_DIR
-from vmfcontact.geometry import contact_grasp_to_pose  # noqa: E402
-from vmfcontact.geometry.collision import swept_hand_collisions, swept_hand_collisions_reference  # noqa: E402
-from vmfcontact.predict import GraspPredictor  # noqa: E402
+from vmfcontact.geometry import contact_grasp_to_pose
+from vmfcontact.geometry.collision import swept_hand_collisions, swept_hand_collisions_reference
+from vmfcontact.predict import GraspPredictor
 
 ROOT = Path(__file__).resolve().parents[1]
 CLEARANCE = 0.05  # m
@@ -65,8 +65,13 @@ def tiny_predictor(num_contacts: int) -> GraspPredictor:
     """A randomly initialised tiny model (the smoke preset's widths) behind ``GraspPredictor``."""
     from vmfcontact.train import build_model, compose_config
 
-    overrides = ["experiment=smoke", "encoder=pointnext", "loss=bayes", "logger=none",
-                 f"encoder.num_contacts={num_contacts}"]  # fmt: skip
+    overrides = [
+        "experiment=smoke",
+        "encoder=pointnext",
+        "loss=bayes",
+        "logger=none",
+        f"encoder.num_contacts={num_contacts}",
+    ]
     cfg = compose_config(overrides, tempfile.mkdtemp(prefix="vmfcontact-bench-"))
     torch.manual_seed(0)
     model, _ = build_model(cfg)
@@ -93,16 +98,20 @@ def main() -> None:
     t0 = time.perf_counter()
     scene, source = load_scene_cloud(args.scene)
     pts, eye = np.asarray(scene.points, dtype=np.float64), scene.camera_pose[:3, 3]
-    print(f"cloud: {len(pts)} points ({source}); torch {torch.__version__}, {args.threads} thread(s), "
-          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")  # fmt: skip
+    print(
+        f"cloud: {len(pts)} points ({source}); torch {torch.__version__}, {args.threads} thread(s), "
+        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
+    )
     rng = np.random.default_rng(0)
     rows = []
     for g in args.grasps:
         pred = tiny_predictor(g)
         model = pred.predict(pts, viewpoint=eye)
         grasp_sets = {"model": (model.poses, model.widths), "labels": label_grasps(scene, g, rng)}
-        fns = {"predict, normals estimated": lambda: pred.predict(pts, viewpoint=eye),
-               "predict, normals given": lambda: pred.predict(pts, scene.normals)}  # fmt: skip
+        fns = {
+            "predict, normals estimated": lambda: pred.predict(pts, viewpoint=eye),
+            "predict, normals given": lambda: pred.predict(pts, scene.normals),
+        }
         for name, (poses, widths) in grasp_sets.items():
             opening = np.minimum(widths + 0.02, 0.08)  # the simulator's pre-grasp opening
             for label, f in (("fast", swept_hand_collisions), ("reference", swept_hand_collisions_reference)):
@@ -113,13 +122,36 @@ def main() -> None:
         for name in grasp_sets:
             fast, ref, hit = best[f"fast {name}"], best[f"reference {name}"], outs[f"fast {name}"]
             same = "yes" if np.array_equal(hit, outs[f"reference {name}"]) else "NO"
-            rows.append([str(g), name, f"{100 * hit.mean():.0f}%", f"{1e3 * ref:.0f}", f"{1e3 * fast:.1f}",
-                         f"{ref / fast:.0f}x", same, f"{1e3 * est:.0f} / {1e3 * given:.0f}",
-                         f"{100 * fast / est:.1f}% / {100 * fast / given:.1f}%"])  # fmt: skip
-    header = ["G", "grasps", "collide", "reference ms", "fast ms", "reference / fast", "same",
-              "predict ms (normals estimated / given)", "fast / predict"]  # fmt: skip
-    table(f"Swept-hand collision filter: {len(pts)} points, clearance {CLEARANCE} m, margin 0, min_points 1; "
-          f"best of {args.repeats}, {args.threads} thread(s)", header, rows)  # fmt: skip
+            rows.append(
+                [
+                    str(g),
+                    name,
+                    f"{100 * hit.mean():.0f}%",
+                    f"{1e3 * ref:.0f}",
+                    f"{1e3 * fast:.1f}",
+                    f"{ref / fast:.0f}x",
+                    same,
+                    f"{1e3 * est:.0f} / {1e3 * given:.0f}",
+                    f"{100 * fast / est:.1f}% / {100 * fast / given:.1f}%",
+                ]
+            )
+    header = [
+        "G",
+        "grasps",
+        "collide",
+        "reference ms",
+        "fast ms",
+        "reference / fast",
+        "same",
+        "predict ms (normals estimated / given)",
+        "fast / predict",
+    ]
+    table(
+        f"Swept-hand collision filter: {len(pts)} points, clearance {CLEARANCE} m, margin 0, min_points 1; "
+        f"best of {args.repeats}, {args.threads} thread(s)",
+        header,
+        rows,
+    )
     print(f"\ntotal {time.perf_counter() - t0:.0f}s")
 
 

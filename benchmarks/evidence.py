@@ -1,7 +1,9 @@
 """Evidence estimators side by side: what each conf/flow option costs at inference, and what it buys.
 
-    python benchmarks/evidence.py                          # every conf/flow option; batch 1 and 8; ~15 min on 2 CPU threads
-    python benchmarks/evidence.py --quick                  # batch 1, one repeat, one short training: ~2 min (runs; quality not meaningful)
+    python benchmarks/evidence.py                          # every conf/flow option; batch 1 and 8; ~15 min on
+    2 CPU threads
+    python benchmarks/evidence.py --quick                  # batch 1, one repeat, one short training: ~2 min
+    (runs; quality not meaningful)
     python benchmarks/evidence.py --batch 1 8 --options residual coupling --ckpt PATH/last.ckpt
 
 Three tables, each timed round-robin (variants interleaved, best of --repeats), so load from other processes
@@ -148,7 +150,8 @@ def _describe(flow: DensityFlow) -> str:
 def _inference_variants(
     model: VmfContact, flows: dict[str, DensityFlow], xyz: Tensor, normals: Tensor, out: GraspOutput
 ) -> dict[str, Callable[[], object]]:
-    """Table 1's timed calls: deterministic forward, whole model per flow, 5-member ensemble, flow + posterior alone."""
+    """Table 1's timed calls: deterministic forward, whole model per flow, 5-member ensemble, flow + posterior
+    alone."""
 
     def deterministic():
         return model(xyz, normals, use_flow=False, use_folding=False)
@@ -178,8 +181,11 @@ def _inference_variants(
 def table_inference(args) -> dict[str, DensityFlow]:
     cfg = _compose(["encoder=pointnext", "loss=bayes", "recon=false", "logger=none"])
     torch.manual_seed(0)
-    model = VmfContact(hydra.utils.instantiate(cfg.encoder), hydra.utils.instantiate(cfg.model.heads, _convert_="all"),
-                       prior_concentration=cfg.model.prior_concentration).eval()  # fmt: skip
+    model = VmfContact(
+        hydra.utils.instantiate(cfg.encoder),
+        hydra.utils.instantiate(cfg.model.heads, _convert_="all"),
+        prior_concentration=cfg.model.prior_concentration,
+    ).eval()
     flows: dict[str, DensityFlow] = {}
     batch, source = _scene_batch(args.points, max(args.batch))
     with torch.no_grad():
@@ -205,17 +211,24 @@ def table_inference(args) -> dict[str, DensityFlow]:
             best, _ = _timer(variants, args.repeats)
         model.flow = None
         det = best["deterministic"]
-        print(f"\n### 1. Inference, PointNeXt-B, N={args.points} -> N'=2000, C=240, batch {b}, CPU, {args.threads} threads, "
-              f"best of {args.repeats} ({source})")  # fmt: skip
         print(
-            "| variant | evidence | infer s | ratio vs deterministic | flow + posterior alone ms | (deterministic + alone) / deterministic |"
+            f"\n### 1. Inference, PointNeXt-B, N={args.points} -> N'=2000, C=240, batch {b}, CPU, "
+            f"{args.threads} threads, "
+            f"best of {args.repeats} ({source})"
+        )
+        print(
+            "| variant | evidence | infer s | ratio vs deterministic | flow + posterior alone ms | "
+            "(deterministic + alone) / deterministic |"
         )
         print("|---|---|---|---|---|---|")
         print(f"| deterministic (encoder + heads) | none | {det:.3f} | 1.00x | - | - |")
         for opt in args.options:
             a = best[f"alone:{opt}"]
-            print(f"| vMF-Contact, flow={opt} | {_describe(flows[opt])} | {best[opt]:.3f} | {best[opt] / det:.2f}x | "
-                  f"{1000 * a:.1f} | {(det + a) / det:.3f}x |")  # fmt: skip
+            print(
+                f"| vMF-Contact, flow={opt} | {_describe(flows[opt])} | {best[opt]:.3f} | "
+                f"{best[opt] / det:.2f}x | "
+                f"{1000 * a:.1f} | {(det + a) / det:.3f}x |"
+            )
         ens = best["5-member ensemble"]
         print(
             f"| 5-member deterministic ensemble | member spread | {ens:.3f} | {ens / det:.2f}x | - | - |",
@@ -273,22 +286,29 @@ def table_full_dim_residual(args, fitted: DensityFlow | None) -> None:
             errors[(k, p)] = float((fitted.latent_log_prob(sub, "truncated") - exact_sub).abs().mean())
         nf_err = float((fitted.flow.log_prob(sub) - exact_sub).abs().mean())
     ref0, ref1 = best["normflows eval, zero init"], best["normflows eval, fitted"]
-    print(f"\n### 2. Full-dimensional residual flow alone: 2000 x 240 features ({source}, untrained PointNeXt-B), 4 blocks "
-          f"LipschitzMLP [240, 512, 512, 240], 20-GMM; best of {args.repeats_flow}")  # fmt: skip
     print(
-        "| log-det in eval mode | s | speed-up vs normflows (zero init / fitted) | mean abs error vs exact, nats (256 pts) | two calls equal |"
+        f"\n### 2. Full-dimensional residual flow alone: 2000 x 240 features ({source}, untrained "
+        "PointNeXt-B), 4 blocks "
+        f"LipschitzMLP [240, 512, 512, 240], 20-GMM; best of {args.repeats_flow}"
+    )
+    print(
+        "| log-det in eval mode | s | speed-up vs normflows (zero init / fitted) | mean abs error vs exact, "
+        "nats (256 pts) | two calls equal |"
     )
     print("|---|---|---|---|---|")
     print(
-        f"| normflows eval (>= 21 terms, random probe), zero init (the paper's setup) | {ref0:.2f} | 1x / - | - | - |"
+        f"| normflows eval (>= 21 terms, random probe), zero init (the paper's setup) | {ref0:.2f} | 1x / - "
+        "| - | - |"
     )
     print(
-        f"| normflows eval, fitted {args.paper_fit_steps} steps | {ref1:.2f} | - / 1x | {nf_err:.3g} | {same['normflows eval, fitted']} |"
+        f"| normflows eval, fitted {args.paper_fit_steps} steps | {ref1:.2f} | - / 1x | {nf_err:.3g} | "
+        f"{same['normflows eval, fitted']} |"
     )
     for k, p in settings:
         t = best[f"truncated K={k} P={p}"]
         print(
-            f"| truncated series K={k}, P={p}, fitted flow | {t:.3f} | {ref0 / t:.0f}x / {ref1 / t:.0f}x | {errors[(k, p)]:.3g} | {same[f'truncated K={k} P={p}']} |"
+            f"| truncated series K={k}, P={p}, fitted flow | {t:.3f} | {ref0 / t:.0f}x / {ref1 / t:.0f}x | "
+            f"{errors[(k, p)]:.3g} | {same[f'truncated K={k} P={p}']} |"
         )
     fitted.probes, fitted.eval_terms = probe_vectors(fitted.latent_dim, 1, 0), 4
     print(flush=True)
@@ -303,9 +323,22 @@ def _train_smoke_model(args, seed: int) -> Path:
     )
     from vmfcontact.train import run
 
-    cfg = _compose(["experiment=demo", "encoder=pointnext", "loss=bayes", f"recon={str(args.recon).lower()}", f"seed={seed}",
-                    f"max_steps={args.train_steps}", f"pretrain_steps={args.train_steps}", "logger=none", "run_test=false",
-                    "trainer.check_val_every_n_epoch=100000", "+trainer.num_sanity_val_steps=0"], str(out_dir))  # fmt: skip
+    cfg = _compose(
+        [
+            "experiment=demo",
+            "encoder=pointnext",
+            "loss=bayes",
+            f"recon={str(args.recon).lower()}",
+            f"seed={seed}",
+            f"max_steps={args.train_steps}",
+            f"pretrain_steps={args.train_steps}",
+            "logger=none",
+            "run_test=false",
+            "trainer.check_val_every_n_epoch=100000",
+            "+trainer.num_sanity_val_steps=0",
+        ],
+        str(out_dir),
+    )
     t = time.perf_counter()
     run(cfg)
     secs = time.perf_counter() - t
@@ -314,7 +347,8 @@ def _train_smoke_model(args, seed: int) -> Path:
 
 
 def _features(model: VmfContact, files: list[Path], data: dict, passes: int) -> Tensor:
-    """Contact features ``(M, C)`` of the training scenes, ``passes`` augmented draws each (as in training)."""
+    """Contact features ``(M, C)`` of the training scenes, ``passes`` augmented draws each (as in
+    training)."""
     ds = SceneDataset(files, data["num_points"], 1024, rotate=True, jitter=data.get("jitter", 0.001))
     torch.manual_seed(0)
     out = []
@@ -334,18 +368,25 @@ SAME_WEIGHTS = (
 
 
 def _quality_of_encoder(args, ckpt: Path, encoder: int, rows: dict[tuple[str, str], list[dict]]) -> int:
-    """Fit every option's flow (``args.seeds`` seeds) on one checkpoint's frozen features; append to ``rows``."""
+    """Fit every option's flow (``args.seeds`` seeds) on one checkpoint's frozen features; append to
+    ``rows``."""
     from vmfcontact.evaluate import evaluate_split, load_checkpoint, ood_detection
 
     model, objective, cfg, step = load_checkpoint(ckpt)
     data = dict(cfg["data"])
-    dm = SceneDataModule(data["data_dir"], data["ood_dir"], val_fraction=data["val_fraction"],
-                         test_fraction=data["test_fraction"], split_seed=data.get("split_seed", 0))  # fmt: skip
+    dm = SceneDataModule(
+        data["data_dir"],
+        data["ood_dir"],
+        val_fraction=data["val_fraction"],
+        test_fraction=data["test_fraction"],
+        split_seed=data.get("split_seed", 0),
+    )
     dm.setup("test")
     feats = _features(model, dm.splits["train"], data, args.feature_passes)
     n_train = len(dm.splits["train"])
     print(
-        f"[3] encoder {encoder}: {len(feats)} training-split contact features ({n_train} scenes x {args.feature_passes})"
+        f"[3] encoder {encoder}: {len(feats)} training-split contact features ({n_train} scenes x "
+        f"{args.feature_passes})"
     )
 
     def loader(split: str) -> DataLoader:
@@ -363,9 +404,16 @@ def _quality_of_encoder(args, ckpt: Path, encoder: int, rows: dict[tuple[str, st
         (m_id, _, sc_id), (_, _, sc_ood) = res["test"], res["ood"]
         # contacts on object points; the epistemic score is -log m
         ev_id, ev_ood = (-sc.grouped("epistemic")["per_contact"] for sc in (sc_id, sc_ood))
-        return {"encoder": encoder, "ause_ep": m_id["ause_ep"], "ause_al": m_id["ause_al"],
-                "auroc": ood_detection(-ev_id, -ev_ood)["auroc"], "ev_id": float(ev_id.mean()),
-                "ev_ood": float(ev_ood.mean()), "n": (len(ev_id), len(ev_ood)), "log_m": torch.cat([ev_id, ev_ood])}  # fmt: skip
+        return {
+            "encoder": encoder,
+            "ause_ep": m_id["ause_ep"],
+            "ause_al": m_id["ause_al"],
+            "auroc": ood_detection(-ev_id, -ev_ood)["auroc"],
+            "ev_id": float(ev_id.mean()),
+            "ev_ood": float(ev_ood.mean()),
+            "n": (len(ev_id), len(ev_ood)),
+            "log_m": torch.cat([ev_id, ev_ood]),
+        }
 
     for opt in args.options:
         overrides = [
@@ -418,17 +466,28 @@ def table_quality(args) -> None:
         )
 
     n_id, n_ood = next(iter(rows.values()))[0]["n"]
-    print(f"\n### 3. Quality, demo-scale PointNeXt ({len(ckpts)} encoder(s), {'/'.join(map(str, steps))} NLL steps; "
-          f"{n_id} ID / {n_ood} OOD object contacts; flows fitted {args.flow_steps} steps, lr {args.flow_lr}, on frozen "
-          f"features; mean ± sd over encoders x {args.seeds} flow seeds)")  # fmt: skip
-    print("| option | evidence | AUSE ep (deg) | AUSE al (deg) | OOD AUROC (contacts) | AUROC per encoder | mean log m ID | "
-          "mean log m OOD | fit s | mean abs diff of log m vs K=4 P=1 (nats) |")  # fmt: skip
+    print(
+        f"\n### 3. Quality, demo-scale PointNeXt ({len(ckpts)} encoder(s), {'/'.join(map(str, steps))} NLL "
+        "steps; "
+        f"{n_id} ID / {n_ood} OOD object contacts; flows fitted {args.flow_steps} steps, lr {args.flow_lr}, "
+        "on frozen "
+        f"features; mean ± sd over encoders x {args.seeds} flow seeds)"
+    )
+    print(
+        "| option | evidence | AUSE ep (deg) | AUSE al (deg) | OOD AUROC (contacts) | AUROC per encoder | "
+        "mean log m ID | "
+        "mean log m OOD | fit s | mean abs diff of log m vs K=4 P=1 (nats) |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|")
     for (opt, desc), rs in rows.items():
         fit = stat(rs, "fit_s", ".1f") if "fit_s" in rs[0] else "-"
         delta = stat(rs, "delta", ".2f") if "delta" in rs[0] else "-"
-        print(f"| {opt} | {desc} | {stat(rs, 'ause_ep', '.2f')} | {stat(rs, 'ause_al', '.2f')} | {stat(rs, 'auroc', '.3f')} | "
-              f"{per_encoder(rs)} | {stat(rs, 'ev_id', '.2f')} | {stat(rs, 'ev_ood', '.2f')} | {fit} | {delta} |")  # fmt: skip
+        print(
+            f"| {opt} | {desc} | {stat(rs, 'ause_ep', '.2f')} | {stat(rs, 'ause_al', '.2f')} | "
+            f"{stat(rs, 'auroc', '.3f')} | "
+            f"{per_encoder(rs)} | {stat(rs, 'ev_id', '.2f')} | {stat(rs, 'ev_ood', '.2f')} | {fit} | {delta} "
+            "|"
+        )
     print(flush=True)
 
 
@@ -452,8 +511,12 @@ def main() -> None:
     ap.add_argument(
         "--train-steps", type=int, default=1500, help="table 3: NLL steps of each encoder (the demo's)"
     )
-    ap.add_argument("--recon", action=argparse.BooleanOptionalAction, default=True,
-                    help="table 3: train with the reconstruction head (the demo's and the paper's model)")  # fmt: skip
+    ap.add_argument(
+        "--recon",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="table 3: train with the reconstruction head (the demo's and the paper's model)",
+    )
     ap.add_argument(
         "--feature-passes", type=int, default=3, help="table 3: augmented draws of each training scene"
     )

@@ -1,7 +1,9 @@
 """GPU checks that are not training runs (called by benchmarks/gpu_check.sh; one printed line per check).
 
-    python benchmarks/gpu_check.py latency   # inference at B = 1, N = 20000 (PointNeXt-B, Bayesian, paper scale), FPS alone
-    python benchmarks/gpu_check.py memory    # train step (fwd + loss + bwd + AdamW) time and peak memory per encoder at B = 8
+    python benchmarks/gpu_check.py latency   # inference at B = 1, N = 20000 (PointNeXt-B, Bayesian, paper
+    scale), FPS alone
+    python benchmarks/gpu_check.py memory    # train step (fwd + loss + bwd + AdamW) time and peak memory per
+    encoder at B = 8
     python benchmarks/gpu_check.py fps       # the CUDA FPS equals the reference on a random cloud
 
 Times: median of 10 after 3 warm-ups, with ``torch.cuda.synchronize``. Untested until a GPU is lent.
@@ -18,7 +20,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from vmfcontact.train import build_model, compose_config  # noqa: E402
+from vmfcontact.train import build_model, compose_config
 
 
 def _time(fn, repeats: int = 10, warmup: int = 3) -> float:
@@ -50,11 +52,20 @@ def _batch(b: int, n: int, g: int = 300) -> dict[str, torch.Tensor]:
     appr = torch.nn.functional.normalize(
         torch.cross(base, torch.randn(b, g, 3, device=dev, generator=gen), dim=-1), dim=-1
     )
-    return {"points": pts, "normals": nrm, "point_object_ids": torch.zeros(b, n, dtype=torch.long, device=dev),
-            "gt_points": pts[:, :8192], "center": torch.zeros(b, 3, device=dev), "rotation": torch.eye(3, device=dev).expand(b, 3, 3),
-            "scene_index": torch.arange(b, device=dev), "grasp_mask": torch.ones(b, g, dtype=torch.bool, device=dev),
-            "grasp_contacts": pts[:, :g], "grasp_baselines": base, "grasp_approaches": appr,
-            "grasp_widths": torch.full((b, g), 0.04, device=dev)}  # fmt: skip
+    return {
+        "points": pts,
+        "normals": nrm,
+        "point_object_ids": torch.zeros(b, n, dtype=torch.long, device=dev),
+        "gt_points": pts[:, :8192],
+        "center": torch.zeros(b, 3, device=dev),
+        "rotation": torch.eye(3, device=dev).expand(b, 3, 3),
+        "scene_index": torch.arange(b, device=dev),
+        "grasp_mask": torch.ones(b, g, dtype=torch.bool, device=dev),
+        "grasp_contacts": pts[:, :g],
+        "grasp_baselines": base,
+        "grasp_approaches": appr,
+        "grasp_widths": torch.full((b, g), 0.04, device=dev),
+    }
 
 
 def latency(tmp: Path) -> None:
@@ -66,8 +77,12 @@ def latency(tmp: Path) -> None:
     with torch.no_grad():
         t = _time(lambda: model(batch["points"], batch["normals"]))
     f = _time(lambda: farthest_point_sample(batch["points"], 2000))
-    print(f"latency  pointnext-b bayes B=1 N=20000: forward {1000 * t:.1f} ms, FPS 20000->2000 alone {1000 * f:.1f} ms "
-          "(anchor: Contact-GraspNet ~200 ms)", flush=True)  # fmt: skip
+    print(
+        f"latency  pointnext-b bayes B=1 N=20000: forward {1000 * t:.1f} ms, FPS 20000->2000 alone "
+        f"{1000 * f:.1f} ms "
+        "(anchor: Contact-GraspNet ~200 ms)",
+        flush=True,
+    )
 
 
 def memory(tmp: Path) -> None:
@@ -94,7 +109,8 @@ def memory(tmp: Path) -> None:
             )
         except torch.OutOfMemoryError:
             print(
-                f"memory   {encoder:9s} B=8 N=20000 out of memory ({torch.cuda.get_device_properties(0).total_memory / 2**30:.0f} GiB card)",
+                f"memory   {encoder:9s} B=8 N=20000 out of memory "
+                f"({torch.cuda.get_device_properties(0).total_memory / 2**30:.0f} GiB card)",
                 flush=True,
             )
         finally:

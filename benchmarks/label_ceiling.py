@@ -1,6 +1,7 @@
 """The ceiling of a perfect learner: execute the matched training targets at the contact candidates.
 
-    python benchmarks/label_ceiling.py                       # 12 everyday pile scenes, 30 trials per option and scene
+    python benchmarks/label_ceiling.py                       # 12 everyday pile scenes, 30 trials per option
+    and scene
     python benchmarks/label_ceiling.py --scenes 6 --trials 20 --objects blobs
 
 A model trained on targets made by ``vmfcontact.data.targets.match_grasps`` can at best output, at each
@@ -102,30 +103,55 @@ def main() -> None:
         idx = candidates(data, args.num_points, args.contacts, args.min_height, rng)
         c = torch.as_tensor(data.points[idx], dtype=torch.float64)[None]
         inward = -torch.as_tensor(data.normals[idx], dtype=torch.float64)[None]
-        gt = [torch.as_tensor(x, dtype=torch.float64)[None] for x in
-              (data.grasp_contacts, data.grasp_baselines, data.grasp_approaches, data.grasp_widths)]  # fmt: skip
+        gt = [
+            torch.as_tensor(x, dtype=torch.float64)[None]
+            for x in (data.grasp_contacts, data.grasp_baselines, data.grasp_approaches, data.grasp_widths)
+        ]
         mask = torch.ones(1, len(data.grasp_widths), dtype=torch.bool)
         for opt in options:
             t = match_grasps(c, *gt, mask, radius=opt[0], inward=inward, max_angle_deg=opt[1])
             m = np.flatnonzero(t.matched[0].numpy())
             rows[opt]["positives"] += len(m) / args.contacts
             for j in rng.permutation(m)[: args.trials]:
-                rows[opt][trial(data, objects, cfg, c[0, j].numpy(), t.baseline[0, j].numpy(), t.approach[0, j].numpy(),
-                                float(t.width[0, j]))] += 1  # fmt: skip
+                rows[opt][
+                    trial(
+                        data,
+                        objects,
+                        cfg,
+                        c[0, j].numpy(),
+                        t.baseline[0, j].numpy(),
+                        t.approach[0, j].numpy(),
+                        float(t.width[0, j]),
+                    )
+                ] += 1
         for j in rng.permutation(len(data.grasp_widths))[: args.trials]:
-            truth[trial(data, objects, cfg, data.grasp_contacts[j], data.grasp_baselines[j], data.grasp_approaches[j],
-                        float(data.grasp_widths[j]))] += 1  # fmt: skip
+            truth[
+                trial(
+                    data,
+                    objects,
+                    cfg,
+                    data.grasp_contacts[j],
+                    data.grasp_baselines[j],
+                    data.grasp_approaches[j],
+                    float(data.grasp_widths[j]),
+                )
+            ] += 1
         print(f"  scene {i}: {len(data.grasp_widths)} labels, {time.perf_counter() - t0:.0f} s", flush=True)
 
-    print(f"\nPerfect-learner success on {args.objects} piles ({args.scenes} scenes x 5 objects, {args.noise} depth noise, "
-          f"{args.contacts} candidates from {args.num_points} points above {100 * args.min_height:.0f} cm; 95% Wilson intervals)\n")  # fmt: skip
+    print(
+        f"\nPerfect-learner success on {args.objects} piles ({args.scenes} scenes x 5 objects, {args.noise} "
+        "depth noise, "
+        f"{args.contacts} candidates from {args.num_points} points above {100 * args.min_height:.0f} cm; 95% "
+        "Wilson intervals)\n"
+    )
     print("| matching | positives % | trials | success % | dropped / collision |")
     print("|---|---|---|---|---|")
 
     def cells(r: dict) -> str:
         n = r["held"] + r["dropped"] + r["collision"]
         lo, hi = wilson_interval(r["held"], n)
-        return f"{n} | {100 * r['held'] / max(n, 1):.1f} ({100 * lo:.0f}-{100 * hi:.0f}) | {r['dropped']} / {r['collision']}"
+        rate = f"{100 * r['held'] / max(n, 1):.1f} ({100 * lo:.0f}-{100 * hi:.0f})"
+        return f"{n} | {rate} | {r['dropped']} / {r['collision']}"
 
     for (radius, ang), r in rows.items():
         name = f"{1000 * radius:.0f} mm, normal {'off' if ang is None else f'<= {ang:.0f} deg'}"

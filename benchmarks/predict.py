@@ -46,20 +46,30 @@ def main() -> None:
     new_model.load_state_dict(old_model.state_dict())
     kw = dict(num_points=int(cfg.data.num_points), min_height=cfg.data.min_height)
     before, after = base.predict.GraspPredictor(old_model, **kw), GraspPredictor(new_model, **kw)
-    scene = args.scene or sorted(glob.glob(str(ROOT / "data/cache/cpu_everyday/scene_*.npz")) or
-                                 glob.glob("/work/main/data/cache/cpu_everyday/scene_*.npz"))[0]  # fmt: skip
+    scene = (
+        args.scene
+        or sorted(
+            glob.glob(str(ROOT / "data/cache/cpu_everyday/scene_*.npz"))
+            or glob.glob("/work/main/data/cache/cpu_everyday/scene_*.npz")
+        )[0]
+    )
     with np.load(scene) as z:
         points = z["points"].astype(np.float64)
     g_old, g_new = before.predict(points), after.predict(points)  # warm-up, and the outputs compared
     same_index = np.array_equal(g_old.point_index, g_new.point_index)
-    diff = {f: float(np.nanmax(np.abs(getattr(g_old, f) - getattr(g_new, f))))
-            for f in ("contacts", "baselines", "approaches", "widths", "scores", "posterior_kappa")}  # fmt: skip
+    diff = {
+        f: float(np.nanmax(np.abs(getattr(g_old, f) - getattr(g_new, f))))
+        for f in ("contacts", "baselines", "approaches", "widths", "scores", "posterior_kappa")
+    }
     t = _baseline.interleaved(
         {"before": lambda: before.predict(points), "after": lambda: after.predict(points)}, args.rounds
     )
     tb, ta = statistics.median(t["before"]), statistics.median(t["after"])
-    print(f"\npredict: {len(points)} points ({Path(scene).name}) -> {len(g_new)} grasps, PointNeXt-B + Bayesian + recon, "
-          f"{args.threads} thread(s), median of {args.rounds} interleaved rounds")  # fmt: skip
+    print(
+        f"\npredict: {len(points)} points ({Path(scene).name}) -> {len(g_new)} grasps, PointNeXt-B + "
+        "Bayesian + recon, "
+        f"{args.threads} thread(s), median of {args.rounds} interleaved rounds"
+    )
     print("| version | latency s | speed-up |")
     print("|---|---|---|")
     print(f"| before ({args.before}) | {tb:.3f} | 1.00x |")

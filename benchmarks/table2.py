@@ -66,9 +66,21 @@ def clear(out: Path, name: str, objects: str, args: argparse.Namespace, policy: 
     table2 training data (experiment=table2 has experiment=cpu's data, conf/sim/default.yaml)."""
     path = out / f"clear_{name.replace(' + ', '_').replace(', ', '_').replace(' ', '_')}_{objects}.json"
     if not path.exists():
-        cmd = [sys.executable, "-m", "vmfcontact.clear", *policy, f"objects={objects}", f"scene={args.scene}",
-               f"rounds={args.rounds}", f"objects_per_round={args.objects_per_round}", f"seed={args.seed}",
-               f"top_k={args.top_k}", f"min_score={args.min_score}", f"out={path}", "progress=false"]  # fmt: skip
+        cmd = [
+            sys.executable,
+            "-m",
+            "vmfcontact.clear",
+            *policy,
+            f"objects={objects}",
+            f"scene={args.scene}",
+            f"rounds={args.rounds}",
+            f"objects_per_round={args.objects_per_round}",
+            f"seed={args.seed}",
+            f"top_k={args.top_k}",
+            f"min_score={args.min_score}",
+            f"out={path}",
+            "progress=false",
+        ]
         print("[table2] " + " ".join(cmd[1:]), flush=True)
         subprocess.run(cmd, check=True, cwd=ROOT)
     return json.loads(path.read_text())
@@ -84,12 +96,16 @@ def _pct(r: dict, key: str) -> str:
 
 def table(rows: dict[str, dict[str, dict]]) -> str:
     """The paper's layout: condition | success ID, OOD | clearing ID, OOD (percent)."""
-    lines = ["| Condition | Success ID % | Success OOD % | Clearing ID % | Clearing OOD % | attempts ID / OOD |",
-             "|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "| Condition | Success ID % | Success OOD % | Clearing ID % | Clearing OOD % | attempts ID / OOD |",
+        "|---|---|---|---|---|---|",
+    ]
     for name, r in rows.items():
-        lines.append(f"| {name} | {_pct(r['ID'], 'success_rate')} | {_pct(r['OOD'], 'success_rate')} | "
-                     f"{_pct(r['ID'], 'clearing_rate')} | {_pct(r['OOD'], 'clearing_rate')} | "
-                     f"{r['ID']['attempts']} / {r['OOD']['attempts']} |")  # fmt: skip
+        lines.append(
+            f"| {name} | {_pct(r['ID'], 'success_rate')} | {_pct(r['OOD'], 'success_rate')} | "
+            f"{_pct(r['ID'], 'clearing_rate')} | {_pct(r['OOD'], 'clearing_rate')} | "
+            f"{r['ID']['attempts']} / {r['OOD']['attempts']} |"
+        )
     return "\n".join(lines)
 
 
@@ -119,12 +135,23 @@ def main() -> None:
         rows[f"({ref})"] = {k: clear(args.out, ref, s, args, [f"policy={ref}"]) for k, s in SETS.items()}
 
     text = table(rows)
-    head = (f"Simulated Table II: {args.rounds} rounds x {args.objects_per_round} objects ({args.scene}), seed {args.seed}, "
-            f"grasp drawn among the {args.top_k} best (min score {args.min_score}); ID = everyday, OOD = blobs; "
-            "rates in %, 95% Wilson intervals in brackets.")  # fmt: skip
+    head = (
+        f"Simulated Table II: {args.rounds} rounds x {args.objects_per_round} objects ({args.scene}), seed "
+        f"{args.seed}, "
+        f"grasp drawn among the {args.top_k} best (min score {args.min_score}); ID = everyday, OOD = blobs; "
+        "rates in %, 95% Wilson intervals in brackets."
+    )
     (args.out / "table.md").write_text(head + "\n\n" + text + "\n")
-    summary = {name: {k: {m: r[k][m] for m in ("success_rate", "clearing_rate", "attempts", "successes", "placed", "outcomes")}
-                      for k in SETS} for name, r in rows.items()}  # fmt: skip
+    summary = {
+        name: {
+            k: {
+                m: r[k][m]
+                for m in ("success_rate", "clearing_rate", "attempts", "successes", "placed", "outcomes")
+            }
+            for k in SETS
+        }
+        for name, r in rows.items()
+    }
     (args.out / "table.json").write_text(
         json.dumps({"args": {k: str(v) for k, v in vars(args).items()}, "rows": summary}, indent=2)
     )

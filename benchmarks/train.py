@@ -7,7 +7,8 @@ For each encoder (paper-scale config: N = 20000 -> N' = 2000, C = 240, attention
   * train step: forward + losses + backward + AdamW step (flow and reconstruction active), train mode;
   * inference, eval mode, no optimiser:
       - deterministic: encoder + heads only (no flow, no posterior);
-      - vMF-Contact: + flow evidence (the configured conf/flow option; benchmarks/evidence.py compares them) + posterior update;
+      - vMF-Contact: + flow evidence (the configured conf/flow option; benchmarks/evidence.py compares them) +
+      posterior update;
       - 5-member ensemble of the deterministic model (the alternative the paper argues against).
 Ratios are against the deterministic forward of the same encoder. The input is a real generated scene
 (``--scene``, resampled to N points) when one is given or found under data/cache, else a synthetic cloud.
@@ -30,8 +31,18 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def _cfg(encoder: str, batch: int):
     with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose("train", overrides=[f"encoder={encoder}", "loss=bayes", "recon=true", "pretrain_steps=0",
-                                          f"data.batch_size={batch}", "logger=none"], return_hydra_config=True)  # fmt: skip
+        cfg = compose(
+            "train",
+            overrides=[
+                f"encoder={encoder}",
+                "loss=bayes",
+                "recon=true",
+                "pretrain_steps=0",
+                f"data.batch_size={batch}",
+                "logger=none",
+            ],
+            return_hydra_config=True,
+        )
     with open_dict(cfg):
         cfg.hydra.runtime.output_dir = "/tmp/vmfcontact-bench"
     HydraConfig.instance().set_config(cfg)
@@ -52,11 +63,16 @@ def _batch(scene: str | None, n: int, b: int, device: str) -> dict[str, torch.Te
     else:  # synthetic: a box-shaped clutter surface with upward normals, no grasps
         g = torch.Generator().manual_seed(0)
         pts = torch.rand(b, n, 3, generator=g) * torch.tensor([0.3, 0.3, 0.1])
-        batch = {"points": pts, "normals": torch.tensor([0.0, 0.0, 1.0]).expand(b, n, 3).contiguous(),
-                 "gt_points": pts[:, :8192].clone(), "grasp_contacts": pts[:, :16].clone(),
-                 "grasp_baselines": torch.tensor([1.0, 0, 0]).expand(b, 16, 3).contiguous(),
-                 "grasp_approaches": torch.tensor([0, 0, -1.0]).expand(b, 16, 3).contiguous(),
-                 "grasp_widths": torch.full((b, 16), 0.04), "grasp_mask": torch.ones(b, 16, dtype=torch.bool)}  # fmt: skip
+        batch = {
+            "points": pts,
+            "normals": torch.tensor([0.0, 0.0, 1.0]).expand(b, n, 3).contiguous(),
+            "gt_points": pts[:, :8192].clone(),
+            "grasp_contacts": pts[:, :16].clone(),
+            "grasp_baselines": torch.tensor([1.0, 0, 0]).expand(b, 16, 3).contiguous(),
+            "grasp_approaches": torch.tensor([0, 0, -1.0]).expand(b, 16, 3).contiguous(),
+            "grasp_widths": torch.full((b, 16), 0.04),
+            "grasp_mask": torch.ones(b, 16, dtype=torch.bool),
+        }
         source = "synthetic"
     return {k: v.to(device) for k, v in batch.items()}, source
 
@@ -111,27 +127,38 @@ def main() -> None:
         members = [model] * 5  # same weights: the cost of 5 forwards is what matters
 
         with torch.no_grad():
-            t_det = _best(lambda: model(batch["points"], batch["normals"], use_flow=False, use_folding=False),
-                          args.repeats, args.device)  # fmt: skip
+            t_det = _best(
+                lambda: model(batch["points"], batch["normals"], use_flow=False, use_folding=False),
+                args.repeats,
+                args.device,
+            )
             t_full = _best(
                 lambda: model(batch["points"], batch["normals"], use_folding=False), args.repeats, args.device
             )
-            t_ens = _best(lambda: [m(batch["points"], batch["normals"], use_flow=False, use_folding=False) for m in members],
-                          1, args.device)  # fmt: skip
+            t_ens = _best(
+                lambda: [
+                    m(batch["points"], batch["normals"], use_flow=False, use_folding=False) for m in members
+                ],
+                1,
+                args.device,
+            )
         params = sum(p.numel() for p in model.parameters()) / 1e6
         rows.append((enc, params, t_train, t_det, t_full, t_ens))
         print(f"[{enc}] done ({source})", flush=True)
 
     print(
-        f"\nN = {args.points} -> N' = 2000, C = 240, batch {args.batch}, {args.device}, {args.threads} threads, best of {args.repeats}"
+        f"\nN = {args.points} -> N' = 2000, C = 240, batch {args.batch}, {args.device}, {args.threads} "
+        f"threads, best of {args.repeats}"
     )
     print(
-        "| encoder | params (M) | train step s | infer: deterministic s | infer: vMF-Contact s (ratio) | 5-ensemble s (ratio) |"
+        "| encoder | params (M) | train step s | infer: deterministic s | infer: vMF-Contact s (ratio) | "
+        "5-ensemble s (ratio) |"
     )
     print("|---|---|---|---|---|---|")
     for enc, params, tt, td, tf, te in rows:
         print(
-            f"| {enc} | {params:.2f} | {tt:.2f} | {td:.3f} | {tf:.3f} ({tf / td:.2f}x) | {te:.3f} ({te / td:.2f}x) |"
+            f"| {enc} | {params:.2f} | {tt:.2f} | {td:.3f} | {tf:.3f} ({tf / td:.2f}x) | {te:.3f} "
+            f"({te / td:.2f}x) |"
         )
 
 

@@ -8,7 +8,8 @@ One step as Lightning runs it here: next batch from a DataLoader (num_workers 0,
 ``after`` with ``data.cache_scenes``, warmed by one epoch over the ``--files`` scenes: the steady state of a
 run's later epochs), forward + objective, backward, the finite-gradient check, gradient
 clipping at 1.0, the module's optimiser step (AdamW as ``configure_optimizers`` builds it), the flow's
-Lipschitz update. Two phases: ``during`` pre-training (flow and reconstruction off) and ``after`` it (both on).
+Lipschitz update. Two phases: ``during`` pre-training (flow and reconstruction off) and ``after`` it (both
+on).
 ``before`` is the package at ``--before`` (benchmarks/_baseline.py), ``after`` the working tree, with the same
 initial weights; ``--steps`` steps per variant per round, rounds interleaved, median. The losses of both on
 the same first batch are printed (they should agree within float rounding). Validation is not timed.
@@ -31,8 +32,15 @@ def _stepper(pkg, module, files, cfg, cache: bool, seed: int):
     """A function running ``steps`` training steps of ``module`` with its own data loader."""
     dm = pkg.data_datamodule
     extra = {"cache": True} if cache else {}
-    ds = dm.SceneDataset(files, cfg.data.num_points, cfg.data.num_gt_points, rotate=True, jitter=cfg.data.jitter,
-                         min_height=cfg.data.min_height, **extra)  # fmt: skip
+    ds = dm.SceneDataset(
+        files,
+        cfg.data.num_points,
+        cfg.data.num_gt_points,
+        rotate=True,
+        jitter=cfg.data.jitter,
+        min_height=cfg.data.min_height,
+        **extra,
+    )
     g = torch.Generator().manual_seed(seed)
     loader = torch.utils.data.DataLoader(
         ds, batch_size=cfg.data.batch_size, shuffle=True, collate_fn=dm.collate_scenes, generator=g
@@ -122,8 +130,11 @@ def main() -> None:
             {k: float(v.detach()) for k, v in p_new.items()},
         )
         worst = max(abs(po[k] - pn[k]) / max(1e-12, abs(po[k])) for k in po)
-        print(f"[{phase}] loss before {float(l_old):.6f}, after {float(l_new):.6f}; parts {sorted(p_old)}; "
-              f"largest relative difference of a part {worst:.1e}", flush=True)  # fmt: skip
+        print(
+            f"[{phase}] loss before {float(l_old):.6f}, after {float(l_new):.6f}; parts {sorted(p_old)}; "
+            f"largest relative difference of a part {worst:.1e}",
+            flush=True,
+        )
         runs = {
             "before": _stepper(base, mod_old, files, cfg, False, 1),
             "after": _stepper(new_pkg, mod_new, files, cfg, True, 1),
@@ -139,8 +150,11 @@ def main() -> None:
         t = _baseline.interleaved({k: (lambda r=r: r(args.steps)) for k, r in runs.items()}, args.rounds)
         spm = {k: 60 * args.steps / statistics.median(v) for k, v in t.items()}
         rows.append((phase, spm["before"], spm["after"]))
-    print(f"\nexperiment=table2 recon=true (batch {cfg.data.batch_size}, {cfg.data.num_points} -> {cfg.encoder.num_contacts} points), "
-          f"{args.threads} thread(s), {args.steps} steps x {args.rounds} interleaved rounds, median")  # fmt: skip
+    print(
+        f"\nexperiment=table2 recon=true (batch {cfg.data.batch_size}, {cfg.data.num_points} -> "
+        f"{cfg.encoder.num_contacts} points), "
+        f"{args.threads} thread(s), {args.steps} steps x {args.rounds} interleaved rounds, median"
+    )
     print(f"| phase | before ({args.before}) steps/min | after steps/min | speed-up |")
     print("|---|---|---|---|")
     for phase, b, a in rows:

@@ -9,7 +9,8 @@ same concentrations: errors drawn from ``vMF(mu, kappa)`` with this model's kapp
 of 5 draws). A perfectly calibrated likelihood with this spread of kappa closes that much of the gap and no
 more; a higher fraction needs a more discriminative kappa, not a better ranking rule.
 
-**OOD detection.** The flow's evidence can only separate unfamiliar objects if the features it models do. This prints, for the
+**OOD detection.** The flow's evidence can only separate unfamiliar objects if the features it models do. This
+prints, for the
 held-out test scenes of the checkpoint's ``data_dir`` against each OOD folder, the AUROC (OOD positive) per
 contact and per scene (mean over the scene's object contacts) of:
 
@@ -18,7 +19,8 @@ contact and per scene (mean over the scene's object contacts) of:
   training scenes), a non-parametric density estimate (a flow on the same features is not expected to do
   better: it sees the same information through a smoother model). Layers: ``features`` (the
   contact features the heads and the flow see), ``stage<i>`` (the encoder's set-abstraction stages, taken at
-  each contact's nearest stage point), ``surface`` (:func:`vmfcontact.geometry.descriptors.local_shape_descriptor`
+  each contact's nearest stage point), ``surface``
+  (:func:`vmfcontact.geometry.descriptors.local_shape_descriptor`
   of the input cloud: a parameter-free description of the local geometry);
 * ``-log kappa`` (the likelihood's aleatoric concentration) and ``error`` (the true angular error of matched
   contacts: the oracle of "the model finds these objects harder").
@@ -56,8 +58,11 @@ def collect(
     hooks = []
     for i, stage in enumerate(getattr(enc, "stages", [])):
         hooks.append(stage[0].register_forward_hook(lambda m, a, o, i=i: stages.__setitem__(f"p{i}", o[0])))
-        hooks.append(stage[-1].register_forward_hook(
-            lambda m, a, o, i=i: stages.__setitem__(f"f{i}", o[1] if isinstance(o, tuple) else o)))  # fmt: skip
+        hooks.append(
+            stage[-1].register_forward_hook(
+                lambda m, a, o, i=i: stages.__setitem__(f"f{i}", o[1] if isinstance(o, tuple) else o)
+            )
+        )
     torch.manual_seed(seed)
     layers: dict[str, list[Tensor]] = {}
     scores = ContactScores()
@@ -76,8 +81,12 @@ def collect(
             own["flow -log m"] = -out.log_evidence
         scores.add(own, ids)
         on = ids >= 0
-        feats = {"features": out.features,
-                 "surface": local_shape_descriptor(batch["points"], batch["normals"], out.index, (0.005, 0.01, 0.02))}  # fmt: skip
+        feats = {
+            "features": out.features,
+            "surface": local_shape_descriptor(
+                batch["points"], batch["normals"], out.index, (0.005, 0.01, 0.02)
+            ),
+        }
         for i in range(len(stages) // 2):
             _, nearest = knn(stages[f"p{i}"], out.contacts, 1)
             feats[f"stage{i}"] = gather_points(stages[f"f{i}"], nearest[..., 0])
@@ -98,7 +107,8 @@ def sparsification_ceiling(scores: ContactScores, draws: int = 5, seed: int = 0)
     if "flow -log m" in scores.scores:
         rows.insert(1, ("epistemic (-log m)", cat("flow -log m")[ok]))
     print(
-        f"\n### Sparsification, test split ({len(err)} matched object contacts, mean error {float(err.mean()):.1f} deg)\n"
+        f"\n### Sparsification, test split ({len(err)} matched object contacts, mean error "
+        f"{float(err.mean()):.1f} deg)\n"
     )
     print("| ranking | AUSC | AUSE | gap closed |\n|---|---|---|---|")
     for name, u in rows:
@@ -110,7 +120,8 @@ def sparsification_ceiling(scores: ContactScores, draws: int = 5, seed: int = 0)
     gaps = [float(sparsification(e, -kappa)["gap_closed"]) for e in sims]
     mean_sim = float(torch.stack(sims).mean())
     print(
-        f"| calibrated kappa (errors ~ vMF(kappa), mean {mean_sim:.1f} deg) | | | {sum(gaps) / len(gaps):.3f} |"
+        f"| calibrated kappa (errors ~ vMF(kappa), mean {mean_sim:.1f} deg) | | | "
+        f"{sum(gaps) / len(gaps):.3f} |"
     )
 
 
@@ -135,14 +146,21 @@ def main() -> None:
     args = ap.parse_args()
     model, objective, cfg, step = load_checkpoint(args.ckpt)
     dc = dict(cfg["data"])
-    dm = SceneDataModule(args.data_dir or dc["data_dir"], None, val_fraction=dc.get("val_fraction", 0.1),
-                         test_fraction=dc.get("test_fraction", 0.1), split_seed=dc.get("split_seed", 0))  # fmt: skip
+    dm = SceneDataModule(
+        args.data_dir or dc["data_dir"],
+        None,
+        val_fraction=dc.get("val_fraction", 0.1),
+        test_fraction=dc.get("test_fraction", 0.1),
+        split_seed=dc.get("split_seed", 0),
+    )
     dm.setup("fit")
     dm.setup("test")
     ref, _ = collect(model, objective, dm.splits["train"][: args.train], dc)
     test_layers, test_scores = collect(model, objective, dm.splits["test"], dc)
-    print(f"checkpoint {args.ckpt} (step {step}); kNN reference: {args.train} training scene files, "
-          f"{len(ref['features'])} object contacts; test: {len(dm.splits['test'])} files")  # fmt: skip
+    print(
+        f"checkpoint {args.ckpt} (step {step}); kNN reference: {args.train} training scene files, "
+        f"{len(ref['features'])} object contacts; test: {len(dm.splits['test'])} files"
+    )
     sparsification_ceiling(test_scores)
     for s in (test_scores,):
         for name in ("kappa", "total"):
@@ -158,7 +176,8 @@ def main() -> None:
                 scores.scores.setdefault(f"kNN {name} ({ref[name].shape[1]}-d)", []).append(dist)
         # the kNN scores were added as one block each, in the order the contacts were collected
         print(
-            f"\n### {Path(d).name} ({len(files)} files) vs test\n\n| score | AUROC per contact | AUROC per scene |\n|---|---|---|"
+            f"\n### {Path(d).name} ({len(files)} files) vs test\n\n| score | AUROC per contact | AUROC per "
+            "scene |\n|---|---|---|"
         )
         for name in ood_scores.scores:
             det = detect(test_scores, ood_scores, name)

@@ -6,8 +6,8 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("WANDB_MODE", "offline")
 os.environ.setdefault("WANDB_SILENT", "true")
 
-import pytest  # noqa: E402
-import torch  # noqa: E402
+import pytest
+import torch
 
 torch.set_num_threads(int(os.environ.get("VMFCONTACT_TEST_THREADS", "2")))
 
@@ -19,7 +19,8 @@ def generator() -> torch.Generator:
 
 
 def sim_config(option: str = "small") -> dict:
-    """``conf/sim/<option>.yaml`` as the generator composes it (``python -m vmfcontact.generate sim=<option>``)."""
+    """``conf/sim/<option>.yaml`` as the generator composes it (``python -m vmfcontact.generate
+    sim=<option>``)."""
     from vmfcontact.data.datamodule import sim_settings
 
     return sim_settings(option)
@@ -41,13 +42,25 @@ def smoke_data(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def smoke_ckpt(smoke_data, tmp_path_factory):
-    """A checkpoint of the smoke preset (PointNeXt, Bayesian loss, reconstruction, 30 steps) trained on ``smoke_data``."""
+    """A checkpoint of the smoke preset (PointNeXt, Bayesian loss, reconstruction, 30 steps) trained on
+    ``smoke_data``."""
     from test_train import compose_cfg, data_overrides
 
     from vmfcontact.train import run
 
     out = tmp_path_factory.mktemp("smoke_run")
-    cfg = compose_cfg(["experiment=smoke", "encoder=pointnext", "loss=bayes", "recon=true", "logger=none", "run_test=false",
-                       "trainer.check_val_every_n_epoch=100", *data_overrides(smoke_data)], out)  # fmt: skip
+    cfg = compose_cfg(
+        [
+            "experiment=smoke",
+            "encoder=pointnext",
+            "loss=bayes",
+            "recon=true",
+            "logger=none",
+            "run_test=false",
+            "trainer.check_val_every_n_epoch=100",
+            *data_overrides(smoke_data),
+        ],
+        out,
+    )
     run(cfg)
     return out / "checkpoints" / "last.ckpt"

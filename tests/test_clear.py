@@ -139,12 +139,27 @@ def test_oracle_beats_random_and_the_model_completes(everyday, smoke_ckpt):
     cfg = _cfg()
     oracle = _check_protocol(run_clearing(OraclePolicy(), everyday, cfg, rounds=2, seed=0), cfg)
     rand = _check_protocol(run_clearing(RandomPolicy(), everyday, cfg, rounds=2, seed=0), cfg)
-    model = _check_protocol(run_clearing(ModelPolicy(GraspPredictor.from_checkpoint(smoke_ckpt), "uncertainty", min_score=0.0,
-                                                     collision_check=False),
-                                         everyday, cfg, rounds=2, seed=0), cfg)  # fmt: skip
-    print(f"\nclearing (everyday, 2 rounds x 3): oracle {oracle['success_rate']:.2f}/{oracle['clearing_rate']:.2f}, "
-          f"random {rand['success_rate']:.2f}/{rand['clearing_rate']:.2f}, "
-          f"smoke model {model['success_rate']:.2f}/{model['clearing_rate']:.2f} (success/clearing)")  # fmt: skip
+    model = _check_protocol(
+        run_clearing(
+            ModelPolicy(
+                GraspPredictor.from_checkpoint(smoke_ckpt),
+                "uncertainty",
+                min_score=0.0,
+                collision_check=False,
+            ),
+            everyday,
+            cfg,
+            rounds=2,
+            seed=0,
+        ),
+        cfg,
+    )
+    print(
+        "\nclearing (everyday, 2 rounds x 3): oracle "
+        f"{oracle['success_rate']:.2f}/{oracle['clearing_rate']:.2f}, "
+        f"random {rand['success_rate']:.2f}/{rand['clearing_rate']:.2f}, "
+        f"smoke model {model['success_rate']:.2f}/{model['clearing_rate']:.2f} (success/clearing)"
+    )
     assert oracle["success_rate"] > rand["success_rate"] and oracle["clearing_rate"] > rand["clearing_rate"]
     assert oracle["clearing_rate"] >= 0.5
     assert model["attempts"] >= 2 and model["policy"] == "model[uncertainty|top50][no collision check]"
@@ -167,16 +182,30 @@ def test_rounds_are_reproducible_from_the_seed(everyday, smoke_ckpt):
 
 def test_cli_writes_json_and_frames_and_rejects_bad_options(tmp_path):
     out, gif = tmp_path / "clear.json", tmp_path / "round.png"
-    cmd = [sys.executable, "-m", "vmfcontact.clear", "policy=oracle", "rounds=1", "objects_per_round=2", "scene=packed",
-           f"out={out}", f"frames={gif}", "sim=small"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "vmfcontact.clear",
+        "policy=oracle",
+        "rounds=1",
+        "objects_per_round=2",
+        "scene=packed",
+        f"out={out}",
+        f"frames={gif}",
+        "sim=small",
+    ]
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr[-2000:]
     res = json.loads(out.read_text())
     assert res["policy"] == "oracle" and res["layout"] == "packed" and res["rounds"] == 1
     assert "| oracle | everyday | packed | 1 |" in r.stdout
     assert gif.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    for bad, msg in (("policy=greedy", "policy must be one of"), ("scene=heap", "scene must be 'pile' or 'packed'"),
-                     ("sort=entropy", "sort must be one of"), ("colour=red", "colour")):  # fmt: skip
+    for bad, msg in (
+        ("policy=greedy", "policy must be one of"),
+        ("scene=heap", "scene must be 'pile' or 'packed'"),
+        ("sort=entropy", "sort must be one of"),
+        ("colour=red", "colour"),
+    ):
         extra = ["ckpt=missing.ckpt"] if bad.startswith("sort") else []
         r = subprocess.run(
             [sys.executable, "-m", "vmfcontact.clear", "rounds=1", bad, *extra],
@@ -203,8 +232,13 @@ def test_model_policy_ranks_certainty_within_the_score_pool(smoke_ckpt, smoke_da
     scene = load_scene(sorted(smoke_data["id"].glob("scene_*.npz"))[0])
     obs = Observation(scene.points, scene.normals, scene.point_object_ids, scene.camera_pose, scene=None)
     policy = ModelPolicy(pred, "uncertainty", top_k=5, pool=20, collision_check=False)  # the ranking alone
-    g = pred.predict(scene.points, scene.normals, viewpoint=scene.camera_pose[:3, 3], table_height=0.0,
-                     seed=int(np.random.default_rng(0).integers(2**31)))  # the policy's first draw  # fmt: skip
+    g = pred.predict(
+        scene.points,
+        scene.normals,
+        viewpoint=scene.camera_pose[:3, 3],
+        table_height=0.0,
+        seed=int(np.random.default_rng(0).integers(2**31)),
+    )  # the policy's first draw
     pool = g.ranked("score")[:20]
     allowed = {tuple(c) for c in pool.ranked("uncertainty").contacts[:5]}
     everything_best = {tuple(c) for c in g.ranked("uncertainty").contacts[:5]}

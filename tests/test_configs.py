@@ -1,4 +1,5 @@
-"""The configs compose: scale=tiny shrinks every part, the simulation is structured config checked when composed
+"""The configs compose: scale=tiny shrinks every part, the simulation is structured config checked when
+composed
 and instantiated, one trainer base, presets that inherit."""
 
 from pathlib import Path

@@ -1,4 +1,5 @@
-"""DDP on CPU (gloo): metrics pooled over ranks with an empty shard, the non-finite-loss flag, a 2-rank smoke run."""
+"""DDP on CPU (gloo): metrics pooled over ranks with an empty shard, the non-finite-loss flag, a 2-rank smoke
+run."""
 
 import json
 import os
@@ -27,11 +28,19 @@ def _free_port() -> int:
 def _fake_batch(n: int, matched: bool, seed: int):
     g = torch.Generator().manual_seed(seed)
     d = torch.nn.functional.normalize(torch.randn(1, n, 3, generator=g), dim=-1)
-    out = SimpleNamespace(direction=d, width=torch.rand(1, n, generator=g), score=torch.rand(1, n, generator=g),
-                          kappa=torch.rand(1, n, generator=g) + 0.1, log_evidence=torch.randn(1, n, generator=g),
-                          total_uncertainty=torch.rand(1, n, generator=g))  # fmt: skip
-    tg = SimpleNamespace(matched=torch.full((1, n), matched), baseline=torch.nn.functional.normalize(d + 0.3, dim=-1),
-                         width=torch.rand(1, n, generator=g))  # fmt: skip
+    out = SimpleNamespace(
+        direction=d,
+        width=torch.rand(1, n, generator=g),
+        score=torch.rand(1, n, generator=g),
+        kappa=torch.rand(1, n, generator=g) + 0.1,
+        log_evidence=torch.randn(1, n, generator=g),
+        total_uncertainty=torch.rand(1, n, generator=g),
+    )
+    tg = SimpleNamespace(
+        matched=torch.full((1, n), matched),
+        baseline=torch.nn.functional.normalize(d + 0.3, dim=-1),
+        width=torch.rand(1, n, generator=g),
+    )
     return out, tg
 
 
@@ -87,7 +96,8 @@ def test_eval_metrics_pool_over_ranks_with_an_empty_shard():
 
 
 def _without_grasps(src: Path, dst: Path, which: str) -> Path:
-    """A copy of the scene directory ``src`` in which scene file ``which`` has no grasp (no matched contact)."""
+    """A copy of the scene directory ``src`` in which scene file ``which`` has no grasp (no matched
+    contact)."""
     import shutil
 
     import numpy as np
@@ -99,7 +109,8 @@ def _without_grasps(src: Path, dst: Path, which: str) -> Path:
 
 
 def test_ddp_two_gloo_ranks_train_validate_test_and_write_once(smoke_data, tmp_path):
-    """trainer=ddp_cpu: 2 CPU ranks across the pre-training switch (flow and folding join at step 2), the plateau
+    """trainer=ddp_cpu: 2 CPU ranks across the pre-training switch (flow and folding join at step 2), the
+    plateau
     scheduler on the synchronised val/loss, an OOD shard without grasps on rank 1; files written once."""
     ood = sorted(Path(smoke_data["ood"]).glob("scene_*.npz"))
     assert (
@@ -107,13 +118,34 @@ def test_ddp_two_gloo_ranks_train_validate_test_and_write_once(smoke_data, tmp_p
     )  # one scene per rank: rank 1 (the second, DistributedSampler without shuffling) has no grasp
     ood_dir = _without_grasps(Path(smoke_data["ood"]), tmp_path / "ood", ood[1].name)
     run_dir = tmp_path / "run"
-    cmd = [sys.executable, "train.py", "experiment=smoke", "trainer=ddp_cpu", "encoder=pointnext", "loss=bayes",
-           "recon=true", "logger=none", "max_steps=4", "pretrain_steps=2", "optim.scheduler=plateau",
-           "trainer.check_val_every_n_epoch=1", f"data.data_dir={smoke_data['id']}", f"data.ood_dir={ood_dir}",
-           "data.generate=null", f"hydra.run.dir={run_dir}"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "train.py",
+        "experiment=smoke",
+        "trainer=ddp_cpu",
+        "encoder=pointnext",
+        "loss=bayes",
+        "recon=true",
+        "logger=none",
+        "max_steps=4",
+        "pretrain_steps=2",
+        "optim.scheduler=plateau",
+        "trainer.check_val_every_n_epoch=1",
+        f"data.data_dir={smoke_data['id']}",
+        f"data.ood_dir={ood_dir}",
+        "data.generate=null",
+        f"hydra.run.dir={run_dir}",
+    ]
     env = {**os.environ, "OMP_NUM_THREADS": "1", "WANDB_MODE": "offline", "PYTHONPATH": str(ROOT / "src")}
-    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)  # fmt: skip
+    proc = subprocess.Popen(
+        cmd,
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
     try:
         log, _ = proc.communicate(timeout=300)
     except subprocess.TimeoutExpired:

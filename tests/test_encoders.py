@@ -206,8 +206,15 @@ def test_eval_batch_norm_folded_into_the_linear_layer_matches_the_unfolded_layer
 
     def reference(x):
         y = torch.nn.functional.linear(x.reshape(-1, x.shape[-1]), layer.linear.weight, layer.linear.bias)
-        y = torch.nn.functional.batch_norm(y, layer.norm.running_mean, layer.norm.running_var, layer.norm.weight,
-                                           layer.norm.bias, training=False, eps=layer.norm.eps)  # fmt: skip
+        y = torch.nn.functional.batch_norm(
+            y,
+            layer.norm.running_mean,
+            layer.norm.running_var,
+            layer.norm.weight,
+            layer.norm.bias,
+            training=False,
+            eps=layer.norm.eps,
+        )
         return torch.relu(y).reshape(*x.shape[:-1], 16)
 
     x = torch.randn(2, 30, 11, generator=generator)

@@ -6,7 +6,6 @@ import subprocess
 import sys
 
 import pytest
-import torch
 from test_train import FAST, ROOT, compose_cfg, data_overrides
 
 from vmfcontact.evaluate import METRIC_KEYS, evaluate, load_checkpoint
@@ -14,8 +13,18 @@ from vmfcontact.train import run
 
 
 def _train(loss, recon, smoke_data, out_dir):
-    cfg = compose_cfg(["experiment=smoke", "encoder=pointnet2", f"loss={loss}", f"recon={recon}", *FAST, "run_test=false",
-                       *data_overrides(smoke_data)], out_dir)  # fmt: skip
+    cfg = compose_cfg(
+        [
+            "experiment=smoke",
+            "encoder=pointnet2",
+            f"loss={loss}",
+            f"recon={recon}",
+            *FAST,
+            "run_test=false",
+            *data_overrides(smoke_data),
+        ],
+        out_dir,
+    )
     run(cfg)
     return out_dir
 
@@ -101,7 +110,8 @@ def test_cosine_model_has_null_epistemic_fields(runs):
 
 
 def test_several_ood_sets(runs, smoke_data, tmp_path):
-    """A second OOD folder (here the same scenes again) gets its own metrics and detection, equal to the first's."""
+    """A second OOD folder (here the same scenes again) gets its own metrics and detection, equal to the
+    first's."""
     res = evaluate(
         run_dir=runs["bayes"], ood_dir=f"{smoke_data['ood']},{smoke_data['ood']}", out=tmp_path / "e.json"
     )
@@ -130,6 +140,11 @@ def test_bad_inputs_name_the_path(runs, tmp_path):
         load_checkpoint(corrupt)
     with pytest.raises(FileNotFoundError, match="no_such_scenes"):
         evaluate(run_dir=runs["cosine"], data_dir=tmp_path / "no_such_scenes", out=tmp_path / "e.json")
-    proc = subprocess.run([sys.executable, "-m", "vmfcontact.evaluate", f"ckpt={missing}"], cwd=ROOT,
-                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-m", "vmfcontact.evaluate", f"ckpt={missing}"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode != 0 and str(missing) in proc.stderr and "Traceback" not in proc.stderr

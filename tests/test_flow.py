@@ -52,8 +52,10 @@ def test_exact_log_prob_matches_normflows_brute_force_in_2d():
     torch.testing.assert_close(ours, theirs, rtol=1e-4, atol=1e-4)
 
 
-@pytest.mark.parametrize("family,half,n", [("residual", 9, 301), ("coupling", 10, 201), ("autoregressive", 10, 201),
-                                           ("radial", 10, 201)])  # fmt: skip
+@pytest.mark.parametrize(
+    "family,half,n",
+    [("residual", 9, 301), ("coupling", 10, 201), ("autoregressive", 10, 201), ("radial", 10, 201)],
+)
 def test_density_integrates_to_one_in_2d(family, half, n):
     flow, _ = _trained_flow(latent_dim=2, family=family)
     g = torch.linspace(-half, half, n)
@@ -262,10 +264,23 @@ def test_residual_checkpoint_keys_do_not_depend_on_the_estimator():
         for i in (1, 3, 5)
         for p in ("bias", "scale", "u", "v", "weight")
     ]
-    expected = {*(f"flow.flows.0.iresblock.{p}" for p in ("geom_p", "lamb", "last_firmom", "last_n_samples", "last_secmom")),
-                *lipschitz, "flow.flows.1.s", "flow.flows.1.t", "flow.q0.loc", "flow.q0.log_scale", "flow.q0.weight_scores",
-                "norm.num_batches_tracked", "norm.running_mean", "norm.running_var",
-                "proj.parametrizations.weight.0.base", "proj.parametrizations.weight.original"}  # fmt: skip
+    expected = {
+        *(
+            f"flow.flows.0.iresblock.{p}"
+            for p in ("geom_p", "lamb", "last_firmom", "last_n_samples", "last_secmom")
+        ),
+        *lipschitz,
+        "flow.flows.1.s",
+        "flow.flows.1.t",
+        "flow.q0.loc",
+        "flow.q0.log_scale",
+        "flow.q0.weight_scores",
+        "norm.num_batches_tracked",
+        "norm.running_mean",
+        "norm.running_var",
+        "proj.parametrizations.weight.0.base",
+        "proj.parametrizations.weight.original",
+    }
     small = {"in_dim": 6, "latent_dim": 4, "num_blocks": 1, "hidden_dim": 8, "n_modes": 2}
     exact, truncated = DensityFlow(**small), DensityFlow(**small, estimator="truncated", eval_probes=2)
     assert set(exact.state_dict()) == expected == set(truncated.state_dict())

@@ -1,4 +1,5 @@
-"""OOD detection metrics: grouping by object and scene against a brute-force loop, AUROC against a pair count."""
+"""OOD detection metrics: grouping by object and scene against a brute-force loop, AUROC against a pair
+count."""
 
 import itertools
 

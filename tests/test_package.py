@@ -23,13 +23,18 @@ def installed(tmp_path_factory):
         shutil.copy(ROOT / name, source / name)
     shutil.copytree(ROOT / "src", source / "src", ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
     pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "--no-input"]
-    subprocess.run([*pip, "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(tmp / "wheel"), "."],
-                   cwd=source, check=True, capture_output=True)  # fmt: skip
+    subprocess.run(
+        [*pip, "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(tmp / "wheel"), "."],
+        cwd=source,
+        check=True,
+        capture_output=True,
+    )
     wheels = sorted((tmp / "wheel").glob("vmfcontact-*.whl"))
     assert len(wheels) == 1
     site = tmp / "site"
-    subprocess.run([*pip, "install", "--no-deps", "--target", str(site), str(wheels[0])], check=True,
-                   capture_output=True)  # fmt: skip
+    subprocess.run(
+        [*pip, "install", "--no-deps", "--target", str(site), str(wheels[0])], check=True, capture_output=True
+    )
     elsewhere = tmp / "elsewhere"
     elsewhere.mkdir()
     env = {**os.environ, "PYTHONPATH": str(site), "WANDB_MODE": "disabled", "OMP_NUM_THREADS": "1"}
@@ -38,8 +43,9 @@ def installed(tmp_path_factory):
 
 def _run(args, installed, timeout=300):
     _, elsewhere, env = installed
-    return subprocess.run([sys.executable, *args], cwd=elsewhere, env=env, capture_output=True, text=True,
-                          timeout=timeout)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, *args], cwd=elsewhere, env=env, capture_output=True, text=True, timeout=timeout
+    )
 
 
 def test_the_wheel_holds_the_configs_and_is_the_package_imported(installed):

@@ -15,8 +15,18 @@ FAST = ["max_steps=4", "pretrain_steps=2", "trainer.check_val_every_n_epoch=100"
 
 @pytest.mark.parametrize("precision", ["16-mixed", "bf16-mixed"])
 def test_mixed_precision_smoke_run(precision, smoke_data, tmp_path):
-    cfg = compose_cfg(["experiment=smoke", "encoder=pointnext", "loss=bayes", "recon=true", f"trainer.precision={precision}",
-                       *FAST, *data_overrides(smoke_data)], tmp_path)  # fmt: skip
+    cfg = compose_cfg(
+        [
+            "experiment=smoke",
+            "encoder=pointnext",
+            "loss=bayes",
+            "recon=true",
+            f"trainer.precision={precision}",
+            *FAST,
+            *data_overrides(smoke_data),
+        ],
+        tmp_path,
+    )
     run(cfg)
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert saved["global_step"] == 4
@@ -24,7 +34,8 @@ def test_mixed_precision_smoke_run(precision, smoke_data, tmp_path):
         assert saved[split]["log_evidence"] is not None and saved[split]["angle_deg"] is not None
     ckpt = torch.load(tmp_path / "checkpoints" / "last.ckpt", weights_only=False)
     if precision == "16-mixed":
-        # float16 autocast with a GradScaler, also on CPU; its first steps overflow at the initial scale 2**16,
+        # float16 autocast with a GradScaler, also on CPU; its first steps overflow at the initial scale
+        # 2**16,
         # the scaler skips them and backs off: the gradient guard must let those steps through
         assert ckpt["MixedPrecision"]["scale"] < 2.0**16
     else:

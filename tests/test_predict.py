@@ -1,4 +1,5 @@
-"""Grasp inference: GraspPredictor on a trained smoke checkpoint, Grasps ranking/selection, cloud I/O, the CLI."""
+"""Grasp inference: GraspPredictor on a trained smoke checkpoint, Grasps ranking/selection, cloud I/O, the
+CLI."""
 
 import subprocess
 import sys
@@ -224,7 +225,8 @@ def test_bad_inputs_give_clear_errors(predictor, tmp_path, smoke_ckpt):
     with pytest.raises(FileNotFoundError, match="does not exist"):
         load_cloud(tmp_path / "missing.ply")
     (tmp_path / "empty.ply").write_text(
-        "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header\n"
+        "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float "
+        "z\nend_header\n"
     )
     with pytest.raises(ValueError, match="no points"):
         load_cloud(tmp_path / "empty.ply")
@@ -245,11 +247,13 @@ def test_bad_inputs_give_clear_errors(predictor, tmp_path, smoke_ckpt):
         GraspPredictor.from_checkpoint(tmp_path / "foreign.ckpt")
     # the CLI turns them into one-line errors
     np.save(tmp_path / "nan.npy", bad)
-    for argv, msg in (([f"ckpt={smoke_ckpt}", f"input={tmp_path / 'nan.npy'}"], "non-finite"),
-                      ([f"ckpt={smoke_ckpt}", f"input={tmp_path / 'c.xyz'}"], "unknown point-cloud extension"),
-                      ([f"ckpt={tmp_path / 'other.ckpt'}", f"input={tmp_path / 'nan.npy'}"], "weights do not match"),
-                      ([f"ckpt={smoke_ckpt}", "input=x.ply", "colour=red"], "unknown argument 'colour=red'"),
-                      ([f"ckpt={smoke_ckpt}"], "missing argument input")):  # fmt: skip
+    for argv, msg in (
+        ([f"ckpt={smoke_ckpt}", f"input={tmp_path / 'nan.npy'}"], "non-finite"),
+        ([f"ckpt={smoke_ckpt}", f"input={tmp_path / 'c.xyz'}"], "unknown point-cloud extension"),
+        ([f"ckpt={tmp_path / 'other.ckpt'}", f"input={tmp_path / 'nan.npy'}"], "weights do not match"),
+        ([f"ckpt={smoke_ckpt}", "input=x.ply", "colour=red"], "unknown argument 'colour=red'"),
+        ([f"ckpt={smoke_ckpt}"], "missing argument input"),
+    ):
         with pytest.raises(SystemExit, match=msg):
             main(argv)
 
@@ -258,21 +262,50 @@ def test_cli_writes_ranked_grasps_and_a_picture_with_ground_truth(smoke_ckpt, sm
     files = sorted(smoke_data["id"].glob("scene_*.npz"))
     src = next(f for f in files if len(load_scene(f).grasp_widths))
     out, png = tmp_path / "g.npz", tmp_path / "g.png"
-    r = subprocess.run([sys.executable, "-m", "vmfcontact.predict", f"ckpt={smoke_ckpt}", f"input={src}", f"out={out}",
-                        f"render={png}", "top=12", "sort=uncertainty", "collision_check=false"],
-                       capture_output=True, text=True, cwd=ROOT)  # fmt: skip
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "vmfcontact.predict",
+            f"ckpt={smoke_ckpt}",
+            f"input={src}",
+            f"out={out}",
+            f"render={png}",
+            "top=12",
+            "sort=uncertainty",
+            "collision_check=false",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     assert "nearest ground-truth grasp of the 12 shown" in r.stdout
     g = Grasps.load(out)
     assert (np.diff(g.certainty) <= 0).all()  # saved best first by the chosen ranking
     assert png.stat().st_size > 20_000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # by default the collision check drops grasps (a 30-step model's mostly hit the table or the object)
-    checked = subprocess.run([sys.executable, "-m", "vmfcontact.predict", f"ckpt={smoke_ckpt}", f"input={src}", f"out={out}"],
-                             capture_output=True, text=True, cwd=ROOT)  # fmt: skip
+    checked = subprocess.run(
+        [sys.executable, "-m", "vmfcontact.predict", f"ckpt={smoke_ckpt}", f"input={src}", f"out={out}"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
     assert checked.returncode == 0, checked.stderr[-2000:]
     assert len(Grasps.load(out)) < len(g) == 256
-    bad = subprocess.run([sys.executable, "-m", "vmfcontact.predict", f"ckpt={smoke_ckpt}", f"input={src}", "collision_check=maybe"],
-                         capture_output=True, text=True, cwd=ROOT)  # fmt: skip
+    bad = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "vmfcontact.predict",
+            f"ckpt={smoke_ckpt}",
+            f"input={src}",
+            "collision_check=maybe",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
     assert bad.returncode != 0 and "collision_check must be true or false" in bad.stderr
 
 
@@ -317,7 +350,8 @@ def test_expected_success_discounts_the_score_by_the_direction_certainty():
 
 
 def test_normals_at_some_points_match_open3d_for_all(scene):
-    """The subset estimate (cKDTree + batched PCA) equals open3d's estimate for every point, at those points."""
+    """The subset estimate (cKDTree + batched PCA) equals open3d's estimate for every point, at those
+    points."""
     pts = scene.points.astype(np.float64)
     eye = scene.camera_pose[:3, 3]
     at = np.random.default_rng(0).choice(len(pts), 500, replace=False)

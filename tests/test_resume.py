@@ -1,4 +1,5 @@
-"""Training runs that stop: kill -9 and resume equals an uninterrupted run; bad options and inputs fail up front."""
+"""Training runs that stop: kill -9 and resume equals an uninterrupted run; bad options and inputs fail up
+front."""
 
 import csv
 import json
@@ -22,8 +23,18 @@ from vmfcontact.train import TrainConfigError, run
 ROOT = Path(__file__).resolve().parents[1]
 # 4 training scenes in batches of 2: 2 steps an epoch; checkpoints every 3 steps land mid-epoch (3) and at an
 # epoch's end (6); validation every 3 epochs; the flow joins at step 4
-RECIPE = ["experiment=smoke", "encoder=pointnet2", "loss=bayes", "logger=csv", "trainer.log_every_n_steps=1",
-          "trainer.check_val_every_n_epoch=3", "max_steps=10", "pretrain_steps=4", "checkpoint_every=3", "run_test=true"]  # fmt: skip
+RECIPE = [
+    "experiment=smoke",
+    "encoder=pointnet2",
+    "loss=bayes",
+    "logger=csv",
+    "trainer.log_every_n_steps=1",
+    "trainer.check_val_every_n_epoch=3",
+    "max_steps=10",
+    "pretrain_steps=4",
+    "checkpoint_every=3",
+    "run_test=true",
+]
 
 
 def _train_cmd(smoke_data, run_dir, *extra):
@@ -73,8 +84,14 @@ def test_kill_9_then_resume_is_bit_identical_to_an_uninterrupted_run(smoke_data,
     partial = last.with_name("last.ckpt.tmp-99999")  # what a kill during a checkpoint write leaves
     partial.write_bytes(b"PK\x03\x04 partial")
 
-    proc = subprocess.run(_train_cmd(smoke_data, killed, "ckpt_path=last"), cwd=ROOT, env=env, capture_output=True,
-                          text=True, timeout=600)  # fmt: skip
+    proc = subprocess.run(
+        _train_cmd(smoke_data, killed, "ckpt_path=last"),
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert not partial.exists() and not list(killed.rglob("*.tmp-*"))
     a, b = json.loads((whole / "metrics.json").read_text()), json.loads((killed / "metrics.json").read_text())
@@ -118,12 +135,15 @@ def test_a_checkpoint_write_that_fails_leaves_the_previous_one(tmp_path, monkeyp
     assert io.load_checkpoint(path)["global_step"] == 1 and list(tmp_path.iterdir()) == [path]
 
 
-@pytest.mark.parametrize("override,match", [
-    ("max_steps=-1", "max_steps must be an integer >= 1"),
-    ("data.batch_size=0", "data.batch_size must be"),
-    ("checkpoint_every=0", "checkpoint_every"),
-    ("ckpt_path=/nonexistent/last.ckpt", "no such checkpoint file"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "override,match",
+    [
+        ("max_steps=-1", "max_steps must be an integer >= 1"),
+        ("data.batch_size=0", "data.batch_size must be"),
+        ("checkpoint_every=0", "checkpoint_every"),
+        ("ckpt_path=/nonexistent/last.ckpt", "no such checkpoint file"),
+    ],
+)
 def test_bad_training_options_are_named_before_anything_runs(smoke_data, tmp_path, override, match):
     cfg = compose_cfg(["experiment=smoke", "logger=none", *data_overrides(smoke_data), override], tmp_path)
     with pytest.raises(TrainConfigError, match=match):
@@ -176,10 +196,24 @@ def test_train_cli_errors_are_one_line(smoke_data, tmp_path):
     shutil.copytree(smoke_data["id"], d)
     bad = sorted(d.glob("scene_*.npz"))[2]
     bad.write_bytes(bad.read_bytes()[:3000])
-    for args, needle in (([f"data.data_dir={d}", "data.generate=null", "data.ood_dir=null"], str(bad)),
-                         ([*data_overrides(smoke_data), "data.batch_size=0"], "data.batch_size")):  # fmt: skip
-        proc = subprocess.run([sys.executable, "train.py", "experiment=smoke", "logger=none", *args,
-                               f"hydra.run.dir={tmp_path / 'run'}"], cwd=ROOT, capture_output=True, text=True, timeout=300)  # fmt: skip
+    for args, needle in (
+        ([f"data.data_dir={d}", "data.generate=null", "data.ood_dir=null"], str(bad)),
+        ([*data_overrides(smoke_data), "data.batch_size=0"], "data.batch_size"),
+    ):
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "train.py",
+                "experiment=smoke",
+                "logger=none",
+                *args,
+                f"hydra.run.dir={tmp_path / 'run'}",
+            ],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr[-3000:]
         lines = [ln for ln in proc.stderr.splitlines() if "error:" in ln]
         assert len(lines) == 1 and needle in lines[0], proc.stderr[-3000:]

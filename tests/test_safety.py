@@ -1,4 +1,5 @@
-"""Crafted and broken inputs: checkpoints that would run code, truncated clouds, bad CLI arguments and outputs."""
+"""Crafted and broken inputs: checkpoints that would run code, truncated clouds, bad CLI arguments and
+outputs."""
 
 import copy
 import os
@@ -73,13 +74,16 @@ def test_the_committed_checkpoint_loads_weights_only():
     assert not model.training
 
 
-@pytest.mark.parametrize("key,value", [
-    (("loss", "_target_"), "numpy.savetxt"),
-    (("model", "heads", "_target_"), "os.system"),
-    (("encoder", "_target_"), "torch.load"),
-    (("flow", "_args_"), ["x"]),
-    (("model", "prior_concentration"), "${oc.env:HOME}"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "key,value",
+    [
+        (("loss", "_target_"), "numpy.savetxt"),
+        (("model", "heads", "_target_"), "os.system"),
+        (("encoder", "_target_"), "torch.load"),
+        (("flow", "_args_"), ["x"]),
+        (("model", "prior_concentration"), "${oc.env:HOME}"),
+    ],
+)
 def test_a_stored_config_naming_a_foreign_target_is_refused(committed, tmp_path, key, value):
     marker = tmp_path / "written.txt"
     node = cfg = copy.deepcopy(committed["vmfcontact_config"])
@@ -138,15 +142,18 @@ def cloud(tmp_path_factory):
     return p
 
 
-@pytest.mark.parametrize("args,needle", [
-    (["out=grasps.txt"], "out="),
-    (["out={file}/sub/grasps.npz"], "out="),
-    (["render={file}/x.png"], "render="),
-    (["device=cuda:7"], "device=cuda:7"),
-    (["viewpoint=1,2"], "viewpoint"),
-    (["top=abc"], "top"),
-    (["camera_pose={nan}"], "NaN"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["out=grasps.txt"], "out="),
+        (["out={file}/sub/grasps.npz"], "out="),
+        (["render={file}/x.png"], "render="),
+        (["device=cuda:7"], "device=cuda:7"),
+        (["viewpoint=1,2"], "viewpoint"),
+        (["top=abc"], "top"),
+        (["camera_pose={nan}"], "NaN"),
+    ],
+)
 def test_predict_checks_its_arguments_and_outputs_before_inference(cloud, tmp_path, args, needle):
     nan = tmp_path / "pose.npy"
     pose = np.eye(4)
@@ -192,8 +199,10 @@ def test_bad_urdf_numbers_reject_the_object_and_empty_views_are_invalid(tmp_path
     from vmfcontact.sim.objects import spec_from_urdf
 
     urdf = tmp_path / "o.urdf"
-    urdf.write_text('<robot name="o"><link name="l"><inertial><mass value="heavy"/></inertial>'
-                    '<collision><geometry><mesh filename="o.obj"/></geometry></collision></link></robot>')  # fmt: skip
+    urdf.write_text(
+        '<robot name="o"><link name="l"><inertial><mass value="heavy"/></inertial>'
+        '<collision><geometry><mesh filename="o.obj"/></geometry></collision></link></robot>'
+    )
     with pytest.raises(MeshError, match=f"{urdf}: bad number"):
         spec_from_urdf(urdf)
     src = sorted(Path(smoke_data["id"]).glob("scene_*.npz"))[0]

@@ -11,8 +11,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def plan(venv: Path, **env: str) -> dict[str, str]:
     clean = {k: v for k, v in os.environ.items() if not k.startswith("TORCH_")}
-    proc = subprocess.run(["bash", str(ROOT / "scripts" / "setup.sh"), "--plan"], env={**clean, "VENV": str(venv), **env},
-                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    proc = subprocess.run(
+        ["bash", str(ROOT / "scripts" / "setup.sh"), "--plan"],
+        env={**clean, "VENV": str(venv), **env},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     if proc.returncode:
         raise RuntimeError(proc.stderr.strip())
     return dict(line.split("=", 1) for line in proc.stdout.splitlines())

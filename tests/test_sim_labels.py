@@ -104,7 +104,8 @@ def test_labels_are_dense_on_everyday_piles():
     """Default labels (the cut after the collision check, 4 mm margin, the way in checked) on 3 everyday piles
     of 5: the median labelled object has >= 6 distinct contacts (5 mm apart) and half the objects get labels.
     Measured: median 7-19 by seed; flat thin objects (jenga block, domino, lego, slab lying down) have none:
-    the fingertips reach 9 mm below the contact line and would touch the floor, in the clearing benchmark too."""
+    the fingertips reach 9 mm below the contact line and would touch the floor, in the clearing benchmark
+    too."""
     objs = load_object_set(OmegaConf.to_container(OmegaConf.load(CONF / "everyday.yaml")))
     cfg = small_config()
     cfg.labels = LabelConfig()  # the defaults

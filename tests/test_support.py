@@ -70,6 +70,7 @@ def test_generated_views_agree_with_their_ground_truth_after_the_correction():
             med.append(np.median(cKDTree(d.gt_points).query(d.points[on])[0]))
         errors[corr] = float(np.median(med))
     print(
-        f"\nmedian object point to surface: corrected {1000 * errors[True]:.1f} mm, raw {1000 * errors[False]:.1f} mm"
+        f"\nmedian object point to surface: corrected {1000 * errors[True]:.1f} mm, raw "
+        f"{1000 * errors[False]:.1f} mm"
     )
     assert errors[True] < 2.5e-3 and errors[False] > 1.5 * errors[True]

@@ -14,7 +14,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _jobs(experiment: str) -> list[list[str]]:
-    """The job override lists Hydra's basic sweeper makes for ``python train.py -m experiment=<experiment>``."""
+    """The job override lists Hydra's basic sweeper makes for ``python train.py -m
+    experiment=<experiment>``."""
     with initialize_config_dir(CONF_DIR, version_base="1.3"):
         cfg = compose("train", overrides=[f"experiment={experiment}"], return_hydra_config=True)
     params = cfg.hydra.sweeper.params

@@ -19,8 +19,15 @@ from vmfcontact.ops import ball_query
 from vmfcontact.ops._checks import trusted_inputs
 from vmfcontact.train import build_model
 
-SYNC_OPS = ("aten::_local_scalar_dense", "aten::nonzero", "aten::equal", "aten::unique", "aten::_unique",
-            "aten::masked_select", "aten::repeat_interleave")  # fmt: skip
+SYNC_OPS = (
+    "aten::_local_scalar_dense",
+    "aten::nonzero",
+    "aten::equal",
+    "aten::unique",
+    "aten::_unique",
+    "aten::masked_select",
+    "aten::repeat_interleave",
+)
 
 
 class SyncCounter(TorchDispatchMode):
@@ -81,12 +88,18 @@ def test_a_paper_scale_train_step_syncs_a_handful(tmp_path):
     module = VmfContactModule(model, objective).to("meta").train()
     b, n, g = 8, 20000, 300
     m = "meta"
-    batch = {"points": torch.empty(b, n, 3, device=m), "normals": torch.empty(b, n, 3, device=m),
-             "point_object_ids": torch.empty(b, n, dtype=torch.long, device=m), "gt_points": torch.empty(b, 8192, 3, device=m),
-             "center": torch.empty(b, 3, device=m), "rotation": torch.empty(b, 3, 3, device=m),
-             "scene_index": torch.empty(b, dtype=torch.long, device=m), "grasp_mask": torch.empty(b, g, dtype=torch.bool, device=m),
-             **{f"grasp_{k}": torch.empty(b, g, 3, device=m) for k in ("contacts", "baselines", "approaches")},
-             "grasp_widths": torch.empty(b, g, device=m)}  # fmt: skip
+    batch = {
+        "points": torch.empty(b, n, 3, device=m),
+        "normals": torch.empty(b, n, 3, device=m),
+        "point_object_ids": torch.empty(b, n, dtype=torch.long, device=m),
+        "gt_points": torch.empty(b, 8192, 3, device=m),
+        "center": torch.empty(b, 3, device=m),
+        "rotation": torch.empty(b, 3, 3, device=m),
+        "scene_index": torch.empty(b, dtype=torch.long, device=m),
+        "grasp_mask": torch.empty(b, g, dtype=torch.bool, device=m),
+        **{f"grasp_{k}": torch.empty(b, g, 3, device=m) for k in ("contacts", "baselines", "approaches")},
+        "grasp_widths": torch.empty(b, g, device=m),
+    }
     step = SyncCounter()
     with step:
         loss, parts, _, _ = module._step(batch)  # forward with flow and folding, every loss term
@@ -97,7 +110,8 @@ def test_a_paper_scale_train_step_syncs_a_handful(tmp_path):
     with guard:
         module.on_before_optimizer_step(None)  # the non-finite-gradient guard: one fused test
     assert guard.total == 1, dict(guard.syncs)
-    # with the non-finite-loss test of training_step, 3 per train step (was 230-415 for the gradient check alone)
+    # with the non-finite-loss test of training_step, 3 per train step (was 230-415 for the gradient check
+    # alone)
 
 
 def test_value_checks_stay_at_user_facing_calls():

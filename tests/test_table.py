@@ -17,8 +17,14 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def metrics(encoder, loss, recon, one_minus_cos, ausc_al=30.0, ause_al=5.0, ausc_ep=40.0, ause_ep=20.0):
     """A dict shaped like train.run's metrics.json (ep keys only for the Bayesian loss, as there)."""
-    split = {"one_minus_cos": one_minus_cos, "angle_deg": 40.0, "ausc_al": ausc_al, "ause_al": ause_al,
-             "score_ap": 0.3, "width_mae": 0.02}  # fmt: skip
+    split = {
+        "one_minus_cos": one_minus_cos,
+        "angle_deg": 40.0,
+        "ausc_al": ausc_al,
+        "ause_al": ause_al,
+        "score_ap": 0.3,
+        "width_mae": 0.02,
+    }
     if loss == "bayes":
         split |= {
             "ausc_ep": ausc_ep,
@@ -28,17 +34,38 @@ def metrics(encoder, loss, recon, one_minus_cos, ausc_al=30.0, ause_al=5.0, ausc
             "log_evidence": -4.0,
         }
     return {
-        "config": {"encoder": encoder, "loss": loss, "recon": recon, "max_steps": 4, "pretrain_steps": 2,
-                   "num_points": 2048, "num_contacts": 64, "seed": 0},
-        "global_step": 4, "start_step": 0, "seconds": 1.0, "checkpoint": "x/last.ckpt",
-        "val": dict(split), "test": dict(split), "ood": {**split, "one_minus_cos": None},
-    }  # fmt: skip
+        "config": {
+            "encoder": encoder,
+            "loss": loss,
+            "recon": recon,
+            "max_steps": 4,
+            "pretrain_steps": 2,
+            "num_points": 2048,
+            "num_contacts": 64,
+            "seed": 0,
+        },
+        "global_step": 4,
+        "start_step": 0,
+        "seconds": 1.0,
+        "checkpoint": "x/last.ckpt",
+        "val": dict(split),
+        "test": dict(split),
+        "ood": {**split, "one_minus_cos": None},
+    }
 
 
 def eval_json(m, auroc, aupr):
-    return {"config": m["config"], "test": m["test"], "ood": m["ood"], "plots": {},
-            "ood_detection": {"score": "-log_evidence", "per_contact": {"auroc": auroc, "aupr": aupr},
-                              "per_scene": {"auroc": auroc + 0.01, "aupr": aupr + 0.01}}}  # fmt: skip
+    return {
+        "config": m["config"],
+        "test": m["test"],
+        "ood": m["ood"],
+        "plots": {},
+        "ood_detection": {
+            "score": "-log_evidence",
+            "per_contact": {"auroc": auroc, "aupr": aupr},
+            "per_scene": {"auroc": auroc + 0.01, "aupr": aupr + 0.01},
+        },
+    }
 
 
 def write_run(root, name, m=None, ev=None, age=0.0):
@@ -97,8 +124,13 @@ def test_table_layout_failed_missing_and_best(sweep):
     root, crashed = sweep
     t = build_table(root)
     assert [r[:3] for r in t["rows"]] == [  # encoder, recon, loss in the paper's order
-        ["pointnet2", "cosine", "false"], ["pointnet2", "nll", "false"], ["pointnet2", "bayes", "false"],
-        ["pointnext", "bayes", "true"], ["spotr", "nll", "false"], ["spotr", "bayes", "false"]]  # fmt: skip
+        ["pointnet2", "cosine", "false"],
+        ["pointnet2", "nll", "false"],
+        ["pointnet2", "bayes", "false"],
+        ["pointnext", "bayes", "true"],
+        ["spotr", "nll", "false"],
+        ["spotr", "bayes", "false"],
+    ]
     assert t["num_runs"] == 8
     # the failed run is listed with its path and cell; 18 - 6 cells with a finished run are missing
     assert [(r.path, r.encoder, r.loss, r.recon) for r in t["failed"]] == [(crashed, "spotr", "bayes", True)]
@@ -168,8 +200,13 @@ def test_markdown_and_csv_written(sweep, tmp_path, capsys):
 
 def test_bad_runs_dir_is_named(tmp_path):
     missing = tmp_path / "no_runs_here"
-    proc = subprocess.run([sys.executable, "-m", "vmfcontact.table", f"runs_dir={missing}"], cwd=ROOT,
-                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-m", "vmfcontact.table", f"runs_dir={missing}"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode != 0 and str(missing) in proc.stderr and "Traceback" not in proc.stderr
     empty = tmp_path / "empty"
     empty.mkdir()

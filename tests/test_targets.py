@@ -60,8 +60,14 @@ def test_consistent_matching_is_nearest_consistent_within_radius(generator):
 
 
 def test_matching_with_no_ground_truth():
-    t = match_grasps(torch.rand(1, 5, 3), torch.zeros(1, 0, 3), torch.zeros(1, 0, 3), torch.zeros(1, 0, 3),
-                     torch.zeros(1, 0), torch.zeros(1, 0, dtype=torch.bool))  # fmt: skip
+    t = match_grasps(
+        torch.rand(1, 5, 3),
+        torch.zeros(1, 0, 3),
+        torch.zeros(1, 0, 3),
+        torch.zeros(1, 0, 3),
+        torch.zeros(1, 0),
+        torch.zeros(1, 0, dtype=torch.bool),
+    )
     assert not t.matched.any() and t.baseline.shape == (1, 5, 3)
 
 
@@ -85,8 +91,13 @@ def test_surface_patches_kdtree_matches_reference(generator, radius):
     from vmfcontact.data.targets import surface_patches_reference
 
     gt = torch.rand(3, 2048, 3, generator=generator) * torch.tensor([0.3, 0.3, 0.1])
-    c = torch.cat([gt[:, :200] + 0.002 * torch.randn(3, 200, 3, generator=generator),
-                   torch.rand(3, 40, 3, generator=generator) + 1.0], 1)  # fmt: skip
+    c = torch.cat(
+        [
+            gt[:, :200] + 0.002 * torch.randn(3, 200, 3, generator=generator),
+            torch.rand(3, 40, 3, generator=generator) + 1.0,
+        ],
+        1,
+    )
     pts, mask = surface_patches(c, gt, k=32, radius=radius, method="kdtree")
     rpts, rmask = surface_patches_reference(c, gt, k=32, radius=radius)
     assert pts.shape == rpts.shape and mask.shape == rmask.shape

@@ -1,4 +1,5 @@
-"""Training end to end on real generated scenes: every ablation cell, the CLI, resume, bad batches, learning."""
+"""Training end to end on real generated scenes: every ablation cell, the CLI, resume, bad batches,
+learning."""
 
 import json
 import math
@@ -26,9 +27,9 @@ def data_overrides(smoke_data):
 
 
 ABLATION = [
-    (e, l, r)
+    (e, loss, r)
     for e in ("pointnet2", "pointnext", "spotr")
-    for l in ("cosine", "nll", "bayes")
+    for loss in ("cosine", "nll", "bayes")
     for r in (False, True)
 ]
 
@@ -36,8 +37,16 @@ ABLATION = [
 @pytest.mark.parametrize("encoder,loss,recon", ABLATION)
 def test_every_ablation_cell_trains_and_writes_metrics(encoder, loss, recon, smoke_data, tmp_path):
     cfg = compose_cfg(
-        ["experiment=smoke", f"encoder={encoder}", f"loss={loss}", f"recon={str(recon).lower()}", *FAST,
-         *data_overrides(smoke_data)], tmp_path)  # fmt: skip
+        [
+            "experiment=smoke",
+            f"encoder={encoder}",
+            f"loss={loss}",
+            f"recon={str(recon).lower()}",
+            *FAST,
+            *data_overrides(smoke_data),
+        ],
+        tmp_path,
+    )
     result = run(cfg)
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert saved["config"] == {**result["config"]} and saved["config"]["encoder"] == encoder
@@ -61,8 +70,18 @@ def test_every_ablation_cell_trains_and_writes_metrics(encoder, loss, recon, smo
 
 def test_cli_runs_the_smoke_experiment(smoke_data, tmp_path):
     env = {**os.environ, "WANDB_MODE": "offline", "WANDB_SILENT": "true"}
-    cmd = [sys.executable, "train.py", "experiment=smoke", "encoder=pointnext", "loss=bayes", "recon=true",
-           "max_steps=4", "pretrain_steps=2", *data_overrides(smoke_data), f"hydra.run.dir={tmp_path}"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "train.py",
+        "experiment=smoke",
+        "encoder=pointnext",
+        "loss=bayes",
+        "recon=true",
+        "max_steps=4",
+        "pretrain_steps=2",
+        *data_overrides(smoke_data),
+        f"hydra.run.dir={tmp_path}",
+    ]
     proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     saved = json.loads((tmp_path / "metrics.json").read_text())
@@ -70,14 +89,27 @@ def test_cli_runs_the_smoke_experiment(smoke_data, tmp_path):
     assert list((tmp_path / "wandb").glob("offline-run-*")), "the default logger is wandb, offline"
     assert list((tmp_path / "plots").glob("sparsification_step*.png"))
     # a bad key is named
-    bad = subprocess.run([sys.executable, "train.py", "experiment=smoke", "loss.weigths.width=3"], cwd=ROOT,
-                         env=env, capture_output=True, text=True, timeout=300)  # fmt: skip
+    bad = subprocess.run(
+        [sys.executable, "train.py", "experiment=smoke", "loss.weigths.width=3"],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert bad.returncode != 0 and "weigths" in bad.stderr
 
 
 def test_resume_continues_from_the_saved_step(smoke_data, tmp_path):
-    base = ["experiment=smoke", "encoder=pointnet2", "loss=nll", *data_overrides(smoke_data), "logger=none",
-            "trainer.check_val_every_n_epoch=100", "pretrain_steps=2"]  # fmt: skip
+    base = [
+        "experiment=smoke",
+        "encoder=pointnet2",
+        "loss=nll",
+        *data_overrides(smoke_data),
+        "logger=none",
+        "trainer.check_val_every_n_epoch=100",
+        "pretrain_steps=2",
+    ]
     first = run(compose_cfg([*base, "max_steps=4"], tmp_path))
     assert first["global_step"] == 4 and first["start_step"] == 0
     second = run(compose_cfg([*base, "max_steps=8", "ckpt_path=last"], tmp_path))
@@ -170,7 +202,8 @@ def test_nll_and_bayesian_means_learn_as_fast_as_the_cosine_one(smoke_data, tmp_
     bayes, bayes_kappa = mean_error(["loss=bayes", "pretrain_steps=40"])
     joint, joint_kappa = mean_error(["loss=nll", "loss.mean_loss=joint"])
     print(
-        f"1 - cos of the mean after {STEPS} steps: cosine {cosine:.3f}, nll {nll:.3f} (kappa {nll_kappa:.1f}), "
+        f"1 - cos of the mean after {STEPS} steps: cosine {cosine:.3f}, nll {nll:.3f} (kappa "
+        f"{nll_kappa:.1f}), "
         f"bayes {bayes:.3f} (kappa {bayes_kappa:.1f}), nll joint {joint:.3f} (kappa {joint_kappa:.1f})"
     )
     assert nll <= 1.1 * cosine and bayes <= 1.1 * cosine, (cosine, nll, bayes)

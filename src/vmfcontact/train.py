@@ -56,7 +56,8 @@ class TrainConfigError(ValueError):
 
 
 def wandb_offline_default() -> bool:
-    """Offline unless the user is logged in (``WANDB_API_KEY`` or a netrc entry) or ``WANDB_MODE`` says otherwise."""
+    """Offline unless the user is logged in (``WANDB_API_KEY`` or a netrc entry) or ``WANDB_MODE`` says
+    otherwise."""
     mode = os.environ.get("WANDB_MODE", "").lower()
     if mode in ("offline", "disabled", "dryrun"):
         return True
@@ -140,12 +141,14 @@ def check_run_config(cfg: DictConfig, out_dir: Path) -> None:
     _positive_int(cfg, "data.num_points")
     if OmegaConf.select(cfg, "trainer.max_steps") not in (None, max_steps):
         raise TrainConfigError(
-            f"trainer.max_steps ({cfg.trainer.max_steps}) differs from max_steps ({max_steps}): set max_steps only"
+            f"trainer.max_steps ({cfg.trainer.max_steps}) differs from max_steps ({max_steps}): set "
+            "max_steps only"
         )
     ckpt = cfg.get("ckpt_path")
     if ckpt not in (None, "last") and not Path(str(ckpt)).is_file():
         raise TrainConfigError(
-            f"ckpt_path={ckpt}: no such checkpoint file (ckpt_path=last resumes this run directory's last.ckpt)"
+            f"ckpt_path={ckpt}: no such checkpoint file (ckpt_path=last resumes this run directory's "
+            "last.ckpt)"
         )
     check_writable_dir(out_dir, "run directory (hydra.run.dir)", TrainConfigError)
 
@@ -179,8 +182,11 @@ def resume_checkpoint(ckpt_path: Any, ckpt_dir: Path, module: L.LightningModule)
     missing, extra = sorted(set(want) - set(have)), sorted(set(have) - set(want))
     shape = sorted(k for k in set(want) & set(have) if want[k] != have[k])
     if missing or extra or shape:
-        what = "; ".join(f"{name} {keys[:2]}{' ...' if len(keys) > 2 else ''}" for name, keys in
-                         (("missing", missing), ("unexpected", extra), ("shape differs", shape)) if keys)  # fmt: skip
+        what = "; ".join(
+            f"{name} {keys[:2]}{' ...' if len(keys) > 2 else ''}"
+            for name, keys in (("missing", missing), ("unexpected", extra), ("shape differs", shape))
+            if keys
+        )
         raise CheckpointError(f"checkpoint {path} is of another model or config ({what})")
     return str(path)
 
@@ -201,7 +207,8 @@ PRECISIONS = (
 
 
 def launch_rank() -> int:
-    """This process's global rank as its launcher set it (Lightning's DDP children, torchrun, SLURM); 0 alone."""
+    """This process's global rank as its launcher set it (Lightning's DDP children, torchrun, SLURM); 0
+    alone."""
     for key in ("RANK", "SLURM_PROCID", "LOCAL_RANK"):
         if os.environ.get(key, "").isdigit():
             return int(os.environ[key])
@@ -209,7 +216,8 @@ def launch_rank() -> int:
 
 
 def check_trainer_config(cfg: DictConfig) -> None:
-    """Refuse, before anything is built, a trainer that asks for GPUs this torch cannot see, or an unknown precision."""
+    """Refuse, before anything is built, a trainer that asks for GPUs this torch cannot see, or an unknown
+    precision."""
     t = cfg.get("trainer") or {}
     accel = str(t.get("accelerator", "auto")).lower()
     if accel in ("gpu", "cuda"):
@@ -218,7 +226,8 @@ def check_trainer_config(cfg: DictConfig) -> None:
         if have == 0:
             build = torch.__version__ + ("" if torch.version.cuda else " (a CPU-only build)")
             raise TrainConfigError(
-                f"trainer.accelerator={accel} but torch {build} sees no CUDA GPU; use trainer=cpu, or install a CUDA "
+                f"trainer.accelerator={accel} but torch {build} sees no CUDA GPU; use trainer=cpu, or "
+                "install a CUDA "
                 "torch (TORCH_VARIANT=cu124 scripts/setup.sh) on a machine with a GPU"
             )
         want = len(devices) if isinstance(devices, (list, tuple)) or OmegaConf.is_list(devices) else devices
@@ -273,10 +282,16 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     L.seed_everything(cfg.seed, workers=True)
     model, objective = build_model(cfg)
     module = VmfContactModule(
-        model, objective, lr=cfg.optim.lr, flow_lr=cfg.optim.flow_lr, weight_decay=cfg.optim.weight_decay,
-        scheduler=cfg.optim.scheduler, max_steps=cfg.max_steps, lipschitz_iterations=cfg.optim.lipschitz_iterations,
+        model,
+        objective,
+        lr=cfg.optim.lr,
+        flow_lr=cfg.optim.flow_lr,
+        weight_decay=cfg.optim.weight_decay,
+        scheduler=cfg.optim.scheduler,
+        max_steps=cfg.max_steps,
+        lipschitz_iterations=cfg.optim.lipschitz_iterations,
         plot_dir=str(out_dir),
-    )  # fmt: skip
+    )
     module.run_config = OmegaConf.to_container(cfg, resolve=True)
     try:
         datamodule = hydra.utils.instantiate(cfg.data, _convert_="all")
@@ -293,9 +308,14 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     every = min(int(cfg.get("checkpoint_every") or 500), int(cfg.max_steps))
     checkpoint = ModelCheckpoint(dirpath=ckpt_dir, save_last=True, save_top_k=0, every_n_train_steps=every)
     precision_kw, precision_plugins = precision_setup(cfg.trainer)
-    trainer = hydra.utils.instantiate(cfg.trainer, logger=_logger(cfg), callbacks=[checkpoint],
-                                      plugins=[AtomicCheckpointIO(), *precision_plugins], **precision_kw,
-                                      **strategy_setup(cfg.trainer, model))  # fmt: skip
+    trainer = hydra.utils.instantiate(
+        cfg.trainer,
+        logger=_logger(cfg),
+        callbacks=[checkpoint],
+        plugins=[AtomicCheckpointIO(), *precision_plugins],
+        **precision_kw,
+        **strategy_setup(cfg.trainer, model),
+    )
     # the evaluation metrics are pooled over DDP ranks by torchmetrics before they are logged
     warnings.filterwarnings("ignore", message=r"It is recommended to use `self.log\('(val|test|ood)/")
     if (
@@ -367,8 +387,13 @@ def clearing_check(ckpt: Path, clear_cfg: Any, out_dir: Path) -> dict[str, Any]:
     from vmfcontact.metrics import wilson_interval
 
     rows = {}
-    common = [f"rounds={clear_cfg.rounds}", f"objects={clear_cfg.objects}", f"scene={clear_cfg.scene}",
-              f"seed={clear_cfg.seed}", "progress=false"]  # fmt: skip
+    common = [
+        f"rounds={clear_cfg.rounds}",
+        f"objects={clear_cfg.objects}",
+        f"scene={clear_cfg.scene}",
+        f"seed={clear_cfg.seed}",
+        "progress=false",
+    ]
     for name, policy in (("model", [f"ckpt={ckpt}"]), ("oracle", ["policy=oracle"])):
         out = out_dir / f"clear_{name}.json"
         cmd = [sys.executable, "-m", "vmfcontact.clear", *policy, *common, f"out={out}"]
@@ -376,15 +401,25 @@ def clearing_check(ckpt: Path, clear_cfg: Any, out_dir: Path) -> dict[str, Any]:
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
         r = json.loads(out.read_text())
         lo, hi = wilson_interval(r["successes"], r["attempts"])
-        rows[name] = {"success_rate": r["success_rate"], "wilson_95": [lo, hi], "attempts": r["attempts"],
-                      "clearing_rate": r["clearing_rate"], "file": str(out)}  # fmt: skip
-    lines = [f"\n[vmfcontact] clearing check: {clear_cfg.rounds} rounds of {clear_cfg.objects} ({clear_cfg.scene}), seed {clear_cfg.seed}",
-             "| policy | success % (95% Wilson) | attempts | clearing % |", "|---|---|---|---|"]  # fmt: skip
+        rows[name] = {
+            "success_rate": r["success_rate"],
+            "wilson_95": [lo, hi],
+            "attempts": r["attempts"],
+            "clearing_rate": r["clearing_rate"],
+            "file": str(out),
+        }
+    lines = [
+        f"\n[vmfcontact] clearing check: {clear_cfg.rounds} rounds of {clear_cfg.objects} "
+        f"({clear_cfg.scene}), seed {clear_cfg.seed}",
+        "| policy | success % (95% Wilson) | attempts | clearing % |",
+        "|---|---|---|---|",
+    ]
     for name, r in rows.items():
         sr = (
             "/"
             if r["success_rate"] is None
-            else f"{100 * r['success_rate']:.1f} ({100 * r['wilson_95'][0]:.0f}-{100 * r['wilson_95'][1]:.0f})"
+            else f"{100 * r['success_rate']:.1f} "
+            f"({100 * r['wilson_95'][0]:.0f}-{100 * r['wilson_95'][1]:.0f})"
         )
         cr = "/" if r["clearing_rate"] is None else f"{100 * r['clearing_rate']:.1f}"
         lines.append(f"| {name} | {sr} | {r['attempts']} | {cr} |")
@@ -394,19 +429,40 @@ def clearing_check(ckpt: Path, clear_cfg: Any, out_dir: Path) -> dict[str, Any]:
 
 def summary(result: dict[str, Any], out_dir: Path) -> str:
     """A printed table of the final metrics and where the run's files are."""
-    keys = ["one_minus_cos", "angle_deg", "ausc_al", "ause_al", "gap_al", "ausc_ep", "ause_ep", "gap_ep", "ausc_total",
-            "ause_total", "gap_total", "score_ap", "width_mae", "log_evidence"]  # fmt: skip
+    keys = [
+        "one_minus_cos",
+        "angle_deg",
+        "ausc_al",
+        "ause_al",
+        "gap_al",
+        "ausc_ep",
+        "ause_ep",
+        "gap_ep",
+        "ausc_total",
+        "ause_total",
+        "gap_total",
+        "score_ap",
+        "width_mae",
+        "log_evidence",
+    ]
     splits = [s for s in ("val", "test", "ood") if s in result]
-    lines = [f"\n[vmfcontact] {result['config']['encoder']} loss={result['config']['loss']} "
-             f"recon={result['config']['recon']}: {result['global_step']} steps in {result['seconds']} s", ""]  # fmt: skip
+    lines = [
+        f"\n[vmfcontact] {result['config']['encoder']} loss={result['config']['loss']} "
+        f"recon={result['config']['recon']}: {result['global_step']} steps in {result['seconds']} s",
+        "",
+    ]
     lines.append("| metric | " + " | ".join(splits) + " |")
     lines.append("|---|" + "---|" * len(splits))
     for k in keys:
         if any(k in result[s] for s in splits):
             cells = [("/" if result[s].get(k) is None else f"{result[s][k]:.4g}") for s in splits]
             lines.append(f"| {k} | " + " | ".join(cells) + " |")
-    lines += ["", f"metrics:    {out_dir / 'metrics.json'}", f"plots:      {out_dir / 'plots'}",
-              f"checkpoint: {result['checkpoint']}"]  # fmt: skip
+    lines += [
+        "",
+        f"metrics:    {out_dir / 'metrics.json'}",
+        f"plots:      {out_dir / 'plots'}",
+        f"checkpoint: {result['checkpoint']}",
+    ]
     wandb_dirs = sorted((out_dir / "wandb").glob("offline-run-*")) if (out_dir / "wandb").is_dir() else []
     if wandb_dirs:
         lines.append(f"dashboard:  offline wandb run {wandb_dirs[-1]} (upload: wandb sync {wandb_dirs[-1]})")
@@ -427,7 +483,8 @@ def _cli(cfg: DictConfig) -> None:
 
 def main() -> None:
     """The Hydra CLI: ``python -m vmfcontact.train encoder=pointnext loss=bayes recon=true`` (also the
-    repository's ``train.py``); the task function is module-level so launchers (joblib, submitit) pickle it."""
+    repository's ``train.py``); the task function is module-level so launchers (joblib, submitit) pickle
+    it."""
     hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="train")(_cli)()
 
 

@@ -213,9 +213,20 @@ def ensure_dataset(
     if isinstance(sim, str):
         sim = sim_settings(sim)
     print(f"[vmfcontact] generating {num_scenes} scenes of {name} into {d} (seed {seed})", flush=True)
-    run({"objects": dict(objects), "out_dir": str(d), "num_scenes": int(num_scenes), "start_index": 0,
-         "seed": int(seed), "workers": int(workers), "validate": None, "compress": False, "progress": False,
-         "sim": GenConfig.from_dict(dict(sim or {})).to_dict()})  # fmt: skip
+    run(
+        {
+            "objects": dict(objects),
+            "out_dir": str(d),
+            "num_scenes": int(num_scenes),
+            "start_index": 0,
+            "seed": int(seed),
+            "workers": int(workers),
+            "validate": None,
+            "compress": False,
+            "progress": False,
+            "sim": GenConfig.from_dict(dict(sim or {})).to_dict(),
+        }
+    )
     return d
 
 
@@ -262,7 +273,8 @@ class SceneDataset(Dataset):
 
     Args:
         files: scene files. num_points: N points per cloud. num_gt_points: ground-truth surface samples.
-        rotate: random rotation about the vertical. jitter: std (metres) of Gaussian point jitter, clipped at 3 std.
+        rotate: random rotation about the vertical. jitter: std (metres) of Gaussian point jitter, clipped at
+        3 std.
         min_height: metres; sample only points above it (None: every point). A view with fewer than
         ``MIN_ABOVE`` such points (an empty table) falls back to every point.
         seed: None: item randomness follows torch's global RNG; else it is drawn from ``(seed, index)``, or
@@ -274,10 +286,16 @@ class SceneDataset(Dataset):
     MIN_ABOVE = 32
 
     def __init__(
-        self, files: Sequence[str | Path], num_points: int = 20000, num_gt_points: int = 8192,
-        rotate: bool = False, jitter: float = 0.0, min_height: float | None = None, seed: int | None = None,
+        self,
+        files: Sequence[str | Path],
+        num_points: int = 20000,
+        num_gt_points: int = 8192,
+        rotate: bool = False,
+        jitter: float = 0.0,
+        min_height: float | None = None,
+        seed: int | None = None,
         cache: bool = False,
-    ) -> None:  # fmt: skip
+    ) -> None:
         self.files = [Path(f) for f in files]
         self.num_points, self.num_gt_points = int(num_points), int(num_gt_points)
         self.rotate, self.jitter = bool(rotate), float(jitter)
@@ -382,9 +400,11 @@ class SceneDataModule(L.LightningDataModule):
 
     ``test_dataloader`` returns ``[in-distribution, out-of-distribution]`` loaders (the second only when
     ``ood_dir`` is set). ``generate`` (a dict: ``num_scenes``, ``objects``, ``seed``, ``ood_num_scenes``,
-    ``ood_objects``, ``workers``, ``sim``: the simulation settings, checked here) makes missing data on the fly
+    ``ood_objects``, ``workers``, ``sim``: the simulation settings, checked here) makes missing data on the
+    fly
     with :func:`ensure_dataset` (used by ``experiment=smoke``).
-    ``sample_seed``: reproducible, resumable sampling (see the module docstring; None: torch's global RNG and a
+    ``sample_seed``: reproducible, resumable sampling (see the module docstring; None: torch's global RNG and
+    a
     shuffling loader). Scene files of the splits a stage uses are loaded once up front: a bad one raises
     (``on_bad_file=raise``) or is skipped with a warning naming it (``skip``).
     ``cache_scenes``: each split's dataset keeps its scenes in memory (see :class:`SceneDataset`).
@@ -453,8 +473,10 @@ class SceneDataModule(L.LightningDataModule):
         n_val = max(1, round(self.val_fraction * len(scenes))) if self.val_fraction > 0 else 0
         n_test = max(1, round(self.test_fraction * len(scenes))) if self.test_fraction > 0 else 0
         if n_val + n_test >= len(scenes):
-            raise ValueError(f"{len(scenes)} scenes in {self.data_dir} are too few for val/test fractions "
-                             f"{self.val_fraction}/{self.test_fraction}: generate more scenes")  # fmt: skip
+            raise ValueError(
+                f"{len(scenes)} scenes in {self.data_dir} are too few for val/test fractions "
+                f"{self.val_fraction}/{self.test_fraction}: generate more scenes"
+            )
         val = {scenes[i] for i in perm[:n_val]}
         test = {scenes[i] for i in perm[n_val : n_val + n_test]}
         self.splits = {
@@ -484,18 +506,32 @@ class SceneDataModule(L.LightningDataModule):
         return int(trainer.global_step) if trainer is not None else 0
 
     def _loader(self, split: str, train: bool) -> DataLoader:
-        ds = SceneDataset(self.splits[split], self.num_points, self.num_gt_points, rotate=self.rotate and train,
-                          jitter=self.jitter if train else 0.0, min_height=self.min_height, seed=self.sample_seed,
-                          cache=self.cache_scenes)  # fmt: skip
+        ds = SceneDataset(
+            self.splits[split],
+            self.num_points,
+            self.num_gt_points,
+            rotate=self.rotate and train,
+            jitter=self.jitter if train else 0.0,
+            min_height=self.min_height,
+            seed=self.sample_seed,
+            cache=self.cache_scenes,
+        )
         sampler = None
         if train and self.sample_seed is not None:
             world, rank = _world()
             sampler = ResumableSampler(
                 len(ds), self.batch_size, self.sample_seed, self._start_step, world, rank
             )
-        return DataLoader(ds, batch_size=self.batch_size, shuffle=train and sampler is None, sampler=sampler,
-                          num_workers=self.num_workers, collate_fn=collate_scenes, drop_last=False,
-                          persistent_workers=self.num_workers > 0)  # fmt: skip
+        return DataLoader(
+            ds,
+            batch_size=self.batch_size,
+            shuffle=train and sampler is None,
+            sampler=sampler,
+            num_workers=self.num_workers,
+            collate_fn=collate_scenes,
+            drop_last=False,
+            persistent_workers=self.num_workers > 0,
+        )
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", True)

@@ -33,9 +33,17 @@ if TYPE_CHECKING:
     from vmfcontact.predict import GraspPredictor, Grasps
 
 __all__ = [
-    "ClearingConfig", "Observation", "GraspPolicy", "ModelPolicy", "OraclePolicy", "RandomPolicy",
-    "attempt_grasp", "run_round", "run_clearing", "save_frames",
-]  # fmt: skip
+    "ClearingConfig",
+    "Observation",
+    "GraspPolicy",
+    "ModelPolicy",
+    "OraclePolicy",
+    "RandomPolicy",
+    "attempt_grasp",
+    "run_round",
+    "run_clearing",
+    "save_frames",
+]
 
 
 @dataclass
@@ -96,9 +104,14 @@ class ModelPolicy:
     """
 
     def __init__(
-        self, predictor: GraspPredictor, sort: str = "score", top_k: int = 10, min_score: float = 0.0,
-        pool: int | None = 50, collision_check: bool = True,
-    ) -> None:  # fmt: skip
+        self,
+        predictor: GraspPredictor,
+        sort: str = "score",
+        top_k: int = 10,
+        min_score: float = 0.0,
+        pool: int | None = 50,
+        collision_check: bool = True,
+    ) -> None:
         from vmfcontact.predict import RANKINGS
 
         if sort not in RANKINGS:
@@ -117,9 +130,14 @@ class ModelPolicy:
     def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None:
         if len(obs.points) < self.predictor.min_points:
             return None
-        grasps = self.predictor.predict(obs.points, obs.normals, viewpoint=obs.camera_pose[:3, 3],
-                                        seed=int(rng.integers(2**31)), table_height=0.0,
-                                        collision_check=self.collision_check)  # fmt: skip
+        grasps = self.predictor.predict(
+            obs.points,
+            obs.normals,
+            viewpoint=obs.camera_pose[:3, 3],
+            seed=int(rng.integers(2**31)),
+            table_height=0.0,
+            collision_check=self.collision_check,
+        )
         grasps = grasps.threshold(min_score=self.min_score)
         if self.sort == "uncertainty" and self.pool is not None:
             grasps = grasps.ranked("score")[: self.pool]
@@ -134,7 +152,8 @@ class OraclePolicy:
     name = "oracle"
 
     def __init__(self, top_k: int = 10, labels: LabelConfig | None = None) -> None:
-        """labels: the sampler's options; default: the training labels' (collision margin and the way in checked),
+        """labels: the sampler's options; default: the training labels' (collision margin and the way in
+        checked),
         16 collision-free pairs per object (it only needs the best few)."""
         self.top_k = int(top_k)
         self.labels = labels or LabelConfig(pairs_per_object=16)
@@ -257,18 +276,32 @@ def run_round(
             outcome, obj, frame = attempt_grasp(scene, grasp, cfg, record)
             if frame is not None:
                 frames.append(frame)
-            attempts.append({
-                "outcome": outcome, "object": None if obj is None else names(obj),
-                "score": float(grasp.scores[0]), "certainty": _float_or_none(grasp.certainty[0]),
-                "contact": [round(float(v), 5) for v in grasp.contacts[0]], "width": float(grasp.widths[0]),
-            })  # fmt: skip
+            attempts.append(
+                {
+                    "outcome": outcome,
+                    "object": None if obj is None else names(obj),
+                    "score": float(grasp.scores[0]),
+                    "certainty": _float_or_none(grasp.certainty[0]),
+                    "contact": [round(float(v), 5) for v in grasp.contacts[0]],
+                    "width": float(grasp.widths[0]),
+                }
+            )
             failures = 0 if outcome == "held" else failures + 1
             settle(scene)
             escaped += [names(i) for i in remove_escaped(scene)]
         cleared = sum(a["outcome"] == "held" for a in attempts)
-        rec = {"index": index, "placed": placed, "num_placed": len(placed), "cleared": cleared,
-               "attempts": attempts, "num_attempts": len(attempts), "escaped": escaped, "left": len(scene.bodies),
-               "end": end, "seconds": round(time.perf_counter() - t0, 2)}  # fmt: skip
+        rec = {
+            "index": index,
+            "placed": placed,
+            "num_placed": len(placed),
+            "cleared": cleared,
+            "attempts": attempts,
+            "num_attempts": len(attempts),
+            "escaped": escaped,
+            "left": len(scene.bodies),
+            "end": end,
+            "seconds": round(time.perf_counter() - t0, 2),
+        }
         if record:
             rec["frames"] = frames
         return rec
@@ -282,9 +315,14 @@ def _float_or_none(v: float) -> float | None:
 
 
 def run_clearing(
-    policy: GraspPolicy, objects: ObjectSet, cfg: ClearingConfig, rounds: int, seed: int = 0, record_round: int | None = None,
+    policy: GraspPolicy,
+    objects: ObjectSet,
+    cfg: ClearingConfig,
+    rounds: int,
+    seed: int = 0,
+    record_round: int | None = None,
     progress: bool = False,
-) -> dict[str, Any]:  # fmt: skip
+) -> dict[str, Any]:
     """``rounds`` rounds -> pooled ``success_rate``, ``clearing_rate`` (None when undefined) and every round.
 
     ``record_round``: also return that round's RGB frames under ``frames``.
@@ -297,28 +335,42 @@ def run_clearing(
         frames = rec.pop("frames", frames)
         recs.append(rec)
         if progress:
-            print(f"  round {r}: cleared {rec['cleared']}/{rec['num_placed']} in {rec['num_attempts']} attempts "
-                  f"({rec['end']}, {rec['seconds']:.1f} s)", flush=True)  # fmt: skip
+            print(
+                f"  round {r}: cleared {rec['cleared']}/{rec['num_placed']} in {rec['num_attempts']} "
+                "attempts "
+                f"({rec['end']}, {rec['seconds']:.1f} s)",
+                flush=True,
+            )
     attempts = sum(r["num_attempts"] for r in recs)
     successes = sum(r["cleared"] for r in recs)
     placed = sum(r["num_placed"] for r in recs)
     outcomes = [a["outcome"] for r in recs for a in r["attempts"]]
     res = {
-        "policy": policy.name, "objects": objects.name, "layout": cfg.sim.scene.layout, "rounds": rounds, "seed": seed,
-        "attempts": attempts, "successes": successes, "placed": placed, "cleared": successes,
+        "policy": policy.name,
+        "objects": objects.name,
+        "layout": cfg.sim.scene.layout,
+        "rounds": rounds,
+        "seed": seed,
+        "attempts": attempts,
+        "successes": successes,
+        "placed": placed,
+        "cleared": successes,
         "success_rate": successes / attempts if attempts else None,
         "clearing_rate": successes / placed if placed else None,
         "outcomes": {k: outcomes.count(k) for k in ("held", "dropped", "collision")},
-        "config": {k: v for k, v in asdict(cfg).items() if k != "sim"}, "sim": cfg.round_sim().to_dict(),
-        "seconds": round(time.perf_counter() - t0, 1), "round_records": recs,
-    }  # fmt: skip
+        "config": {k: v for k, v in asdict(cfg).items() if k != "sim"},
+        "sim": cfg.round_sim().to_dict(),
+        "seconds": round(time.perf_counter() - t0, 1),
+        "round_records": recs,
+    }
     if record_round is not None:
         res["frames"] = frames
     return res
 
 
 def save_frames(frames: list[np.ndarray], path: str, duration_ms: int = 700) -> str:
-    """Write RGB frames ``(H, W, 3)`` as an animated ``.gif`` or a side-by-side ``.png`` strip (atomically)."""
+    """Write RGB frames ``(H, W, 3)`` as an animated ``.gif`` or a side-by-side ``.png`` strip
+    (atomically)."""
     from pathlib import Path
 
     from PIL import Image
