@@ -43,7 +43,8 @@ def test_attention_shapes_translation_invariance_and_geometry_sensitivity(genera
     att = GeometricSelfAttention(dim=24, coarse_dim=10, num_layers=2, num_heads=2).eval()
     xyz, feats, cxyz, cfeats = _inputs(generator)
     out = att(xyz, feats, cxyz, cfeats)
-    assert out.shape == (2, 64, 24) and torch.isfinite(out).all()
+    assert out.shape == (2, 64, 24)
+    assert torch.isfinite(out).all()
     t = torch.tensor([0.5, -1.0, 2.0])
     assert torch.allclose(att(xyz + t, feats, cxyz + t, cfeats), out, atol=1e-4)
     moved = xyz.clone()
@@ -67,7 +68,8 @@ def test_attention_gradients_reach_every_parameter(generator):
     (att(xyz, feats, cxyz, cfeats) * torch.randn(2, 64, 12, generator=generator)).sum().backward()
     missing = [n for n, p in att.named_parameters() if p.grad is None or not p.grad.abs().sum() > 0]
     assert not missing
-    assert feats.grad is not None and feats.grad.abs().sum() > 0
+    assert feats.grad is not None
+    assert feats.grad.abs().sum() > 0
 
 
 def test_attention_bad_arguments(generator):
@@ -85,4 +87,5 @@ def test_attention_bad_arguments(generator):
 
 def test_default_is_paper_size():
     att = GeometricSelfAttention(coarse_dim=64)
-    assert att.layers[0].self_attn.head_dim == 30 and att.norm_out.normalized_shape == (240,)
+    assert att.layers[0].self_attn.head_dim == 30
+    assert att.norm_out.normalized_shape == (240,)

@@ -115,13 +115,12 @@ def test_clearing_config_keeps_the_sim_settings_it_is_given():
 
 
 def _check_protocol(res, cfg):
-    assert 0.0 <= res["success_rate"] <= 1.0 and 0.0 <= res["clearing_rate"] <= 1.0
+    assert 0.0 <= res["success_rate"] <= 1.0
+    assert 0.0 <= res["clearing_rate"] <= 1.0
     for r in res["round_records"]:
         outcomes = [a["outcome"] for a in r["attempts"]]
-        assert (
-            r["cleared"] == outcomes.count("held")
-            and r["num_placed"] == len(r["placed"]) <= cfg.objects_per_round
-        )
+        assert r["cleared"] == outcomes.count("held")
+        assert r["num_placed"] == len(r["placed"]) <= cfg.objects_per_round
         assert r["cleared"] + len(r["escaped"]) + r["left"] == r["num_placed"]
         assert r["end"] in ("cleared", "no_proposal", "failures", "max_attempts")
         run = 0
@@ -160,9 +159,11 @@ def test_oracle_beats_random_and_the_model_completes(everyday, smoke_ckpt):
         f"random {rand['success_rate']:.2f}/{rand['clearing_rate']:.2f}, "
         f"smoke model {model['success_rate']:.2f}/{model['clearing_rate']:.2f} (success/clearing)"
     )
-    assert oracle["success_rate"] > rand["success_rate"] and oracle["clearing_rate"] > rand["clearing_rate"]
+    assert oracle["success_rate"] > rand["success_rate"]
+    assert oracle["clearing_rate"] > rand["clearing_rate"]
     assert oracle["clearing_rate"] >= 0.5
-    assert model["attempts"] >= 2 and model["policy"] == "model[uncertainty|top50][no collision check]"
+    assert model["attempts"] >= 2
+    assert model["policy"] == "model[uncertainty|top50][no collision check]"
     assert all(a["certainty"] is not None for r in model["round_records"] for a in r["attempts"])
 
 
@@ -197,7 +198,9 @@ def test_cli_writes_json_and_frames_and_rejects_bad_options(tmp_path):
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr[-2000:]
     res = json.loads(out.read_text())
-    assert res["policy"] == "oracle" and res["layout"] == "packed" and res["rounds"] == 1
+    assert res["policy"] == "oracle"
+    assert res["layout"] == "packed"
+    assert res["rounds"] == 1
     assert "| oracle | everyday | packed | 1 |" in r.stdout
     assert gif.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     for bad, msg in (
@@ -213,14 +216,16 @@ def test_cli_writes_json_and_frames_and_rejects_bad_options(tmp_path):
             text=True,
             cwd=ROOT,
         )
-        assert r.returncode != 0 and msg in r.stdout + r.stderr, (bad, r.stderr[-500:])
+        assert r.returncode != 0, (bad, r.stderr[-500:])
+        assert msg in r.stdout + r.stderr, (bad, r.stderr[-500:])
     r = subprocess.run(
         [sys.executable, "-m", "vmfcontact.clear", "ckpt=missing.ckpt", "rounds=1"],
         capture_output=True,
         text=True,
         cwd=ROOT,
     )
-    assert r.returncode != 0 and "checkpoint missing.ckpt does not exist" in r.stderr
+    assert r.returncode != 0
+    assert "checkpoint missing.ckpt does not exist" in r.stderr
 
 
 def test_model_policy_ranks_certainty_within_the_score_pool(smoke_ckpt, smoke_data):
@@ -243,9 +248,8 @@ def test_model_policy_ranks_certainty_within_the_score_pool(smoke_ckpt, smoke_da
     allowed = {tuple(c) for c in pool.ranked("uncertainty").contacts[:5]}
     everything_best = {tuple(c) for c in g.ranked("uncertainty").contacts[:5]}
     picks = {tuple(policy.propose(obs, np.random.default_rng(0)).contacts[0]) for _ in range(3)}
-    assert (
-        len(picks) == 1 and picks <= allowed
-    )  # same rng, same pick; among the 5 most certain of the 20 best
+    assert len(picks) == 1
+    assert picks <= allowed  # same rng, same pick; among the 5 most certain of the 20 best
     unpooled = ModelPolicy(pred, "uncertainty", top_k=5, pool=None, collision_check=False).propose(
         obs, np.random.default_rng(0)
     )

@@ -53,7 +53,8 @@ def test_fast_matches_reference_on_random_clouds(seed, clearance, margin, min_po
     pts, poses, width = _random_scene(seed)
     ref = swept_hand_collisions_reference(pts, poses, width, clearance, margin, min_points)
     fast = swept_hand_collisions(pts, poses, width, clearance, margin, min_points, **kwargs)
-    assert fast.dtype == bool and fast.shape == (100,)
+    assert fast.dtype == bool
+    assert fast.shape == (100,)
     assert 0.1 < ref.mean() < 0.9, "the case should mix colliding and free grasps"
     np.testing.assert_array_equal(fast, ref)
 
@@ -203,13 +204,16 @@ def test_boxes_are_the_meshes_bounding_boxes():
     finger = finger.obj's box at z + FINGER_Z with its inner face at the opening (0.13 mm overhang)."""
     hand, finger = _obj_vertices("hand.obj"), _obj_vertices("finger.obj")
     palm_x, palm_y = np.abs(hand[:, 1]).max(), np.abs(hand[:, 0]).max()
-    assert 0 <= FRANKA_HAND.palm_half_x - palm_x < 2e-4 and 0 <= FRANKA_HAND.palm_half_y - palm_y < 2e-4
+    assert 0 <= FRANKA_HAND.palm_half_x - palm_x < 2e-4
+    assert 0 <= FRANKA_HAND.palm_half_y - palm_y < 2e-4
     assert 0 <= hand[:, 2].min() - FRANKA_HAND.palm_z[0] < 2e-4
     assert 0 <= FRANKA_HAND.palm_z[1] - hand[:, 2].max() < 2e-4
-    assert 0 <= FRANKA_HAND.finger_thickness - finger[:, 1].max() < 2e-4 and finger[:, 1].min() > -2e-4
+    assert 0 <= FRANKA_HAND.finger_thickness - finger[:, 1].max() < 2e-4
+    assert finger[:, 1].min() > -2e-4
     assert 0 <= FRANKA_HAND.finger_half_width - np.abs(finger[:, 0]).max() < 2e-4
     z = finger[:, 2] + FINGER_Z
-    assert 0 <= z.min() - FRANKA_HAND.finger_z[0] < 2e-4 and 0 <= FRANKA_HAND.finger_z[1] - z.max() < 2e-4
+    assert 0 <= z.min() - FRANKA_HAND.finger_z[0] < 2e-4
+    assert 0 <= FRANKA_HAND.finger_z[1] - z.max() < 2e-4
     assert FRANKA_HAND.finger_z[0] < FRANKA_DEPTH < FRANKA_HAND.finger_z[1]
 
 
@@ -252,6 +256,7 @@ def test_boxes_cover_pybullet_hand():
     finally:
         p.disconnect(cid)
     print(f"pybullet: {hits} penetrating, {free} free; boxes without margin: {tight} + {loose} loose")
-    assert hits > 100 and free > 100, (hits, free)
+    assert hits > 100, (hits, free)
+    assert free > 100, (hits, free)
     assert not misses, f"pybullet penetrations outside the boxes: {misses[:5]}"
     assert tight / (tight + loose) > 0.5, (tight, loose)

@@ -39,12 +39,14 @@ def test_plane_line_and_sign_of_normals():
     n = torch.stack([torch.zeros(len(grid)), torch.zeros(len(grid)), signs], -1)[None]
     centre = torch.tensor([[220]])  # the grid's middle point
     d = local_shape_descriptor(xyz, n, centre, (0.0035,), k=64)[0, 0]
-    assert d[0] == pytest.approx(0.5, abs=1e-6) and d[1] == pytest.approx(0.0, abs=1e-6)  # isotropic plane
+    assert d[0] == pytest.approx(0.5, abs=1e-6)
+    assert d[1] == pytest.approx(0.0, abs=1e-6)  # isotropic plane
     assert d[2] == pytest.approx(0.0, abs=1e-6)  # normals do not turn (sign ignored)
     assert d[3] == pytest.approx(math.log1p(37))  # points of a 1 mm grid strictly within 3.5 mm: 37
     line = torch.stack([torch.linspace(0, 0.02, 41), torch.zeros(41), torch.zeros(41)], -1)[None]
     d = local_shape_descriptor(line, n[:, :41], torch.tensor([[20]]), (0.005,), k=16)[0, 0]
-    assert d[0] == pytest.approx(0.0, abs=1e-6) and d[1] == pytest.approx(0.0, abs=1e-6)
+    assert d[0] == pytest.approx(0.0, abs=1e-6)
+    assert d[1] == pytest.approx(0.0, abs=1e-6)
 
 
 def test_bad_inputs_are_named(cloud):

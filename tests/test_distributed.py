@@ -81,7 +81,8 @@ def test_eval_metrics_pool_over_ranks_with_an_empty_shard():
                 p.kill()
     assert all(p.exitcode == 0 for p in procs)
     (v0, f0), (v1, f1) = got[0], got[1]
-    assert f0 is True and f1 is True
+    assert f0 is True
+    assert f1 is True
     # the same pooled numbers on both ranks, defined although rank 1 saw no matched contact
     from vmfcontact.lit.module import EvalMetrics
 
@@ -92,7 +93,8 @@ def test_eval_metrics_pool_over_ranks_with_an_empty_shard():
     for k, v in ref.items():
         assert v0[k] == pytest.approx(v, rel=1e-5, nan_ok=True), k
         assert v1[k] == pytest.approx(v, rel=1e-5, nan_ok=True), k
-    assert v0["angle_deg"] == v0["angle_deg"] and v0["score_ap"] == v0["score_ap"]  # not NaN
+    assert v0["angle_deg"] == v0["angle_deg"]
+    assert v0["score_ap"] == v0["score_ap"]  # not NaN
 
 
 def _without_grasps(src: Path, dst: Path, which: str) -> Path:
@@ -157,11 +159,15 @@ def test_ddp_two_gloo_ranks_train_validate_test_and_write_once(smoke_data, tmp_p
     saved = json.loads((run_dir / "metrics.json").read_text())
     assert saved["global_step"] == 4
     # pooled over both ranks: defined although rank 1's OOD shard held no matched contact
-    assert saved["ood"]["angle_deg"] is not None and saved["ood"]["log_evidence"] is not None
-    assert saved["val"]["angle_deg"] is not None and saved["test"]["angle_deg"] is not None
+    assert saved["ood"]["angle_deg"] is not None
+    assert saved["ood"]["log_evidence"] is not None
+    assert saved["val"]["angle_deg"] is not None
+    assert saved["test"]["angle_deg"] is not None
     # rank zero alone writes and prints: one summary, one OOD line, no temporaries left by racing writers
-    assert log.count("metrics:    ") == 1 and log.count("OOD AUROC") == 1, log[-3000:]
-    assert (run_dir / "config.yaml").is_file() and (run_dir / "eval.json").is_file()
+    assert log.count("metrics:    ") == 1, log[-3000:]
+    assert log.count("OOD AUROC") == 1, log[-3000:]
+    assert (run_dir / "config.yaml").is_file()
+    assert (run_dir / "eval.json").is_file()
     assert list((run_dir / "plots").glob("sparsification_step*.png"))
     assert not [p for p in run_dir.rglob("*") if ".tmp" in p.name]
 
@@ -173,8 +179,10 @@ def test_resumable_sampler_shards_the_epoch_over_ranks():
     shards = [ResumableSampler(n, bs, seed=3, num_replicas=2, rank=r) for r in range(2)]
     perm = shards[0].permutation(0)
     a, b = (list(s) for s in shards)
-    assert len(a) == len(b) == 4 and {i for i, _ in a + b} == set(range(n))  # padded by one repeat
-    assert [i for i, _ in a] == list(perm[0::2]) and [i for i, _ in b] == [*perm[1::2], perm[0]]
+    assert len(a) == len(b) == 4
+    assert {i for i, _ in a + b} == set(range(n))  # padded by one repeat
+    assert [i for i, _ in a] == list(perm[0::2])
+    assert [i for i, _ in b] == [*perm[1::2], perm[0]]
     assert shards[0].batches_per_epoch == 2  # this rank's batches: step 3 is batch 1 of epoch 1 on every rank
     resumed = list(ResumableSampler(n, bs, 3, start_step=lambda: 3, num_replicas=2, rank=1))
     assert resumed == [(int(i), 1) for i in np.resize(shards[1].permutation(1), 8)[1::2][2:]]

@@ -78,7 +78,8 @@ def _scene(generator: torch.Generator, b: int = 2, n: int = 2048) -> torch.Tenso
 def test_config_file_alone_builds_paper_scale(name):
     enc = instantiate(OmegaConf.load(CONF / f"{name}.yaml"))
     assert isinstance(enc, CLASSES[name])
-    assert enc.num_contacts == 2000 and enc.out_dim == 240
+    assert enc.num_contacts == 2000
+    assert enc.out_dim == 240
     assert enc.attention is not None
 
 
@@ -90,9 +91,12 @@ def test_encoder_interface_shapes_and_gather(generator, name):
     out = enc(xyz)
     elapsed = time.perf_counter() - t0
     assert isinstance(out, EncoderOutput)
-    assert out.xyz.shape == (2, 256, 3) and out.features.shape == (2, 256, 24)
-    assert out.index.shape == (2, 256) and out.index.dtype == torch.long
-    assert out.coarse_xyz.dim() == 3 and out.coarse_xyz.shape[-1] == 3
+    assert out.xyz.shape == (2, 256, 3)
+    assert out.features.shape == (2, 256, 24)
+    assert out.index.shape == (2, 256)
+    assert out.index.dtype == torch.long
+    assert out.coarse_xyz.dim() == 3
+    assert out.coarse_xyz.shape[-1] == 3
     assert out.coarse_features.shape[:2] == out.coarse_xyz.shape[:2]
     assert torch.equal(out.xyz, gather_points(xyz, out.index))
     for b in range(2):
@@ -124,7 +128,8 @@ def test_encoder_eval_is_deterministic_and_batch_of_one(generator, name):
     with torch.no_grad():
         a, b = enc(xyz), enc(xyz)
         single = enc(xyz[1:2])
-    assert torch.equal(a.features, b.features) and torch.equal(a.index, b.index)
+    assert torch.equal(a.features, b.features)
+    assert torch.equal(a.index, b.index)
     assert torch.equal(single.index[0], a.index[1])
     assert torch.allclose(single.features[0], a.features[1], atol=1e-5)  # eval: samples independent
 
@@ -224,6 +229,7 @@ def test_eval_batch_norm_folded_into_the_linear_layer_matches_the_unfolded_layer
     dp = torch.randn(2, 20, 6, 3, generator=generator)
     want = reference(torch.cat([dp, gather_points(feats, index)], -1))
     torch.testing.assert_close(layer.forward_grouped(dp, feats, index), want, rtol=1e-5, atol=1e-5)
-    assert float(want.abs().max()) > 0.1 and float((want == 0).float().mean()) > 0.1  # ReLU active both ways
+    assert float(want.abs().max()) > 0.1
+    assert float((want == 0).float().mean()) > 0.1  # ReLU active both ways
     layer.train()  # training mode: batch statistics, not the folded running ones
     assert not torch.allclose(layer(x), reference(x), atol=1e-3)

@@ -41,11 +41,12 @@ def test_bayes_model_has_every_field(runs, smoke_data):
     res = evaluate(run_dir=runs["bayes"])
     saved = json.loads((runs["bayes"] / "eval.json").read_text())
     assert saved == json.loads(json.dumps(res))
-    assert saved["config"]["loss"] == "bayes" and saved["config"]["recon"] is True
-    assert saved["config"]["encoder"] == "pointnet2" and saved["config"]["global_step"] == 4
-    assert (
-        saved["test"]["num_scenes"] == 2 and saved["ood"]["num_scenes"] == 2
-    )  # 8 scenes x 0.25; 2 OOD scenes
+    assert saved["config"]["loss"] == "bayes"
+    assert saved["config"]["recon"] is True
+    assert saved["config"]["encoder"] == "pointnet2"
+    assert saved["config"]["global_step"] == 4
+    assert saved["test"]["num_scenes"] == 2
+    assert saved["ood"]["num_scenes"] == 2  # 8 scenes x 0.25; 2 OOD scenes
     for split in ("test", "ood"):
         assert set(METRIC_KEYS) <= set(saved[split])
         assert math.isfinite(saved[split]["log_evidence"])
@@ -64,7 +65,8 @@ def test_bayes_model_has_every_field(runs, smoke_data):
         ):
             assert (saved[split][k] is not None) == has_matches, (split, k)
         if has_matches:
-            assert 0.0 <= saved[split]["one_minus_cos"] <= 2.0 and 0.0 <= saved[split]["angle_deg"] <= 180.0
+            assert 0.0 <= saved[split]["one_minus_cos"] <= 2.0
+            assert 0.0 <= saved[split]["angle_deg"] <= 180.0
             assert (
                 saved[split]["ausc_al"] >= saved[split]["ause_al"] >= -1e-9
             )  # AUSE = AUSC - oracle area >= 0 ... <= AUSC
@@ -72,14 +74,17 @@ def test_bayes_model_has_every_field(runs, smoke_data):
         det = saved["ood_detection"] if score == "epistemic" else saved["ood_detection"][score]
         for kind, n_id in (("per_scene", 2), ("per_object", None), ("per_contact", None)):
             d = det[kind]
-            assert 0.0 <= d["auroc"] <= 1.0 and 0.0 <= d["aupr"] <= 1.0, (score, kind)
+            assert 0.0 <= d["auroc"] <= 1.0, (score, kind)
+            assert 0.0 <= d["aupr"] <= 1.0, (score, kind)
             if n_id is not None:
-                assert d["num_id"] == n_id and d["num_ood"] == 2
+                assert d["num_id"] == n_id
+                assert d["num_ood"] == 2
         # objects lie between scenes and contacts in number
         assert det["per_scene"]["num_id"] <= det["per_object"]["num_id"] <= det["per_contact"]["num_id"]
     # the first (only) OOD set is also under ood_sets, by folder name
     ((name, st),) = saved["ood_sets"].items()
-    assert st["metrics"] == saved["ood"] and st["ood_detection"] == saved["ood_detection"]
+    assert st["metrics"] == saved["ood"]
+    assert st["ood_detection"] == saved["ood_detection"]
     assert (runs["bayes"] / saved["plots"]["log_evidence"]).read_bytes()[:4] == b"\x89PNG"
     for k in ("al", "ep", "total"):  # the part of the random-to-oracle gap closed: at most 1
         assert saved["test"][f"gap_{k}"] is None or saved["test"][f"gap_{k}"] <= 1.0 + 1e-9
@@ -89,7 +94,8 @@ def test_bayes_model_has_every_field(runs, smoke_data):
     assert ("ood" in saved["plots"]) == (saved["ood"]["num_matched"] > 0)  # no matched contacts, no curve
     # deterministic: the same numbers again
     again = evaluate(run_dir=runs["bayes"], out=runs["bayes"] / "again.json")
-    assert again["test"] == res["test"] and again["ood_detection"] == res["ood_detection"]
+    assert again["test"] == res["test"]
+    assert again["ood_detection"] == res["ood_detection"]
 
 
 def test_cosine_model_has_null_epistemic_fields(runs):
@@ -98,11 +104,11 @@ def test_cosine_model_has_null_epistemic_fields(runs):
     for split in ("test", "ood"):
         for k in ("ausc_ep", "ause_ep", "ausc_total", "ause_total", "log_evidence"):
             assert res[split][k] is None, (split, k)
-    assert (
-        res["test"]["ausc_al"] is not None and res["test"]["score_ap"] is not None
-    )  # aleatoric ranking exists without a flow
+    assert res["test"]["ausc_al"] is not None
+    assert res["test"]["score_ap"] is not None  # aleatoric ranking exists without a flow
     for kind in ("per_scene", "per_object", "per_contact"):
-        assert res["ood_detection"][kind]["auroc"] is None and res["ood_detection"][kind]["aupr"] is None
+        assert res["ood_detection"][kind]["auroc"] is None
+        assert res["ood_detection"][kind]["aupr"] is None
         assert (
             res["ood_detection"]["aleatoric"][kind]["auroc"] is not None
         )  # the likelihood's score exists without a flow
@@ -147,4 +153,6 @@ def test_bad_inputs_name_the_path(runs, tmp_path):
         text=True,
         timeout=120,
     )
-    assert proc.returncode != 0 and str(missing) in proc.stderr and "Traceback" not in proc.stderr
+    assert proc.returncode != 0
+    assert str(missing) in proc.stderr
+    assert "Traceback" not in proc.stderr

@@ -91,7 +91,8 @@ def test_log_prob_gradients_flow_in_training():
     )
     x = torch.randn(32, 6, requires_grad=True)
     flow.loss(x).backward()
-    assert torch.isfinite(x.grad).all() and x.grad.abs().sum() > 0
+    assert torch.isfinite(x.grad).all()
+    assert x.grad.abs().sum() > 0
     assert all(p.grad is not None for p in flow.parameters() if p.requires_grad)
 
 
@@ -101,11 +102,13 @@ def test_evidence_budget_and_clamp():
         le = flow.log_evidence(x[:16])
         lp = flow.log_prob(x[:16])
     torch.testing.assert_close(le, (lp + 0.5 * math.log(4 * math.pi) * 4).clamp(-30, 30))
-    assert BUDGETS["dim"](16) == 16 and BUDGETS["constant"](16) == 0
+    assert BUDGETS["dim"](16) == 16
+    assert BUDGETS["constant"](16) == 0
     y = torch.tensor([-50.0, 0.0, 50.0], requires_grad=True)
     z = straight_through_clamp(y, -30, 30)
     z.sum().backward()
-    assert z.tolist() == [-30.0, 0.0, 30.0] and y.grad.tolist() == [1.0, 1.0, 1.0]
+    assert z.tolist() == [-30.0, 0.0, 30.0]
+    assert y.grad.tolist() == [1.0, 1.0, 1.0]
     with pytest.raises(ValueError, match="budget"):
         DensityFlow(budget="huge")
 
@@ -122,7 +125,8 @@ def test_evaluating_before_training_does_not_calibrate_on_that_batch():
     with torch.no_grad():
         flow.log_prob(torch.randn(64, 6) * 1e-3)
     affine = {k: v for k, v in flow.flow.state_dict().items() if k.endswith((".s", ".t"))}
-    assert len(affine) == 4 and all(float(v.abs().max()) == 0.0 for v in affine.values())
+    assert len(affine) == 4
+    assert all(float(v.abs().max()) == 0.0 for v in affine.values())
 
 
 def test_projection_has_orthonormal_rows_and_detaches_by_default():
@@ -167,7 +171,8 @@ def test_truncated_series_error_is_within_the_remainder_bound():
         err = (series - exact).abs()
         assert (err <= tail + 1e-12).all(), float((err - tail).max())
         errors.append(float(err.max()))
-    assert errors[0] > 10 * errors[-1] and errors[-1] < 1e-3, errors
+    assert errors[0] > 10 * errors[-1], errors
+    assert errors[-1] < 1e-3, errors
 
 
 def test_truncated_flow_matches_the_mean_of_normflows_unbiased_estimator():
@@ -198,9 +203,8 @@ def test_fixed_probes_are_an_unbiased_trace_estimate():
     assert ((draws.mean(0) - reference).abs() <= 5 * se + 1e-6).all()
     assert float((draws[0] - reference).abs().max()) > 1e-3
     torch.testing.assert_close(probe_vectors(d, 2, 7), probe_vectors(d, 2, 7), rtol=0, atol=0)
-    assert torch.equal(probe_vectors(d, None, 0), torch.eye(d)) and torch.equal(
-        probe_vectors(d, 9, 0), torch.eye(d)
-    )
+    assert torch.equal(probe_vectors(d, None, 0), torch.eye(d))
+    assert torch.equal(probe_vectors(d, 9, 0), torch.eye(d))
 
 
 def test_log_abs_det_of_large_batches_matches_eigenvalues():
@@ -309,7 +313,9 @@ def test_every_flow_option_instantiates_at_paper_scale(option):
     with initialize_config_dir(CONF_DIR, version_base="1.3"):
         cfg = compose("train", overrides=[f"flow={option}"])
     flow = hydra.utils.instantiate(cfg.flow, _convert_="all")
-    assert isinstance(flow, DensityFlow) and flow.in_dim == 240 and flow.family == cfg.flow.family
+    assert isinstance(flow, DensityFlow)
+    assert flow.in_dim == 240
+    assert flow.family == cfg.flow.family
     assert flow.latent_dim == (cfg.flow.latent_dim or 240)
 
 
@@ -336,8 +342,10 @@ def test_every_flow_option_gives_the_same_evidence_twice_in_the_whole_model(opti
     with torch.no_grad():
         a, b = model(xyz, normals, use_folding=False), model(xyz, normals, use_folding=False)
         alone = model.flow.log_prob(a.features[:1, :100])
-    assert a.log_evidence.shape == (2, 256) and torch.isfinite(a.log_evidence).all()
-    assert torch.equal(a.log_evidence, b.log_evidence) and torch.equal(a.posterior_kappa, b.posterior_kappa)
+    assert a.log_evidence.shape == (2, 256)
+    assert torch.isfinite(a.log_evidence).all()
+    assert torch.equal(a.log_evidence, b.log_evidence)
+    assert torch.equal(a.posterior_kappa, b.posterior_kappa)
     assert float(a.log_evidence.std()) > 1e-3
     torch.testing.assert_close(alone, a.log_density[:1, :100], rtol=1e-5, atol=1e-5)
     if model.flow.family == "residual":  # normflows' own eval estimator would not pass the test above

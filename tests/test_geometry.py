@@ -14,7 +14,8 @@ def _unit(n, g):
 def test_bins_are_unit_perpendicular_and_evenly_spaced(generator):
     b = torch.cat([_unit(500, generator), torch.tensor([[0, 0, 1.0], [0, 0, -1.0]], dtype=torch.float64)])
     bins = approach_bins(b, num_bins=19)
-    assert bins.shape == (502, 19, 3) and torch.isfinite(bins).all()
+    assert bins.shape == (502, 19, 3)
+    assert torch.isfinite(bins).all()
     torch.testing.assert_close(bins.norm(dim=-1), torch.ones(502, 19, dtype=torch.float64))
     assert (bins * b[:, None]).sum(-1).abs().max() < 1e-12
     cos_step = (bins[:, 1:] * bins[:, :-1]).sum(-1)
@@ -25,7 +26,8 @@ def test_bins_are_unit_perpendicular_and_evenly_spaced(generator):
 def test_bins_cover_every_approach_from_above_at_its_own_baseline(generator):
     b = torch.cat([_unit(300, generator), torch.tensor([[0, 0, 1.0], [0.0, 0.6, -0.8]], dtype=torch.float64)])
     side, down = approach_frame(b)
-    assert (down[:, 2] <= 1e-12).all() and side[:, 2].abs().max() < 1e-12  # side horizontal, down never up
+    assert (down[:, 2] <= 1e-12).all()
+    assert side[:, 2].abs().max() < 1e-12  # side horizontal, down never up
     # b and -b: the same bins in reverse order (both contacts of a pair share their approaches)
     torch.testing.assert_close(approach_bins(-b), approach_bins(b).flip(-2))
     # any approach perpendicular to b that points down or sideways lies within 5 degrees of a bin of b

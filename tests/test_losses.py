@@ -19,7 +19,9 @@ def _unit(*shape, g):
 def test_cosine_loss_range_and_weights(generator):
     a, b = _unit(2, 50, g=generator), _unit(2, 50, g=generator)
     per = losses.cosine_loss(a, b, reduction="none")
-    assert per.shape == (2, 50) and (per >= 0).all() and (per <= 2).all()
+    assert per.shape == (2, 50)
+    assert (per >= 0).all()
+    assert (per <= 2).all()
     torch.testing.assert_close(losses.cosine_loss(a, a), torch.tensor(0.0, dtype=torch.float64))
     torch.testing.assert_close(losses.cosine_loss(a, -a), torch.tensor(2.0, dtype=torch.float64))
     w = (torch.rand(2, 50, generator=generator) > 0.5).double()
@@ -28,7 +30,9 @@ def test_cosine_loss_range_and_weights(generator):
     a32 = a.float().requires_grad_()
     zero = losses.cosine_loss(a32, b.float(), weight=torch.zeros(2, 50))
     (10.0 * zero).backward()
-    assert float(zero) == 0.0 and torch.isfinite(a32.grad).all() and float(a32.grad.abs().max()) == 0.0
+    assert float(zero) == 0.0
+    assert torch.isfinite(a32.grad).all()
+    assert float(a32.grad.abs().max()) == 0.0
 
 
 def test_nll_matches_scipy(generator):
@@ -109,7 +113,8 @@ def test_chamfer_matches_kdtree_brute_force_with_ragged_masks(point_reduction, g
 def test_chamfer_gradients_and_bad_shapes(generator):
     pred = torch.randn(3, 8, 3, generator=generator, requires_grad=True)
     losses.chamfer_distance(pred, torch.randn(3, 5, 3, generator=generator)).sum().backward()
-    assert torch.isfinite(pred.grad).all() and pred.grad.abs().sum() > 0
+    assert torch.isfinite(pred.grad).all()
+    assert pred.grad.abs().sum() > 0
     with pytest.raises(ValueError, match="expected"):
         losses.chamfer_distance(torch.zeros(3, 8, 2), torch.zeros(3, 5, 3))
 
@@ -132,5 +137,8 @@ def test_chamfer_matches_reference_values_and_gradients(point_reduction, generat
     (g_want,) = torch.autograd.grad((want * w).sum(), pred)
     torch.testing.assert_close(got, want, rtol=1e-6, atol=0)
     torch.testing.assert_close(g_got, g_want, rtol=1e-5, atol=1e-12)
-    assert float(got[0]) == 0.0 and float(got[1]) == 0.0 and bool((got[2:] > 0).all())
-    assert bool((g_got[1] == 0).all()) and bool((g_got[2] != 0).any())
+    assert float(got[0]) == 0.0
+    assert float(got[1]) == 0.0
+    assert bool((got[2:] > 0).all())
+    assert bool((g_got[1] == 0).all())
+    assert bool((g_got[2] != 0).any())

@@ -40,7 +40,8 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
         text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
         images = [o for o in outputs if o.output_type == "display_data" and "image/png" in o.get("data", {})]
         assert len(images) == 2  # the grasp picture and the clearing strip
-        assert "nearest ground truth: median" in text and "pose to execute" in text
+        assert "nearest ground truth: median" in text
+        assert "pose to execute" in text
         for name in ("model[uncertainty|top50]", "oracle"):
             line = next(ln for ln in text.splitlines() if ln.strip().startswith(name))
             rate = line.split("success rate ")[1].split(",")[0]

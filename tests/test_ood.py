@@ -34,7 +34,8 @@ def test_grouped_means_equal_a_loop():
     rng = np.random.default_rng(0)
     cs, raw = _random_scores(rng, [3, 2, 4])
     g = cs.grouped("x")
-    assert cs.num_scenes == 9 and len(g["per_contact"]) == len(raw)
+    assert cs.num_scenes == 9
+    assert len(g["per_contact"]) == len(raw)
     np.testing.assert_allclose(g["per_contact"].numpy(), [v for *_, v in raw], rtol=1e-6)
     keys = sorted({(sc, o) for sc, o, _ in raw})
     want_obj = [np.mean([v for sc, o, v in raw if (sc, o) == k]) for k in keys]
@@ -52,12 +53,14 @@ def test_detect_matches_pair_count_and_flips_with_the_sign():
         want = _auroc_pairs(a.grouped("x")[grouping].tolist(), b.grouped("x")[grouping].tolist())
         assert d[grouping]["auroc"] == pytest.approx(want, abs=1e-6), grouping
         assert detect(a, b, "neg")[grouping]["auroc"] == pytest.approx(1 - want, abs=1e-6)
-    assert d["per_scene"]["num_id"] == 6 and d["per_scene"]["num_ood"] == 4
+    assert d["per_scene"]["num_id"] == 6
+    assert d["per_scene"]["num_ood"] == 4
 
 
 def test_ood_detection_scores():
     perfect = ood_detection(torch.tensor([0.1, 0.2, 0.3]), torch.tensor([0.5, 0.9]))
-    assert perfect["auroc"] == pytest.approx(1.0) and perfect["aupr"] == pytest.approx(1.0)
+    assert perfect["auroc"] == pytest.approx(1.0)
+    assert perfect["aupr"] == pytest.approx(1.0)
     reversed_ = ood_detection(torch.tensor([0.5, 0.9]), torch.tensor([0.1, 0.2, 0.3]))
     assert reversed_["auroc"] == pytest.approx(0.0)
     assert ood_detection(torch.tensor([0.1]), torch.zeros(0))["auroc"] is None
@@ -66,7 +69,8 @@ def test_ood_detection_scores():
 def test_contacts_off_objects_are_dropped_and_empty_sets_are_null():
     cs = ContactScores()
     cs.add({"x": torch.tensor([[1.0, 2.0, 3.0]])}, torch.tensor([[-1, -1, -1]]))
-    assert len(cs.grouped("x")["per_contact"]) == 0 and len(cs.grouped("x")["per_scene"]) == 0
+    assert len(cs.grouped("x")["per_contact"]) == 0
+    assert len(cs.grouped("x")["per_scene"]) == 0
     other, _ = _random_scores(np.random.default_rng(2), [2])
     assert detect(cs, other, "x")["per_scene"]["auroc"] is None
 
@@ -77,7 +81,8 @@ def test_histogram_png(tmp_path):
         torch.randn(500, generator=g), {"blobs": torch.randn(300, generator=g) - 1}, tmp_path / "h.png"
     )
     assert len(fig.axes[0].patches) >= 2  # one histogram per set
-    assert (tmp_path / "h.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and not list(tmp_path.glob("*.tmp*"))
+    assert (tmp_path / "h.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(tmp_path.glob("*.tmp*"))
 
 
 def test_non_finite_scores_are_left_out_of_every_grouping():

@@ -23,7 +23,8 @@ def test_fps_fast_matches_reference(generator, backend, start):
     xyz = _cloud(generator, 2, 1024)
     ref = ops.farthest_point_sample_reference(xyz, 128, start=start)
     fast = ops.farthest_point_sample(xyz, 128, start=start, backend=backend)
-    assert fast.dtype == torch.long and fast.shape == (2, 128)
+    assert fast.dtype == torch.long
+    assert fast.shape == (2, 128)
     assert torch.equal(ref, fast)
     assert (fast[:, 0] == start).all()
 

@@ -31,7 +31,8 @@ def test_mixed_precision_smoke_run(precision, smoke_data, tmp_path):
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert saved["global_step"] == 4
     for split in ("val", "test"):
-        assert saved[split]["log_evidence"] is not None and saved[split]["angle_deg"] is not None
+        assert saved[split]["log_evidence"] is not None
+        assert saved[split]["angle_deg"] is not None
     ckpt = torch.load(tmp_path / "checkpoints" / "last.ckpt", weights_only=False)
     if precision == "16-mixed":
         # float16 autocast with a GradScaler, also on CPU; its first steps overflow at the initial scale
@@ -88,7 +89,8 @@ def test_real_grad_scaler_on_cpu_skips_an_overflowing_step():
     assert not torch.isfinite(w.grad).all()
     scaler.step(opt)
     scaler.update()
-    assert torch.equal(w.detach(), torch.ones(4)) and scaler.get_scale() == 2.0**15
+    assert torch.equal(w.detach(), torch.ones(4))
+    assert scaler.get_scale() == 2.0**15
 
 
 def test_heads_flow_posterior_and_losses_are_float32_under_bf16_autocast(tmp_path):

@@ -30,7 +30,8 @@ def scene(smoke_data):
 def test_grasps_are_consistent_poses_on_input_points(predictor, scene):
     g = predictor.predict(scene.points, scene.normals)
     n_contacts = predictor.config["encoder"]["num_contacts"]
-    assert len(g) == n_contacts and g.poses.shape == (n_contacts, 4, 4)
+    assert len(g) == n_contacts
+    assert g.poses.shape == (n_contacts, 4, 4)
     R = g.poses[:, :3, :3]
     np.testing.assert_allclose(
         R.transpose(0, 2, 1) @ R, np.broadcast_to(np.eye(3), R.shape), atol=1e-5
@@ -46,9 +47,11 @@ def test_grasps_are_consistent_poses_on_input_points(predictor, scene):
     )  # approach perpendicular to baseline (float32)
     # no offset head in this config: every contact is an input point (in the world frame, centre added back)
     np.testing.assert_allclose(g.contacts, scene.points[g.point_index], atol=1e-6)
-    assert ((g.scores >= 0) & (g.scores <= 1)).all() and (g.kappa > 0).all()
+    assert ((g.scores >= 0) & (g.scores <= 1)).all()
+    assert (g.kappa > 0).all()
     assert ((g.widths >= 0) & (g.widths <= 0.08 + 1e-6)).all()
-    assert np.isfinite(g.log_evidence).all() and (g.posterior_kappa > 0).all()
+    assert np.isfinite(g.log_evidence).all()
+    assert (g.posterior_kappa > 0).all()
 
 
 def test_same_cloud_same_grasps_and_translation_equivariance(predictor, scene):
@@ -80,7 +83,8 @@ def test_any_size_is_resampled_and_normals_are_estimated_towards_the_viewpoint(p
             np.random.default_rng(0).choice(len(scene.points), n, replace=n > len(scene.points))
         ]
         g = predictor.predict(pts, viewpoint=eye)
-        assert len(g) == predictor.config["encoder"]["num_contacts"] and g.point_index.max() < n
+        assert len(g) == predictor.config["encoder"]["num_contacts"]
+        assert g.point_index.max() < n
         given = predictor.predict(pts, estimate_normals(pts, eye, 30))
         np.testing.assert_array_equal(g.scores, given.scores)
 
@@ -116,7 +120,8 @@ def test_ranking_threshold_and_select():
     # without a likelihood kappa the certainty is the posterior's alone: 1 / (1 - A3(k')), A3 = coth - 1/k
     k = np.array([5.0, 1.0, 9.0, 3.0, 7.0])
     np.testing.assert_allclose(g.certainty, 1 / (1 - (1 / np.tanh(k) - 1 / k)), rtol=1e-12)
-    assert len(g.threshold(min_score=0.5)) == 3 and len(g.threshold(min_certainty=5.0)) == 3
+    assert len(g.threshold(min_score=0.5)) == 3
+    assert len(g.threshold(min_certainty=5.0)) == 3
     assert len(g.threshold(min_score=0.5, min_certainty=2.0)) == 2
     with pytest.raises(ValueError, match="unknown ranking"):
         g.order("entropy")
@@ -126,7 +131,8 @@ def test_ranking_threshold_and_select():
     counts = np.bincount(picks, minlength=5)
     assert set(np.flatnonzero(counts)) == {1, 2}  # scores 0.9 (two of them, index 1 first) and 0.5
     sel = [g.select(3, "uncertainty", rng).posterior_kappa[0] for _ in range(300)]
-    assert set(sel) == {9.0, 7.0, 5.0} and min(np.unique(sel, return_counts=True)[1]) > 60
+    assert set(sel) == {9.0, 7.0, 5.0}
+    assert min(np.unique(sel, return_counts=True)[1]) > 60
     assert g.select(1, "uncertainty", 5).posterior_kappa[0] == 9.0
     np.testing.assert_array_equal(g.select(3, "score", 7).contacts, g.select(3, "score", 7).contacts)
     assert len(g[np.zeros(0, int)].select(10)) == 0
@@ -144,7 +150,8 @@ def test_total_certainty_combines_likelihood_and_posterior():
     assert 24.0 < g.certainty[2] < 26.0
     g.kappa[:] = np.nan
     g.posterior_kappa[0] = np.nan
-    assert np.isnan(g.total_uncertainty[0]) and np.isfinite(g.total_uncertainty[1:]).all()
+    assert np.isnan(g.total_uncertainty[0])
+    assert np.isfinite(g.total_uncertainty[1:]).all()
 
 
 def test_save_load_round_trip(tmp_path):
@@ -169,7 +176,8 @@ def test_match_to_ground_truth_against_brute_force():
     np.testing.assert_allclose(m["angle_deg"], np.degrees(np.arccos(np.clip(cos, -1, 1))), atol=1e-9)
     assert m["within_radius"] == pytest.approx((d.min(1) < 1.0).mean())
     self_match = match_to_ground_truth(g, g.contacts, g.baselines)
-    assert self_match["median_distance"] == 0 and self_match["median_angle_deg"] < 1e-5
+    assert self_match["median_distance"] == 0
+    assert self_match["median_angle_deg"] < 1e-5
 
 
 def test_gripper_outline_puts_the_contacts_on_the_fingers():
@@ -283,7 +291,8 @@ def test_cli_writes_ranked_grasps_and_a_picture_with_ground_truth(smoke_ckpt, sm
     assert "nearest ground-truth grasp of the 12 shown" in r.stdout
     g = Grasps.load(out)
     assert (np.diff(g.certainty) <= 0).all()  # saved best first by the chosen ranking
-    assert png.stat().st_size > 20_000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert png.stat().st_size > 20_000
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # by default the collision check drops grasps (a 30-step model's mostly hit the table or the object)
     checked = subprocess.run(
         [sys.executable, "-m", "vmfcontact.predict", f"ckpt={smoke_ckpt}", f"input={src}", f"out={out}"],
@@ -306,7 +315,8 @@ def test_cli_writes_ranked_grasps_and_a_picture_with_ground_truth(smoke_ckpt, sm
         text=True,
         cwd=ROOT,
     )
-    assert bad.returncode != 0 and "collision_check must be true or false" in bad.stderr
+    assert bad.returncode != 0
+    assert "collision_check must be true or false" in bad.stderr
 
 
 def test_collision_check_keeps_only_grasps_whose_swept_hand_is_free(predictor, scene):
@@ -359,5 +369,6 @@ def test_normals_at_some_points_match_open3d_for_all(scene):
     some = estimate_normals(pts, eye, 30, at=at)
     assert some.shape == (500, 3)
     cos = np.einsum("ij,ij->i", some, full[at])
-    assert np.quantile(cos, 0.99) > 1 - 1e-9 and (cos > 1 - 1e-6).mean() > 0.995
+    assert np.quantile(cos, 0.99) > 1 - 1e-9
+    assert (cos > 1 - 1e-6).mean() > 0.995
     assert (np.einsum("ij,ij->i", some, eye - pts[at]) >= 0).all()

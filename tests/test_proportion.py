@@ -10,11 +10,13 @@ from vmfcontact.metrics import wilson_interval
 def test_wilson_interval_matches_scipy(k, n):
     ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
     lo, hi = wilson_interval(k, n, z=float(norm.ppf(0.975)))
-    assert lo == pytest.approx(ci.low, abs=1e-12) and hi == pytest.approx(ci.high, abs=1e-12)
+    assert lo == pytest.approx(ci.low, abs=1e-12)
+    assert hi == pytest.approx(ci.high, abs=1e-12)
 
 
 def test_wilson_interval_rejects_bad_counts():
     with pytest.raises(ValueError):
         wilson_interval(5, 3)
     lo, hi = wilson_interval(0, 0)
-    assert lo != lo and hi != hi  # NaN when there is no trial
+    assert lo != lo
+    assert hi != hi  # NaN when there is no trial

@@ -93,9 +93,11 @@ def test_kill_9_then_resume_is_bit_identical_to_an_uninterrupted_run(smoke_data,
         timeout=600,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert not partial.exists() and not list(killed.rglob("*.tmp-*"))
+    assert not partial.exists()
+    assert not list(killed.rglob("*.tmp-*"))
     a, b = json.loads((whole / "metrics.json").read_text()), json.loads((killed / "metrics.json").read_text())
-    assert b["start_step"] == step and b["global_step"] == a["global_step"] == 10
+    assert b["start_step"] == step
+    assert b["global_step"] == a["global_step"] == 10
     for split in ("val", "test", "ood"):
         assert a[split] == b[split], split  # bit-identical final metrics
     la, lb = _logged(whole), _logged(killed)
@@ -112,7 +114,8 @@ def test_kill_9_then_resume_is_bit_identical_to_an_uninterrupted_run(smoke_data,
 def test_the_sampler_continues_mid_epoch_where_it_stopped():
     s = ResumableSampler(5, 2, seed=3, start_step=lambda: 0)
     stream = [list(s)] + [list(ResumableSampler(5, 2, 3, start_step=lambda e=e: 3 * e)) for e in (1, 2)]
-    assert sorted(i for i, _ in stream[0]) == list(range(5)) and {e for _, e in stream[0]} == {0}
+    assert sorted(i for i, _ in stream[0]) == list(range(5))
+    assert {e for _, e in stream[0]} == {0}
     assert stream[1] == [(int(i), 1) for i in s.permutation(1)]  # step 3: epoch 1 starts
     resumed = list(ResumableSampler(5, 2, 3, start_step=lambda: 4))  # step 4: batch 1 of epoch 1
     assert resumed == stream[1][2:]
@@ -132,7 +135,8 @@ def test_a_checkpoint_write_that_fails_leaves_the_previous_one(tmp_path, monkeyp
     with pytest.raises(KeyboardInterrupt):
         io.save_checkpoint({"global_step": 2}, path)
     monkeypatch.undo()
-    assert io.load_checkpoint(path)["global_step"] == 1 and list(tmp_path.iterdir()) == [path]
+    assert io.load_checkpoint(path)["global_step"] == 1
+    assert list(tmp_path.iterdir()) == [path]
 
 
 @pytest.mark.parametrize(
@@ -182,13 +186,13 @@ def test_bad_scene_files_are_found_up_front_or_skipped_with_a_warning(smoke_data
     dm = SceneDataModule(str(d), on_bad_file="skip", **kw)
     dm.setup("fit")
     err = capsys.readouterr().err
-    assert f"skipping bad scene file: {bad}" in err and "ignoring" in err and "scene_copy.npz" in err
+    assert f"skipping bad scene file: {bad}" in err
+    assert "ignoring" in err
+    assert "scene_copy.npz" in err
     used = dm.splits["train"] + dm.splits["val"]
-    assert (
-        bad not in used
-        and d / "scene_copy.npz" not in used
-        and len(used) == len(files) - 1 - len(dm.splits["test"])
-    )
+    assert bad not in used
+    assert d / "scene_copy.npz" not in used
+    assert len(used) == len(files) - 1 - len(dm.splits["test"])
 
 
 def test_train_cli_errors_are_one_line(smoke_data, tmp_path):
@@ -214,6 +218,8 @@ def test_train_cli_errors_are_one_line(smoke_data, tmp_path):
             text=True,
             timeout=300,
         )
-        assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr[-3000:]
+        assert proc.returncode == 1, proc.stderr[-3000:]
+        assert "Traceback" not in proc.stderr, proc.stderr[-3000:]
         lines = [ln for ln in proc.stderr.splitlines() if "error:" in ln]
-        assert len(lines) == 1 and needle in lines[0], proc.stderr[-3000:]
+        assert len(lines) == 1, proc.stderr[-3000:]
+        assert needle in lines[0], proc.stderr[-3000:]

@@ -31,7 +31,8 @@ def cli(module_or_script, *args, cwd=ROOT, timeout=300):
 def assert_one_line_error(proc, *needles):
     """Non-zero exit, no traceback, and one error line naming each needle."""
     assert proc.returncode != 0, proc.stdout[-2000:]
-    assert "Traceback" not in proc.stderr and "Error executing job" not in proc.stderr, proc.stderr[-3000:]
+    assert "Traceback" not in proc.stderr, proc.stderr[-3000:]
+    assert "Error executing job" not in proc.stderr, proc.stderr[-3000:]
     err = [ln for ln in proc.stderr.splitlines() if "error:" in ln]
     assert len(err) == 1, proc.stderr[-3000:]
     for n in needles:
@@ -70,7 +71,9 @@ def committed():
 
 def test_the_committed_checkpoint_loads_weights_only():
     model, objective, cfg, step = load_checkpoint(COMMITTED)
-    assert step > 0 and model.flow is not None and objective.baseline == cfg["loss"]["baseline"]
+    assert step > 0
+    assert model.flow is not None
+    assert objective.baseline == cfg["loss"]["baseline"]
     assert not model.training
 
 
@@ -163,7 +166,8 @@ def test_predict_checks_its_arguments_and_outputs_before_inference(cloud, tmp_pa
     proc = cli("vmfcontact.predict", f"ckpt={COMMITTED}", f"input={cloud}", *args, cwd=tmp_path)
     assert_one_line_error(proc, needle)
     assert "points ->" not in proc.stdout  # no inference ran
-    assert not list(tmp_path.glob("*.npz")) and not list(tmp_path.glob("*.png"))
+    assert not list(tmp_path.glob("*.npz"))
+    assert not list(tmp_path.glob("*.png"))
 
 
 # ----------------------------------------------------------------------------------------- generate CLI
@@ -189,7 +193,8 @@ def test_generate_turns_bad_options_and_outputs_into_one_line(tmp_path):
     ]
     for args, needle in cases:
         assert_one_line_error(cli("vmfcontact.generate", *args), needle)
-    assert not (tmp_path / "neg" / "dataset.json").exists() and not (tmp_path / "w0").exists()
+    assert not (tmp_path / "neg" / "dataset.json").exists()
+    assert not (tmp_path / "w0").exists()
 
 
 def test_bad_urdf_numbers_reject_the_object_and_empty_views_are_invalid(tmp_path, smoke_data):
@@ -234,7 +239,8 @@ def test_posterior_update_has_finite_gradients_at_denormal_totals():
     m = torch.tensor([1e-41, 0.0], requires_grad=True)
     mu_post, kappa_post = posterior_update(mu0, k0, mu, m, exact=False)
     (mu_post.sum() + kappa_post.sum()).backward()
-    assert torch.isfinite(k0.grad).all() and torch.isfinite(m.grad).all()
+    assert torch.isfinite(k0.grad).all()
+    assert torch.isfinite(m.grad).all()
     assert torch.equal(mu_post, mu0)
     normal = posterior_update(mu0[:1], torch.tensor([2.0]), mu[:1], torch.tensor([2.0]), exact=False)[0]
     assert torch.allclose(normal, torch.tensor([[0.5, 0.0, 0.5]]))
@@ -251,5 +257,6 @@ def test_the_mesh_cache_is_per_user(tmp_path, monkeypatch):
     v = [(x, y, z) for x in (0, 1) for y in (0, 1) for z in (0, 1)]
     obj.write_text("".join(f"v {x} {y} {z}\n" for x, y, z in v) + "f 1 2 3\nf 5 6 7\n")
     out = Path(write_obj(load_mesh(obj, 0.05)))
-    assert out.parent == tmp_path / "mine" / "meshes" and out.is_file()
+    assert out.parent == tmp_path / "mine" / "meshes"
+    assert out.is_file()
     assert not os.stat(out.parent).st_mode & 0o022  # not writable by others

@@ -61,13 +61,19 @@ def test_round_trip_is_exact_float32_world_frame(tmp_path, scene):
     for k, v in scene.arrays().items():
         assert np.array_equal(getattr(back, k), v), k
         assert getattr(back, k).dtype == (np.int32 if k.endswith("ids") else np.float32), k
-    assert back.meta["seed"] == 7 and back.meta["scene_index"] == 3 and back.meta["format_version"] == 1
-    assert back.meta["object_set"] == "everyday" and len(back.meta["object_names"]) == len(back.object_poses)
-    assert back.meta["generator_version"] and back.meta["object_scales"]
+    assert back.meta["seed"] == 7
+    assert back.meta["scene_index"] == 3
+    assert back.meta["format_version"] == 1
+    assert back.meta["object_set"] == "everyday"
+    assert len(back.meta["object_names"]) == len(back.object_poses)
+    assert back.meta["generator_version"]
+    assert back.meta["object_scales"]
 
 
 def test_data_package_import_is_light():
-    code = "import sys, vmfcontact.data; assert 'torch' not in sys.modules and 'pybullet' not in sys.modules"
+    code = (
+        "import sys, vmfcontact.data; assert 'torch' not in sys.modules; assert 'pybullet' not in sys.modules"
+    )
     subprocess.run(
         [sys.executable, "-c", code], check=True, env={**os.environ, "PYTHONPATH": str(ROOT / "src")}
     )
@@ -144,8 +150,10 @@ def test_cli_interrupt_resume_and_validate(tmp_path):
     res = _cli(*args, "workers=2")
     log = res.communicate(timeout=300)[0]
     assert res.returncode == 0, log
-    assert f"{victim}" in log and "corrupt" in log
-    assert "done:" in log and "already valid" in log
+    assert f"{victim}" in log
+    assert "corrupt" in log
+    assert "done:" in log
+    assert "already valid" in log
     files = sorted(out.glob("scene_*.npz"))
     assert [f.name for f in files] == [scene_filename(i) for i in range(n)]
     for f in files:
@@ -154,12 +162,14 @@ def test_cli_interrupt_resume_and_validate(tmp_path):
 
     val = _cli(f"validate={out}")
     vlog = val.communicate(timeout=120)[0]
-    assert val.returncode == 0 and f"{n} valid, 0 invalid, 0 missing" in vlog, vlog
+    assert val.returncode == 0, vlog
+    assert f"{n} valid, 0 invalid, 0 missing" in vlog, vlog
 
     # the same scenes from one worker, in another order of work, are identical arrays
     ref = tmp_path / "ref"
     one = _cli(f"out_dir={ref}", "num_scenes=2", "start_index=4", "seed=11", *SMALL, "workers=1")
-    assert one.communicate(timeout=300)[0] and one.returncode == 0
+    assert one.communicate(timeout=300)[0]
+    assert one.returncode == 0
     for i in (4, 5):
         a, b = load_scene(out / scene_filename(i)), load_scene(ref / scene_filename(i))
         for k, v in a.arrays().items():
@@ -168,7 +178,8 @@ def test_cli_interrupt_resume_and_validate(tmp_path):
     (out / scene_filename(2)).write_bytes(b"junk")
     bad = _cli(f"validate={out}")
     blog = bad.communicate(timeout=120)[0]
-    assert bad.returncode == 1 and scene_filename(2) in blog
+    assert bad.returncode == 1
+    assert scene_filename(2) in blog
 
 
 def test_cli_rejects_unknown_options(tmp_path):
@@ -179,4 +190,5 @@ def test_cli_rejects_unknown_options(tmp_path):
     ):
         r = _cli(f"out_dir={tmp_path}", "num_scenes=1", opt)
         log = r.communicate(timeout=120)[0]
-        assert r.returncode != 0 and msg in log, log
+        assert r.returncode != 0, log
+        assert msg in log, log

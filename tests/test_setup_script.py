@@ -36,11 +36,14 @@ def fake_venv(venv: Path, torch_version: str, cuda: str = "None", stamp: str | N
 
 def test_default_is_the_cpu_build_and_a_fresh_venv_installs(tmp_path):
     p = plan(tmp_path / "none")
-    assert p["variant"] == "cpu" and p["index_url"] == "https://download.pytorch.org/whl/cpu"
+    assert p["variant"] == "cpu"
+    assert p["index_url"] == "https://download.pytorch.org/whl/cpu"
     assert (
         p["index_mode"] == "fallback"
     )  # pip's configured indices first (a mirror or wheel folder), then that index
-    assert p["spec"] == "torch==2.13.0+cpu" and p["installed"] == "none" and p["action"] == "install"
+    assert p["spec"] == "torch==2.13.0+cpu"
+    assert p["installed"] == "none"
+    assert p["action"] == "install"
 
 
 def test_an_unchanged_setup_is_kept_and_a_new_variant_reinstalls(tmp_path):
@@ -50,7 +53,9 @@ def test_an_unchanged_setup_is_kept_and_a_new_variant_reinstalls(tmp_path):
     assert plan(venv)["action"] == "keep"
     cuda = plan(venv, TORCH_VARIANT="cu124")
     # the stamp names the variant, and the spec's local version is not satisfied by the +cpu build
-    assert cuda["action"] == "install" and cuda["spec"] == "torch==2.13.0+cu124" and cuda["stamp"] != stamp
+    assert cuda["action"] == "install"
+    assert cuda["spec"] == "torch==2.13.0+cu124"
+    assert cuda["stamp"] != stamp
     assert cuda["index_url"] == "https://download.pytorch.org/whl/cu124"
     assert plan(venv, TORCH_VERSION="2.14.0")["action"] == "install"
 
@@ -72,9 +77,13 @@ def test_a_cpu_build_is_not_accepted_for_a_cuda_variant_even_with_a_matching_sta
 
 def test_an_index_url_names_the_variant_and_a_bad_variant_is_one_clear_error(tmp_path):
     p = plan(tmp_path / "v", TORCH_INDEX_URL="https://download.pytorch.org/whl/cu126/")
-    assert p["variant"] == "cu126" and p["spec"] == "torch==2.13.0+cu126"
-    assert p["index_url"] == "https://download.pytorch.org/whl/cu126/" and p["index_mode"] == "given"
+    assert p["variant"] == "cu126"
+    assert p["spec"] == "torch==2.13.0+cu126"
+    assert p["index_url"] == "https://download.pytorch.org/whl/cu126/"
+    assert p["index_mode"] == "given"
     pypi = plan(tmp_path / "v", TORCH_VARIANT="pypi")
-    assert pypi["index_url"] == "" and pypi["spec"] == "torch==2.13.0" and pypi["index_mode"] == "none"
+    assert pypi["index_url"] == ""
+    assert pypi["spec"] == "torch==2.13.0"
+    assert pypi["index_mode"] == "none"
     with pytest.raises(RuntimeError, match="TORCH_VARIANT=cuda12: use cpu, cu<version>"):
         plan(tmp_path / "v", TORCH_VARIANT="cuda12")

@@ -67,11 +67,13 @@ def test_stored_grasps_are_geometrically_sound(objects, scenes):
                 assert np.abs(signed_distance(mesh, _local(d, k, c[sel]))).max() < 1e-4
             # ...and within 3 mm of the stored ground-truth surface samples
             dist, _ = tree.query(c)
-            assert np.quantile(dist, 0.99) < 3e-3 and dist.max() < 5e-3, dist.max()
+            assert np.quantile(dist, 0.99) < 3e-3, dist.max()
+            assert dist.max() < 5e-3, dist.max()
         # both contacts of a pair are stored: each contact's partner is in the set, baseline flipped
         t2 = cKDTree(d.grasp_contacts)
         dist, j = t2.query(other)
-        assert dist.max() < 1e-5 and np.allclose(d.grasp_baselines[j], -b, atol=1e-5)
+        assert dist.max() < 1e-5
+        assert np.allclose(d.grasp_baselines[j], -b, atol=1e-5)
         # approaches come from above or the side (0-180 degrees about the baseline)
         assert (a[:, 2] < 1e-5).all()
 
@@ -120,7 +122,8 @@ def test_labels_are_dense_on_everyday_piles():
         f"\ndistinct contacts per labelled object: median {np.median(counts)}, min {min(counts)}; "
         f"{labelled} of 15 objects labelled"
     )
-    assert np.median(counts) >= 6 and labelled >= 7
+    assert np.median(counts) >= 6
+    assert labelled >= 7
 
 
 def test_stored_grasps_lift_objects_with_the_franka_hand(objects, scenes):
@@ -197,7 +200,8 @@ def test_rejected_grasps_collide_and_accepted_ones_do_not():
     scene = build_scene(objs, SceneConfig(min_objects=4, max_objects=4), rng)
     try:
         acc, rej = label_grasps(scene, LabelConfig(pairs_per_object=6), rng)
-        assert len(rej) > 0 and len(acc) > 0
+        assert len(rej) > 0
+        assert len(acc) > 0
         hand_meshes = _hand_meshes()
 
         def depths(g, idx):

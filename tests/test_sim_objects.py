@@ -23,7 +23,8 @@ def _set(name: str):
 @pytest.mark.parametrize("name", ["everyday", "blobs"])
 def test_builtin_sets_load_and_are_graspable_sizes(name):
     s = _set(name)
-    assert len(s) == 12 and not s.rejected
+    assert len(s) == 12
+    assert not s.rejected
     for spec, mesh in zip(s.objects, s.meshes):
         ext = mesh.extent
         assert 0.01 < ext.max() < 0.16, (spec.name, ext)
@@ -59,7 +60,8 @@ def test_directory_set_skips_bad_files_and_names_them(tmp_path):
     (tmp_path / "b.obj").write_text(good.replace("v 1", "v nan", 1) if "v 1" in good else "v nan 0 0\n")
     s = load_object_set({"name": "tmp", "source": "dir", "path": str(tmp_path), "scale": 0.05})
     assert [o.name for o in s.objects] == ["a"]
-    assert len(s.rejected) == 1 and "b.obj" in s.rejected[0]
+    assert len(s.rejected) == 1
+    assert "b.obj" in s.rejected[0]
 
 
 def test_unknown_set_options_are_clear_errors():
@@ -92,7 +94,11 @@ def test_ray_cast_matches_pybullet_and_samples_lie_on_surface():
         p.disconnect(cid)
     hit_pb = np.array([r[0] >= 0 for r in theirs])
     both = hit_pb & mine["hit"]
-    assert both.mean() > 0.8 and (hit_pb == mine["hit"]).mean() > 0.97, (
+    assert both.mean() > 0.8, (
+        both.mean(),
+        (hit_pb == mine["hit"]).mean(),
+    )
+    assert (hit_pb == mine["hit"]).mean() > 0.97, (
         both.mean(),
         (hit_pb == mine["hit"]).mean(),
     )
@@ -103,7 +109,8 @@ def test_ray_cast_matches_pybullet_and_samples_lie_on_surface():
     # slightly outside the exact hull, more at grazing incidence near edges.
     outside = np.einsum("ij,ij->i", entry_pb - entry, -d[both])
     assert np.median(outside) > 0
-    assert np.median(err) < 2e-3 and np.quantile(err, 0.9) < 4e-3, np.quantile(err, [0.5, 0.9, 1])
+    assert np.median(err) < 2e-3, np.quantile(err, [0.5, 0.9, 1])
+    assert np.quantile(err, 0.9) < 4e-3, np.quantile(err, [0.5, 0.9, 1])
 
 
 @pytest.mark.skipif(not (SHARED / "pile" / "test").is_dir(), reason="optional user mesh directory absent")

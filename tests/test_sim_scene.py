@@ -34,9 +34,11 @@ def test_scene_settles_at_rest_inside_the_workspace(everyday, layout):
         assert 1 <= len(scene.bodies) <= 4
         for k, b in enumerate(scene.bodies):
             lin, ang = p.getBaseVelocity(b, physicsClientId=scene.client)
-            assert np.linalg.norm(lin) < 0.02 and np.linalg.norm(ang) < 0.5
+            assert np.linalg.norm(lin) < 0.02
+            assert np.linalg.norm(ang) < 0.5
             R, t = scene.pose(k)
-            assert (0 <= t[:2]).all() and (t[:2] <= 0.3).all()
+            assert (0 <= t[:2]).all()
+            assert (t[:2] <= 0.3).all()
             lowest = (scene.mesh(k).vertices @ R.T + t)[:, 2].min()
             assert lowest > -0.003, "object sunk into the floor"
             for o in scene.bodies[k + 1 :]:
@@ -79,7 +81,8 @@ def test_noiseless_points_lie_on_the_surface_and_normals_face_the_camera(everyda
     assert obj.sum() > 300
     err = _view_errors(everyday, d)[obj]
     # pixel-accurate back-projection: a pixel's footprint at 0.7 m is ~2.6 mm, edges smear a little more
-    assert np.median(err) < 1e-3 and np.quantile(err, 0.95) < 4e-3, np.quantile(err, [0.5, 0.95])
+    assert np.median(err) < 1e-3, np.quantile(err, [0.5, 0.95])
+    assert np.quantile(err, 0.95) < 4e-3, np.quantile(err, [0.5, 0.95])
     floor = ~obj
     assert np.abs(d.points[floor, 2]).max() < 2e-3  # floor points on z = 0 (inside the crop)
     eye = d.camera_pose[:3, 3]
@@ -87,7 +90,8 @@ def test_noiseless_points_lie_on_the_surface_and_normals_face_the_camera(everyda
     assert np.allclose(np.linalg.norm(d.normals, axis=1), 1, atol=1e-4)
     assert np.median(np.abs(d.normals[floor, 2])) > 0.99  # the floor's normals point up
     ws = 0.3
-    assert (d.points[:, :2] >= 0).all() and (d.points[:, :2] <= ws).all()
+    assert (d.points[:, :2] >= 0).all()
+    assert (d.points[:, :2] <= ws).all()
 
 
 def test_noisy_points_lie_within_noise_of_the_surface(everyday):
@@ -108,7 +112,8 @@ def test_dex_noise_statistics():
     depth = np.full((48, 64), 0.6, np.float32)
     draws = np.stack([dex_noise(depth, rng) for _ in range(400)])
     scale = np.median(draws, axis=(1, 2)) / 0.6
-    assert abs(scale.mean() - 1) < 0.01 and 0.025 < scale.std() < 0.04
+    assert abs(scale.mean() - 1) < 0.01
+    assert 0.025 < scale.std() < 0.04
     resid = draws - np.median(draws, axis=(1, 2), keepdims=True)
     has_field = resid.std(axis=(1, 2)) > 1e-3
     assert 0.4 < has_field.mean() < 0.6  # the smooth field is added with probability 0.5

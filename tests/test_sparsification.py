@@ -116,7 +116,8 @@ def test_non_finite_pairs_are_dropped_and_counted():
     m = Sparsification(fractions=[0.0, 0.5])
     m.update(torch.tensor([1.0, float("nan"), 3.0, 2.0]), torch.tensor([0.0, 1.0, float("inf"), 1.0]))
     r = m.compute()
-    assert int(r["num_nonfinite"]) == 2 and int(r["num_samples"]) == 2
+    assert int(r["num_nonfinite"]) == 2
+    assert int(r["num_samples"]) == 2
     np.testing.assert_allclose(r["curve"].numpy(), [1.5, 1.0])
     with pytest.raises(ValueError, match="1-D"):
         m.update(torch.ones(3, 2), torch.ones(3, 2))
@@ -170,4 +171,5 @@ def test_ddp_ranks_pool_their_samples(generator):
     out = mp.Manager().dict()
     mp.spawn(_ddp_worker, args=(2, port, e, u, out), nprocs=2, join=True)
     want = float(sparsification(e, u)["ause"])
-    assert out[0] == pytest.approx(want, rel=1e-12) and out[1] == pytest.approx(want, rel=1e-12)
+    assert out[0] == pytest.approx(want, rel=1e-12)
+    assert out[1] == pytest.approx(want, rel=1e-12)

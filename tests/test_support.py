@@ -20,7 +20,9 @@ def test_fit_finds_the_table_and_heights_are_signed_distances():
     rng = np.random.default_rng(0)
     pts = _tabletop(rng, z0=0.02)
     plane = fit_support_plane(pts, seed=1)
-    assert plane is not None and plane.normal[2] > 0.999 and abs(plane.offset - 0.02) < 1e-3
+    assert plane is not None
+    assert plane.normal[2] > 0.999
+    assert abs(plane.offset - 0.02) < 1e-3
     h = height_above(pts, plane)
     np.testing.assert_allclose(h, pts @ plane.normal - plane.offset)
     assert (h[6000:] > 0.009).all()
@@ -44,7 +46,8 @@ def test_depth_scale_correction_recovers_the_true_cloud(scale):
     # a fit that implies an absurd scale corrects nothing
     far = Plane(np.array([0.0, 0.0, 1.0]), -0.3)
     same, s = correct_depth_scale(observed, eye, far)
-    assert s == 1.0 and np.array_equal(same, observed)
+    assert s == 1.0
+    assert np.array_equal(same, observed)
 
 
 def test_generated_views_agree_with_their_ground_truth_after_the_correction():
@@ -73,4 +76,5 @@ def test_generated_views_agree_with_their_ground_truth_after_the_correction():
         f"\nmedian object point to surface: corrected {1000 * errors[True]:.1f} mm, raw "
         f"{1000 * errors[False]:.1f} mm"
     )
-    assert errors[True] < 2.5e-3 and errors[False] > 1.5 * errors[True]
+    assert errors[True] < 2.5e-3
+    assert errors[False] > 1.5 * errors[True]

@@ -32,22 +32,27 @@ def test_multirun_composes_exactly_the_18_cells(experiment):
         for job in jobs:
             cfg = compose("train", overrides=[f"experiment={experiment}", *job])
             cells.add((cfg.encoder._target_.rsplit(".", 1)[1], cfg.loss.baseline, cfg.recon))
-    assert len(jobs) == 18 and len(cells) == 18
+    assert len(jobs) == 18
+    assert len(cells) == 18
     assert {c[0] for c in cells} == {"PointNet2Encoder", "PointNeXtEncoder", "SPoTrEncoder"}
-    assert {c[1] for c in cells} == {"cosine", "nll", "bayes"} and {c[2] for c in cells} == {False, True}
+    assert {c[1] for c in cells} == {"cosine", "nll", "bayes"}
+    assert {c[2] for c in cells} == {False, True}
 
 
 def test_slurm_preset_uses_submitit_and_ddp():
     with initialize_config_dir(CONF_DIR, version_base="1.3"):
         cfg = compose("train", overrides=["experiment=ablation_slurm"], return_hydra_config=True)
     assert cfg.hydra.launcher._target_.endswith("SlurmLauncher")
-    assert cfg.trainer.strategy == "ddp" and cfg.trainer.devices == cfg.hydra.launcher.tasks_per_node
+    assert cfg.trainer.strategy == "ddp"
+    assert cfg.trainer.devices == cfg.hydra.launcher.tasks_per_node
 
 
 def test_wandb_sweep_is_the_same_grid():
     sweep = yaml.safe_load((ROOT / "sweeps" / "ablation.yaml").read_text())
-    assert sweep["method"] == "grid" and sweep["program"] == "train.py"
+    assert sweep["method"] == "grid"
+    assert sweep["program"] == "train.py"
     p = sweep["parameters"]
     assert p["encoder"]["values"] == ["pointnet2", "pointnext", "spotr"]
-    assert p["loss"]["values"] == ["cosine", "nll", "bayes"] and p["recon"]["values"] == [False, True]
+    assert p["loss"]["values"] == ["cosine", "nll", "bayes"]
+    assert p["recon"]["values"] == [False, True]
     assert "${args_no_hyphens}" in sweep["command"]

@@ -134,14 +134,11 @@ def test_table_layout_failed_missing_and_best(sweep):
     assert t["num_runs"] == 8
     # the failed run is listed with its path and cell; 18 - 6 cells with a finished run are missing
     assert [(r.path, r.encoder, r.loss, r.recon) for r in t["failed"]] == [(crashed, "spotr", "bayes", True)]
-    assert (
-        len(t["missing"]) == 12
-        and ("spotr", True, "bayes") in t["missing"]
-        and ("pointnet2", False, "cosine") not in t["missing"]
-    )
-    assert [r.path.name for r in t["superseded"]] == ["pointnet2_cosine_reconFalse"] and "old" in str(
-        t["superseded"][0].path
-    )
+    assert len(t["missing"]) == 12
+    assert ("spotr", True, "bayes") in t["missing"]
+    assert ("pointnet2", False, "cosine") not in t["missing"]
+    assert [r.path.name for r in t["superseded"]] == ["pointnet2_cosine_reconFalse"]
+    assert "old" in str(t["superseded"][0].path)
     cos, nll, bay = (
         _row(t, "pointnet2", "cosine", False),
         _row(t, "pointnet2", "nll", False),
@@ -150,29 +147,35 @@ def test_table_layout_failed_missing_and_best(sweep):
     assert cos["1-cos↓"] == "0.300"  # the newer run, not the superseded 0.05
     # "/" = not applicable (cosine: no AL although its file has one; no EP or OOD without the Bayesian loss)
     assert [cos[h] for h in ("AUSC AL↓", "AUSE AL↓", "AUSC EP↓", "AUSE EP↓", "OOD AUROC scene↑")] == ["/"] * 5
-    assert nll["AUSC AL↓"] == "28.00" and nll["AUSC EP↓"] == "/" and nll["OOD AUPR contact↑"] == "/"
-    assert bay["AUSE AL↓"] == "—" and bay["AUSC AL↓"] == "25.00"  # missing in the file: "—", not "/"
+    assert nll["AUSC AL↓"] == "28.00"
+    assert nll["AUSC EP↓"] == "/"
+    assert nll["OOD AUPR contact↑"] == "/"
+    assert bay["AUSE AL↓"] == "—"  # missing in the file: "—", not "/"
+    assert bay["AUSC AL↓"] == "25.00"
     # a Bayesian run with only metrics.json has no OOD detection: missing, not n/a
     sb = _row(t, "spotr", "bayes", False)
-    assert sb["OOD AUROC contact↑"] == "—" and sb["OOD AUPR scene↑"] == "—" and sb["source"] == "metrics.json"
+    assert sb["OOD AUROC contact↑"] == "—"
+    assert sb["OOD AUPR scene↑"] == "—"
+    assert sb["source"] == "metrics.json"
     assert sb["AUSC EP↓"] == "30.00"
     pn = _row(t, "pointnext", "bayes", True)
-    assert pn["OOD AUROC contact↑"] == "0.800" and pn["source"] == "eval.json"
+    assert pn["OOD AUROC contact↑"] == "0.800"
+    assert pn["source"] == "eval.json"
     # the paper's values beside ours
-    assert pn["paper 1-cos↓"] == "0.083" and pn["paper AUSE EP↓"] == "12.24" and cos["paper AUSC AL↓"] == "/"
+    assert pn["paper 1-cos↓"] == "0.083"
+    assert pn["paper AUSE EP↓"] == "12.24"
+    assert cos["paper AUSC AL↓"] == "/"
     assert PAPER_TABLE_I[("spotr", True, "bayes")] == (0.097, 21.02, 3.0, 28.45, 10.52)
     # best per column: lowest error/AUSC/AUSE (cosine's 1.0 AUSC AL does not count), highest AUROC/AUPR
     col = {h: j - 3 for j, h in enumerate(t["header"])}
     names = [tuple(r[:3]) for r in t["rows"]]
     best = {h: sorted(names[i] for i, j in t["best"] if j == col[h]) for h in t["header"][3:12]}
     assert best["1-cos↓"] == [("pointnext", "bayes", "true")]
-    assert best["AUSC AL↓"] == [("pointnext", "bayes", "true")] and best["AUSE AL↓"] == [
-        ("pointnext", "bayes", "true")
-    ]
+    assert best["AUSC AL↓"] == [("pointnext", "bayes", "true")]
+    assert best["AUSE AL↓"] == [("pointnext", "bayes", "true")]
     assert best["OOD AUROC contact↑"] == [("pointnext", "bayes", "true")]  # 0.80 > 0.60
-    assert best["AUSC EP↓"] == [("spotr", "bayes", "false")] and best["AUSE EP↓"] == [
-        ("pointnext", "bayes", "true")
-    ]
+    assert best["AUSC EP↓"] == [("spotr", "bayes", "false")]
+    assert best["AUSE EP↓"] == [("pointnext", "bayes", "true")]
 
 
 def test_markdown_and_csv_written(sweep, tmp_path, capsys):
@@ -180,22 +183,34 @@ def test_markdown_and_csv_written(sweep, tmp_path, capsys):
     out = tmp_path / "results"
     md = main([f"runs_dir={root}", f"out={out}"])
     assert capsys.readouterr().out.strip() == md.strip()
-    assert (out / "table.md").read_text() == md and not list(out.glob("*.tmp"))
-    assert "**0.100**" in md and "**0.300**" not in md and str(crashed) in md and "Failed runs (1)" in md
-    assert "- spotr loss=bayes recon=true" in md and "Missing grid cells (12 of 18)" in md
+    assert (out / "table.md").read_text() == md
+    assert not list(out.glob("*.tmp"))
+    assert "**0.100**" in md
+    assert "**0.300**" not in md
+    assert str(crashed) in md
+    assert "Failed runs (1)" in md
+    assert "- spotr loss=bayes recon=true" in md
+    assert "Missing grid cells (12 of 18)" in md
     rows = list(csv.reader(io.StringIO((out / "table.csv").read_text())))
     header, body = rows[0], rows[1:]
-    assert header[:4] == ["status", "encoder", "loss", "recon"] and len({len(r) for r in rows}) == 1
+    assert header[:4] == ["status", "encoder", "loss", "recon"]
+    assert len({len(r) for r in rows}) == 1
     by_status = {s: [r for r in body if r[0] == s] for s in ("ok", "failed", "missing")}
-    assert len(by_status["ok"]) == 6 and len(by_status["failed"]) == 1 and len(by_status["missing"]) == 12
+    assert len(by_status["ok"]) == 6
+    assert len(by_status["failed"]) == 1
+    assert len(by_status["missing"]) == 12
     assert by_status["failed"][0][-1] == str(crashed)
     pn = dict(zip(header, next(r for r in body if r[1:4] == ["pointnext", "bayes", "true"])))
-    assert pn["1-cos↓"] == "0.100*" and pn["OOD AUROC scene↑"] == "0.810*" and pn["paper 1-cos↓"] == "0.083"
+    assert pn["1-cos↓"] == "0.100*"
+    assert pn["OOD AUROC scene↑"] == "0.810*"
+    assert pn["paper 1-cos↓"] == "0.083"
     pb = dict(zip(header, next(r for r in body if r[1:4] == ["pointnet2", "bayes", "false"])))
-    assert pb["OOD AUROC scene↑"] == "0.610" and pb["1-cos↓"] == "0.200"
+    assert pb["OOD AUROC scene↑"] == "0.610"
+    assert pb["1-cos↓"] == "0.200"
     # default out: the runs directory itself
     write_table(root)
-    assert (root / "table.md").is_file() and (root / "table.csv").is_file()
+    assert (root / "table.md").is_file()
+    assert (root / "table.csv").is_file()
 
 
 def test_bad_runs_dir_is_named(tmp_path):
@@ -207,8 +222,12 @@ def test_bad_runs_dir_is_named(tmp_path):
         text=True,
         timeout=120,
     )
-    assert proc.returncode != 0 and str(missing) in proc.stderr and "Traceback" not in proc.stderr
+    assert proc.returncode != 0
+    assert str(missing) in proc.stderr
+    assert "Traceback" not in proc.stderr
     empty = tmp_path / "empty"
     empty.mkdir()
     t = build_table(empty)
-    assert t["rows"] == [] and len(t["missing"]) == 18 and t["failed"] == []
+    assert t["rows"] == []
+    assert len(t["missing"]) == 18
+    assert t["failed"] == []

@@ -68,14 +68,16 @@ def test_matching_with_no_ground_truth():
         torch.zeros(1, 0),
         torch.zeros(1, 0, dtype=torch.bool),
     )
-    assert not t.matched.any() and t.baseline.shape == (1, 5, 3)
+    assert not t.matched.any()
+    assert t.baseline.shape == (1, 5, 3)
 
 
 def test_surface_patches(generator):
     gt = torch.rand(1, 300, 3, generator=generator) * 0.1
     c = torch.rand(1, 7, 3, generator=generator) * 0.1
     pts, mask = surface_patches(c, gt, k=10, radius=0.03)
-    assert pts.shape == (1, 7, 10, 3) and mask.shape == (1, 7, 10)
+    assert pts.shape == (1, 7, 10, 3)
+    assert mask.shape == (1, 7, 10)
     for m in range(7):
         d = (gt[0] - c[0, m]).norm(dim=-1)
         want = set(torch.nonzero(d < 0.03).flatten().tolist())
@@ -100,7 +102,8 @@ def test_surface_patches_kdtree_matches_reference(generator, radius):
     )
     pts, mask = surface_patches(c, gt, k=32, radius=radius, method="kdtree")
     rpts, rmask = surface_patches_reference(c, gt, k=32, radius=radius)
-    assert pts.shape == rpts.shape and mask.shape == rmask.shape
+    assert pts.shape == rpts.shape
+    assert mask.shape == rmask.shape
     assert torch.equal(mask.sum(-1), rmask.sum(-1))
     assert 0 < int(mask.sum()) < mask.numel()
     for b in range(3):

@@ -49,8 +49,10 @@ def test_every_ablation_cell_trains_and_writes_metrics(encoder, loss, recon, smo
     )
     result = run(cfg)
     saved = json.loads((tmp_path / "metrics.json").read_text())
-    assert saved["config"] == {**result["config"]} and saved["config"]["encoder"] == encoder
-    assert saved["config"]["loss"] == loss and saved["config"]["recon"] is recon
+    assert saved["config"] == {**result["config"]}
+    assert saved["config"]["encoder"] == encoder
+    assert saved["config"]["loss"] == loss
+    assert saved["config"]["recon"] is recon
     assert saved["global_step"] == 4
     for split in ("val", "test", "ood"):
         assert split in saved
@@ -63,9 +65,11 @@ def test_every_ablation_cell_trains_and_writes_metrics(encoder, loss, recon, smo
     v = saved["test"]["one_minus_cos"]
     assert v is None or 0.0 <= v <= 2.0
     ckpt = torch.load(tmp_path / "checkpoints" / "last.ckpt", weights_only=False)
-    assert ckpt["global_step"] == 4 and ckpt["vmfcontact_config"]["recon"] is recon
+    assert ckpt["global_step"] == 4
+    assert ckpt["vmfcontact_config"]["recon"] is recon
     model, _ = build_model(cfg)
-    assert (model.flow is not None) == (loss == "bayes") and (model.folding is not None) == recon
+    assert (model.flow is not None) == (loss == "bayes")
+    assert (model.folding is not None) == recon
 
 
 def test_cli_runs_the_smoke_experiment(smoke_data, tmp_path):
@@ -85,7 +89,8 @@ def test_cli_runs_the_smoke_experiment(smoke_data, tmp_path):
     proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     saved = json.loads((tmp_path / "metrics.json").read_text())
-    assert saved["global_step"] == 4 and math.isfinite(saved["val"]["log_evidence"])
+    assert saved["global_step"] == 4
+    assert math.isfinite(saved["val"]["log_evidence"])
     assert list((tmp_path / "wandb").glob("offline-run-*")), "the default logger is wandb, offline"
     assert list((tmp_path / "plots").glob("sparsification_step*.png"))
     # a bad key is named
@@ -97,7 +102,8 @@ def test_cli_runs_the_smoke_experiment(smoke_data, tmp_path):
         text=True,
         timeout=300,
     )
-    assert bad.returncode != 0 and "weigths" in bad.stderr
+    assert bad.returncode != 0
+    assert "weigths" in bad.stderr
 
 
 def test_resume_continues_from_the_saved_step(smoke_data, tmp_path):
@@ -111,9 +117,11 @@ def test_resume_continues_from_the_saved_step(smoke_data, tmp_path):
         "pretrain_steps=2",
     ]
     first = run(compose_cfg([*base, "max_steps=4"], tmp_path))
-    assert first["global_step"] == 4 and first["start_step"] == 0
+    assert first["global_step"] == 4
+    assert first["start_step"] == 0
     second = run(compose_cfg([*base, "max_steps=8", "ckpt_path=last"], tmp_path))
-    assert second["start_step"] == 4 and second["global_step"] == 8
+    assert second["start_step"] == 4
+    assert second["global_step"] == 8
 
 
 def test_nan_batches_are_caught_with_a_clear_message(smoke_data, tmp_path):
@@ -178,7 +186,8 @@ def test_learning_drives_the_error_down(smoke_data, tmp_path):
     before, _ = _evaluate(_fit(["loss=cosine"], batch, 0, tmp_path), batch)
     after, _ = _evaluate(_fit(["loss=cosine"], batch, 100, tmp_path), batch)
     print(f"1 - cos: {before:.3f} before, {after:.3f} after 100 steps")
-    assert before > 0.6 and after < 0.3, (before, after)
+    assert before > 0.6, (before, after)
+    assert after < 0.3, (before, after)
 
 
 def test_nll_and_bayesian_means_learn_as_fast_as_the_cosine_one(smoke_data, tmp_path):
@@ -206,7 +215,8 @@ def test_nll_and_bayesian_means_learn_as_fast_as_the_cosine_one(smoke_data, tmp_
         f"{nll_kappa:.1f}), "
         f"bayes {bayes:.3f} (kappa {bayes_kappa:.1f}), nll joint {joint:.3f} (kappa {joint_kappa:.1f})"
     )
-    assert nll <= 1.1 * cosine and bayes <= 1.1 * cosine, (cosine, nll, bayes)
+    assert nll <= 1.1 * cosine, (cosine, nll, bayes)
+    assert bayes <= 1.1 * cosine, (cosine, nll, bayes)
     assert nll_kappa > 3.0, nll_kappa
 
 
@@ -268,5 +278,6 @@ def test_scene_cache_gives_the_same_items(smoke_data):
             a = plain[i]
             torch.manual_seed(10 * epoch + i)
             b = cached[i]
-            assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+            assert a.keys() == b.keys()
+            assert all(torch.equal(a[k], b[k]) for k in a)
     assert sorted(cached.cache) == [0, 1]

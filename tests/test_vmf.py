@@ -124,7 +124,8 @@ def test_sampling_broadcasts_and_is_reproducible():
     kappa = torch.tensor([1.0, 10.0, 100.0])
     a = vmf.sample(mu, kappa, 7, generator=torch.Generator().manual_seed(3))
     b = vmf.sample(mu, kappa, 7, generator=torch.Generator().manual_seed(3))
-    assert a.shape == (7, 4, 3, 3) and a.dtype == torch.float32
+    assert a.shape == (7, 4, 3, 3)
+    assert a.dtype == torch.float32
     assert torch.equal(a, b)
 
 
@@ -246,7 +247,8 @@ def test_posterior_updates_differ_as_design_says(generator):
     assert (p_mu.norm(dim=-1) < 1 - 1e-6).float().mean() > 0.99  # not unit unless parallel
     torch.testing.assert_close(e_k.unsqueeze(-1) * e_mu, p_k.unsqueeze(-1) * p_mu)  # same natural parameter
     gap = p_k - e_k
-    assert (gap >= -1e-12).all() and (gap <= 2 * torch.minimum(k0, m) + 1e-12).all()
+    assert (gap >= -1e-12).all()
+    assert (gap <= 2 * torch.minimum(k0, m) + 1e-12).all()
     assert gap.max() > 0.5  # and they really differ
     # antiparallel evidence: exact concentration is |k0 - m|
     _, anti = vmf.posterior_update(mu0, k0, -mu0, m)
@@ -267,9 +269,11 @@ def test_exact_update_is_bayes_rule(generator):
 def test_empty_posterior_falls_back_to_prior_direction():
     mu0 = torch.tensor([0.0, 0.0, 1.0])
     mu_post, k_post = vmf.posterior_update(mu0, torch.tensor(0.0), mu0, torch.tensor(0.0))
-    assert torch.equal(mu_post, mu0) and float(k_post) == 0.0
+    assert torch.equal(mu_post, mu0)
+    assert float(k_post) == 0.0
     mu_post, k_post = vmf.posterior_update(mu0, torch.tensor(0.0), mu0, torch.tensor(0.0), exact=False)
-    assert torch.equal(mu_post, mu0) and float(k_post) == 0.0
+    assert torch.equal(mu_post, mu0)
+    assert float(k_post) == 0.0
 
 
 def test_natpn_interfaces_delegate(generator):
