@@ -93,6 +93,13 @@ def test_cli_runs_the_smoke_experiment(smoke_data, tmp_path):
     assert math.isfinite(saved["val"]["log_evidence"])
     assert list((tmp_path / "wandb").glob("offline-run-*")), "the default logger is wandb, offline"
     assert list((tmp_path / "plots").glob("sparsification_step*.png"))
+    # the smoke preset has no progress bar: one status line per 5% of the steps instead
+    out = proc.stdout + proc.stderr
+    assert "[vmfcontact] step 4/4  loss " in out
+    assert "steps/s  eta " in out
+    # each Lightning log line once, through Hydra's handlers (console and the run's train.log)
+    assert out.count("`Trainer.fit` stopped: `max_steps=4` reached.") == 1
+    assert "`Trainer.fit` stopped" in (tmp_path / "train.log").read_text()
     # a bad key is named
     bad = subprocess.run(
         [sys.executable, "train.py", "experiment=smoke", "loss.weigths.width=3"],

@@ -237,7 +237,7 @@ def test_posterior_updates_agree_for_parallel_directions(generator):
     torch.testing.assert_close(a_k, k0 + m)
 
 
-def test_posterior_updates_differ_as_design_says(generator):
+def test_exact_and_paper_posterior_updates_differ(generator):
     mu0, mu = _unit(1000, generator=generator), _unit(1000, generator=generator)
     k0 = torch.rand(1000, generator=generator, dtype=torch.float64) * 5
     m = torch.rand(1000, generator=generator, dtype=torch.float64) * 50

@@ -7,6 +7,7 @@ calls :func:`run`; ``vmfcontact/conf/train.yaml`` lists every option.
 from __future__ import annotations
 
 import json
+import logging
 import math
 import netrc
 import os
@@ -46,6 +47,7 @@ __all__ = [
     "strategy_setup",
     "resume_checkpoint",
     "launch_rank",
+    "ProgressLine",
     "main",
     "TrainConfigError",
 ]
@@ -265,6 +267,71 @@ def strategy_setup(trainer_cfg: Any, model: VmfContact) -> dict[str, Any]:
     return {}
 
 
+def _duration(seconds: float) -> str:
+    """``42s``, ``9m``, ``1h05m``."""
+    if not math.isfinite(seconds):
+        return "?"
+    if seconds < 60:
+        return f"{seconds:.0f}s"
+    if seconds < 3600:
+        return f"{seconds / 60:.0f}m"
+    return f"{int(seconds // 3600)}h{int(seconds % 3600 // 60):02d}m"
+
+
+class ProgressLine(L.Callback):
+    """Training progress as one printed line every ``every`` optimiser steps (for runs without Lightning's
+    progress bar, e.g. logs and the presets): ``step 500/7500  loss 1.23  12.3 steps/s  eta 9m``; validation
+    and test runs say when they start and how long they took. Rank zero only."""
+
+    def __init__(self, every: int) -> None:
+        self.every = max(1, int(every))
+        self._t0, self._step0, self._last, self._eval_t0 = 0.0, 0, -1, 0.0
+
+    @staticmethod
+    def _print(trainer: L.Trainer, text: str) -> None:
+        if trainer.is_global_zero:
+            print(f"[vmfcontact] {text}", flush=True)
+
+    def on_train_start(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+        self._t0, self._step0 = time.perf_counter(), trainer.global_step
+        self._print(trainer, f"training: step {trainer.global_step}/{trainer.max_steps}")
+
+    def on_train_batch_end(
+        self, trainer: L.Trainer, module: L.LightningModule, outputs: Any, batch: Any, batch_idx: int
+    ) -> None:
+        step, total = trainer.global_step, trainer.max_steps
+        if step == self._last or (step % self.every and step != total):
+            return
+        self._last = step
+        elapsed = time.perf_counter() - self._t0
+        rate = (step - self._step0) / elapsed if elapsed > 0 else float("nan")
+        eta = (total - step) / rate if rate > 0 else float("nan")
+        loss = outputs.get("loss") if isinstance(outputs, dict) else outputs
+        shown = f"  loss {float(loss):.4g}" if isinstance(loss, torch.Tensor) else ""
+        self._print(trainer, f"step {step}/{total}{shown}  {rate:.2f} steps/s  eta {_duration(eta)}")
+
+    def _eval_start(self, trainer: L.Trainer, what: str) -> None:
+        if not trainer.sanity_checking:
+            self._eval_t0 = time.perf_counter()
+            self._print(trainer, f"{what} at step {trainer.global_step} ...")
+
+    def _eval_end(self, trainer: L.Trainer, what: str) -> None:
+        if not trainer.sanity_checking:
+            self._print(trainer, f"{what} done in {_duration(time.perf_counter() - self._eval_t0)}")
+
+    def on_validation_start(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+        self._eval_start(trainer, "validation")
+
+    def on_validation_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+        self._eval_end(trainer, "validation")
+
+    def on_test_start(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+        self._eval_start(trainer, "test (in-distribution and OOD)")
+
+    def on_test_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+        self._eval_end(trainer, "test")
+
+
 def _clean(d: dict[str, float]) -> dict[str, float | None]:
     return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in d.items()}
 
@@ -307,11 +374,14 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     ckpt_path = resume_checkpoint(cfg.get("ckpt_path"), ckpt_dir, module)
     every = min(int(cfg.get("checkpoint_every") or 500), int(cfg.max_steps))
     checkpoint = ModelCheckpoint(dirpath=ckpt_dir, save_last=True, save_top_k=0, every_n_train_steps=every)
+    callbacks = [checkpoint]
+    if not cfg.trainer.get("enable_progress_bar", True):  # no bar: a status line every 5% of the steps
+        callbacks.append(ProgressLine(max(1, int(cfg.max_steps) // 20)))
     precision_kw, precision_plugins = precision_setup(cfg.trainer)
     trainer = hydra.utils.instantiate(
         cfg.trainer,
         logger=_logger(cfg),
-        callbacks=[checkpoint],
+        callbacks=callbacks,
         plugins=[AtomicCheckpointIO(), *precision_plugins],
         **precision_kw,
         **strategy_setup(cfg.trainer, model),
@@ -366,7 +436,10 @@ def evaluation_pictures(ckpt: Path, out_dir: Path, logger: Any) -> dict[str, Any
     from vmfcontact.evaluate import evaluate, ood_summary
     from vmfcontact.lit.module import _wandb_run
 
+    t0 = time.perf_counter()
+    print(f"[vmfcontact] evaluating {ckpt} (test and OOD sets) -> {out_dir / 'eval.json'} ...", flush=True)
     res = evaluate(ckpt=ckpt, run_dir=out_dir)
+    print(f"[vmfcontact] evaluation done in {_duration(time.perf_counter() - t0)}", flush=True)
     for line in ood_summary(res, ("epistemic",)):  # the flow's evidence; eval.json has the other scores
         print(f"[vmfcontact] {line}", flush=True)
     run = _wandb_run(logger)
@@ -471,10 +544,25 @@ def summary(result: dict[str, Any], out_dir: Path) -> str:
     return "\n".join(lines)
 
 
+def log_lines_once() -> None:
+    """Lightning's log lines once, through the handlers the application configured (Hydra's: the console and
+    the run's ``train.log``). The ``lightning`` logger has a console handler of its own (and
+    ``lightning.pytorch`` / ``lightning.fabric`` one each when imported before logging was configured): with
+    the root logger's, every line was printed twice."""
+    if not logging.getLogger().handlers:
+        return
+    for name in ("lightning", "lightning.pytorch", "lightning.fabric"):
+        lg = logging.getLogger(name)
+        for h in [h for h in lg.handlers if type(h) is logging.StreamHandler]:
+            lg.removeHandler(h)
+        lg.propagate = True
+
+
 def _cli(cfg: DictConfig) -> None:
     # expected failures (a bad option, a missing or corrupt scene file or checkpoint, an unwritable run
     # directory, a diverged loss) end in one line naming the key or file and exit status 1; the ValueErrors
     # include TrainConfigError, SceneFileError and CheckpointError
+    log_lines_once()
     try:
         run(cfg)
     except (OSError, ValueError, FloatingPointError) as e:
