@@ -3,13 +3,16 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pybullet as p
 import pytest
 import torch
-
+from conftest import sim_config
 from test_train import ROOT
+
+from vmfcontact import CONF_DIR
 from vmfcontact.geometry import contact_grasp_to_pose, pose_to_contact_grasp
 from vmfcontact.sim.clearing import ClearingConfig, ModelPolicy, OraclePolicy, RandomPolicy, run_clearing
 from vmfcontact.sim.gripper import FrankaHand, grasp_and_lift, hand_pose, hand_pose_from_grasp_pose
@@ -17,7 +20,7 @@ from vmfcontact.sim.objects import load_object_set
 from vmfcontact.sim.pipeline import GenConfig
 from vmfcontact.sim.scene import add_floor, new_client
 
-SMOKE_CAMERA = {"width": 320, "height": 240, "fx": 270.0, "fy": 270.0}
+SMALL_CAMERA = sim_config("small")["camera"]  # conf/sim/small.yaml's 320 x 240 camera
 
 
 def test_pose_to_contact_to_pose_round_trip():
@@ -90,25 +93,34 @@ def everyday():
     from omegaconf import OmegaConf
 
     return load_object_set(
-        OmegaConf.to_container(OmegaConf.load(ROOT / "conf/objects/everyday.yaml"), resolve=True)
+        OmegaConf.to_container(OmegaConf.load(Path(CONF_DIR, "objects/everyday.yaml")), resolve=True)
     )
 
 
 def _cfg(n=3):
     return ClearingConfig(
         objects_per_round=n,
-        sim=GenConfig.from_dict({"camera": SMOKE_CAMERA, "labels": {"pairs_per_object": 8}}),
+        sim=GenConfig.from_dict({"camera": SMALL_CAMERA, "labels": {"pairs_per_object": 8}}),
     )
 
 
+def test_clearing_config_keeps_the_sim_settings_it_is_given():
+    sim = GenConfig.from_dict({"camera": SMALL_CAMERA, "scene": {"min_objects": 2, "max_objects": 6}})
+    cfg = ClearingConfig(objects_per_round=3, sim=sim)
+    assert cfg.sim is sim
+    assert (sim.scene.min_objects, sim.scene.max_objects) == (2, 6)
+    rounds = cfg.round_sim()  # every round's scene has objects_per_round objects
+    assert (rounds.scene.min_objects, rounds.scene.max_objects) == (3, 3)
+    assert rounds.camera == sim.camera
+
+
 def _check_protocol(res, cfg):
-    assert 0.0 <= res["success_rate"] <= 1.0 and 0.0 <= res["clearing_rate"] <= 1.0
+    assert 0.0 <= res["success_rate"] <= 1.0
+    assert 0.0 <= res["clearing_rate"] <= 1.0
     for r in res["round_records"]:
         outcomes = [a["outcome"] for a in r["attempts"]]
-        assert (
-            r["cleared"] == outcomes.count("held")
-            and r["num_placed"] == len(r["placed"]) <= cfg.objects_per_round
-        )
+        assert r["cleared"] == outcomes.count("held")
+        assert r["num_placed"] == len(r["placed"]) <= cfg.objects_per_round
         assert r["cleared"] + len(r["escaped"]) + r["left"] == r["num_placed"]
         assert r["end"] in ("cleared", "no_proposal", "failures", "max_attempts")
         run = 0
@@ -126,15 +138,32 @@ def test_oracle_beats_random_and_the_model_completes(everyday, smoke_ckpt):
     cfg = _cfg()
     oracle = _check_protocol(run_clearing(OraclePolicy(), everyday, cfg, rounds=2, seed=0), cfg)
     rand = _check_protocol(run_clearing(RandomPolicy(), everyday, cfg, rounds=2, seed=0), cfg)
-    model = _check_protocol(run_clearing(ModelPolicy(GraspPredictor.from_checkpoint(smoke_ckpt), "uncertainty", min_score=0.0,
-                                                     collision_check=False),
-                                         everyday, cfg, rounds=2, seed=0), cfg)  # fmt: skip
-    print(f"\nclearing (everyday, 2 rounds x 3): oracle {oracle['success_rate']:.2f}/{oracle['clearing_rate']:.2f}, "
-          f"random {rand['success_rate']:.2f}/{rand['clearing_rate']:.2f}, "
-          f"smoke model {model['success_rate']:.2f}/{model['clearing_rate']:.2f} (success/clearing)")  # fmt: skip
-    assert oracle["success_rate"] > rand["success_rate"] and oracle["clearing_rate"] > rand["clearing_rate"]
+    model = _check_protocol(
+        run_clearing(
+            ModelPolicy(
+                GraspPredictor.from_checkpoint(smoke_ckpt),
+                "uncertainty",
+                min_score=0.0,
+                collision_check=False,
+            ),
+            everyday,
+            cfg,
+            rounds=2,
+            seed=0,
+        ),
+        cfg,
+    )
+    print(
+        "\nclearing (everyday, 2 rounds x 3): oracle "
+        f"{oracle['success_rate']:.2f}/{oracle['clearing_rate']:.2f}, "
+        f"random {rand['success_rate']:.2f}/{rand['clearing_rate']:.2f}, "
+        f"smoke model {model['success_rate']:.2f}/{model['clearing_rate']:.2f} (success/clearing)"
+    )
+    assert oracle["success_rate"] > rand["success_rate"]
+    assert oracle["clearing_rate"] > rand["clearing_rate"]
     assert oracle["clearing_rate"] >= 0.5
-    assert model["attempts"] >= 2 and model["policy"] == "model[uncertainty|top50][no collision check]"
+    assert model["attempts"] >= 2
+    assert model["policy"] == "model[uncertainty|top50][no collision check]"
     assert all(a["certainty"] is not None for r in model["round_records"] for a in r["attempts"])
 
 
@@ -154,17 +183,32 @@ def test_rounds_are_reproducible_from_the_seed(everyday, smoke_ckpt):
 
 def test_cli_writes_json_and_frames_and_rejects_bad_options(tmp_path):
     out, gif = tmp_path / "clear.json", tmp_path / "round.png"
-    cam = [f"sim.camera.{k}={v}" for k, v in SMOKE_CAMERA.items()]
-    cmd = [sys.executable, "-m", "vmfcontact.clear", "policy=oracle", "rounds=1", "objects_per_round=2", "scene=packed",
-           f"out={out}", f"frames={gif}", "sim.labels.pairs_per_object=8", *cam]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "vmfcontact.clear",
+        "policy=oracle",
+        "rounds=1",
+        "objects_per_round=2",
+        "scene=packed",
+        f"out={out}",
+        f"frames={gif}",
+        "sim=small",
+    ]
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr[-2000:]
     res = json.loads(out.read_text())
-    assert res["policy"] == "oracle" and res["layout"] == "packed" and res["rounds"] == 1
+    assert res["policy"] == "oracle"
+    assert res["layout"] == "packed"
+    assert res["rounds"] == 1
     assert "| oracle | everyday | packed | 1 |" in r.stdout
     assert gif.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    for bad, msg in (("policy=greedy", "policy must be one of"), ("scene=heap", "scene must be 'pile' or 'packed'"),
-                     ("sort=entropy", "sort must be one of"), ("colour=red", "colour")):  # fmt: skip
+    for bad, msg in (
+        ("policy=greedy", "policy must be one of"),
+        ("scene=heap", "scene must be 'pile' or 'packed'"),
+        ("sort=entropy", "sort must be one of"),
+        ("colour=red", "colour"),
+    ):
         extra = ["ckpt=missing.ckpt"] if bad.startswith("sort") else []
         r = subprocess.run(
             [sys.executable, "-m", "vmfcontact.clear", "rounds=1", bad, *extra],
@@ -172,14 +216,16 @@ def test_cli_writes_json_and_frames_and_rejects_bad_options(tmp_path):
             text=True,
             cwd=ROOT,
         )
-        assert r.returncode != 0 and msg in r.stdout + r.stderr, (bad, r.stderr[-500:])
+        assert r.returncode != 0, (bad, r.stderr[-500:])
+        assert msg in r.stdout + r.stderr, (bad, r.stderr[-500:])
     r = subprocess.run(
         [sys.executable, "-m", "vmfcontact.clear", "ckpt=missing.ckpt", "rounds=1"],
         capture_output=True,
         text=True,
         cwd=ROOT,
     )
-    assert r.returncode != 0 and "checkpoint missing.ckpt does not exist" in r.stderr
+    assert r.returncode != 0
+    assert "checkpoint missing.ckpt does not exist" in r.stderr
 
 
 def test_model_policy_ranks_certainty_within_the_score_pool(smoke_ckpt, smoke_data):
@@ -191,15 +237,19 @@ def test_model_policy_ranks_certainty_within_the_score_pool(smoke_ckpt, smoke_da
     scene = load_scene(sorted(smoke_data["id"].glob("scene_*.npz"))[0])
     obs = Observation(scene.points, scene.normals, scene.point_object_ids, scene.camera_pose, scene=None)
     policy = ModelPolicy(pred, "uncertainty", top_k=5, pool=20, collision_check=False)  # the ranking alone
-    g = pred.predict(scene.points, scene.normals, viewpoint=scene.camera_pose[:3, 3], table_height=0.0,
-                     seed=int(np.random.default_rng(0).integers(2**31)))  # the policy's first draw  # fmt: skip
+    g = pred.predict(
+        scene.points,
+        scene.normals,
+        viewpoint=scene.camera_pose[:3, 3],
+        table_height=0.0,
+        seed=int(np.random.default_rng(0).integers(2**31)),
+    )  # the policy's first draw
     pool = g.ranked("score")[:20]
     allowed = {tuple(c) for c in pool.ranked("uncertainty").contacts[:5]}
     everything_best = {tuple(c) for c in g.ranked("uncertainty").contacts[:5]}
     picks = {tuple(policy.propose(obs, np.random.default_rng(0)).contacts[0]) for _ in range(3)}
-    assert (
-        len(picks) == 1 and picks <= allowed
-    )  # same rng, same pick; among the 5 most certain of the 20 best
+    assert len(picks) == 1
+    assert picks <= allowed  # same rng, same pick; among the 5 most certain of the 20 best
     unpooled = ModelPolicy(pred, "uncertainty", top_k=5, pool=None, collision_check=False).propose(
         obs, np.random.default_rng(0)
     )

@@ -2,60 +2,67 @@
 
 from __future__ import annotations
 
+import shutil
 import time
 from pathlib import Path
 
 import pytest
 import torch
+from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
+from vmfcontact import CONF_DIR
 from vmfcontact.nn.encoders import EncoderOutput, PointNet2Encoder, PointNeXtEncoder, SPoTrEncoder
 from vmfcontact.ops import gather_points
 
-CONF = Path(__file__).resolve().parents[1] / "conf" / "encoder"
-TINY_ATTENTION = {"num_layers": 1, "num_heads": 2}
+CONF = Path(CONF_DIR) / "encoder"
+# the encoders at scale=tiny, as train.py composes them (conf/encoder_scale/<encoder>_tiny.yaml), and the
+# settings each test case adds on top
 TINY = {
-    "pointnet2": {
-        "num_contacts": 256,
-        "out_dim": 24,
-        "npoints": [64, 16],
-        "nsamples": [[8, 16, 16], [16, 16, 16], [16, 16, 16]],
-        "width_multiplier": 0.125,
-        "attention_args": TINY_ATTENTION,
-    },
-    "pointnext": {
-        "num_contacts": 256,
-        "out_dim": 24,
-        "width": 8,
-        "nsample": 16,
-        "attention_args": TINY_ATTENTION,
-    },
-    "pointnext_s": {
-        "num_contacts": 256,
-        "out_dim": 24,
-        "variant": "s",
-        "width": 8,
-        "nsample": 16,
-        "attention_args": TINY_ATTENTION,
-    },
-    "spotr": {
-        "num_contacts": 256,
-        "out_dim": 24,
-        "width": 8,
-        "blocks": [2, 2, 2, 2],
-        "nsample": 16,
-        "attention_args": TINY_ATTENTION,
-    },
+    "pointnet2": ("pointnet2", {}),
+    "pointnext": ("pointnext", {"variant": "b"}),  # the tiny PointNeXt is an S; B's blocks too
+    "pointnext_s": ("pointnext", {}),
+    "spotr": ("spotr", {}),
 }
 CLASSES = {"pointnet2": PointNet2Encoder, "pointnext": PointNeXtEncoder, "spotr": SPoTrEncoder}
 
 
+def tiny_config(encoder: str):
+    """``encoder=<encoder> scale=tiny``'s encoder config."""
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):
+        return compose("train", [f"encoder={encoder}", "scale=tiny"]).encoder
+
+
 def build(name: str, **extra):
-    cfg = OmegaConf.load(CONF / f"{name.split('_')[0]}.yaml")
-    cfg = OmegaConf.merge(cfg, TINY[name], extra)
+    encoder, case = TINY[name]
+    cfg = OmegaConf.merge(tiny_config(encoder), case, extra)
     torch.manual_seed(0)
     return instantiate(cfg)
+
+
+def test_every_encoder_has_a_tiny_and_a_paper_scale():
+    names = sorted(p.stem for p in CONF.glob("*.yaml"))
+    scales = Path(CONF_DIR) / "encoder_scale"
+    assert names == sorted(CLASSES)
+    for name in names:
+        assert (scales / f"{name}_tiny.yaml").is_file()
+        assert (scales / f"{name}_paper.yaml").is_file()
+
+
+def test_an_encoder_without_a_tiny_form_is_a_composition_error(tmp_path):
+    """A new encoder that has no conf/encoder_scale/<encoder>_tiny.yaml fails at compose time under
+    scale=tiny (it does not silently run at paper size)."""
+    from hydra.errors import MissingConfigException
+
+    conf = tmp_path / "conf"
+    shutil.copytree(CONF_DIR, conf)
+    shutil.copy(conf / "encoder" / "pointnext.yaml", conf / "encoder" / "newnet.yaml")
+    shutil.copy(conf / "encoder_scale" / "pointnext_paper.yaml", conf / "encoder_scale" / "newnet_paper.yaml")
+    with initialize_config_dir(str(conf), version_base="1.3"):
+        assert compose("train", ["encoder=newnet"]).encoder.num_contacts == 2000
+        with pytest.raises(MissingConfigException, match="newnet_tiny"):
+            compose("train", ["encoder=newnet", "scale=tiny"])
 
 
 def _scene(generator: torch.Generator, b: int = 2, n: int = 2048) -> torch.Tensor:
@@ -71,7 +78,8 @@ def _scene(generator: torch.Generator, b: int = 2, n: int = 2048) -> torch.Tenso
 def test_config_file_alone_builds_paper_scale(name):
     enc = instantiate(OmegaConf.load(CONF / f"{name}.yaml"))
     assert isinstance(enc, CLASSES[name])
-    assert enc.num_contacts == 2000 and enc.out_dim == 240
+    assert enc.num_contacts == 2000
+    assert enc.out_dim == 240
     assert enc.attention is not None
 
 
@@ -83,9 +91,12 @@ def test_encoder_interface_shapes_and_gather(generator, name):
     out = enc(xyz)
     elapsed = time.perf_counter() - t0
     assert isinstance(out, EncoderOutput)
-    assert out.xyz.shape == (2, 256, 3) and out.features.shape == (2, 256, 24)
-    assert out.index.shape == (2, 256) and out.index.dtype == torch.long
-    assert out.coarse_xyz.dim() == 3 and out.coarse_xyz.shape[-1] == 3
+    assert out.xyz.shape == (2, 256, 3)
+    assert out.features.shape == (2, 256, 24)
+    assert out.index.shape == (2, 256)
+    assert out.index.dtype == torch.long
+    assert out.coarse_xyz.dim() == 3
+    assert out.coarse_xyz.shape[-1] == 3
     assert out.coarse_features.shape[:2] == out.coarse_xyz.shape[:2]
     assert torch.equal(out.xyz, gather_points(xyz, out.index))
     for b in range(2):
@@ -117,7 +128,8 @@ def test_encoder_eval_is_deterministic_and_batch_of_one(generator, name):
     with torch.no_grad():
         a, b = enc(xyz), enc(xyz)
         single = enc(xyz[1:2])
-    assert torch.equal(a.features, b.features) and torch.equal(a.index, b.index)
+    assert torch.equal(a.features, b.features)
+    assert torch.equal(a.index, b.index)
     assert torch.equal(single.index[0], a.index[1])
     assert torch.allclose(single.features[0], a.features[1], atol=1e-5)  # eval: samples independent
 
@@ -199,8 +211,15 @@ def test_eval_batch_norm_folded_into_the_linear_layer_matches_the_unfolded_layer
 
     def reference(x):
         y = torch.nn.functional.linear(x.reshape(-1, x.shape[-1]), layer.linear.weight, layer.linear.bias)
-        y = torch.nn.functional.batch_norm(y, layer.norm.running_mean, layer.norm.running_var, layer.norm.weight,
-                                           layer.norm.bias, training=False, eps=layer.norm.eps)  # fmt: skip
+        y = torch.nn.functional.batch_norm(
+            y,
+            layer.norm.running_mean,
+            layer.norm.running_var,
+            layer.norm.weight,
+            layer.norm.bias,
+            training=False,
+            eps=layer.norm.eps,
+        )
         return torch.relu(y).reshape(*x.shape[:-1], 16)
 
     x = torch.randn(2, 30, 11, generator=generator)
@@ -210,6 +229,7 @@ def test_eval_batch_norm_folded_into_the_linear_layer_matches_the_unfolded_layer
     dp = torch.randn(2, 20, 6, 3, generator=generator)
     want = reference(torch.cat([dp, gather_points(feats, index)], -1))
     torch.testing.assert_close(layer.forward_grouped(dp, feats, index), want, rtol=1e-5, atol=1e-5)
-    assert float(want.abs().max()) > 0.1 and float((want == 0).float().mean()) > 0.1  # ReLU active both ways
+    assert float(want.abs().max()) > 0.1
+    assert float((want == 0).float().mean()) > 0.1  # ReLU active both ways
     layer.train()  # training mode: batch statistics, not the folded running ones
     assert not torch.allclose(layer(x), reference(x), atol=1e-3)

@@ -15,16 +15,28 @@ FAST = ["max_steps=4", "pretrain_steps=2", "trainer.check_val_every_n_epoch=100"
 
 @pytest.mark.parametrize("precision", ["16-mixed", "bf16-mixed"])
 def test_mixed_precision_smoke_run(precision, smoke_data, tmp_path):
-    cfg = compose_cfg(["experiment=smoke", "encoder=pointnext", "loss=bayes", "recon=true", f"trainer.precision={precision}",
-                       *FAST, *data_overrides(smoke_data)], tmp_path)  # fmt: skip
+    cfg = compose_cfg(
+        [
+            "experiment=smoke",
+            "encoder=pointnext",
+            "loss=bayes",
+            "recon=true",
+            f"trainer.precision={precision}",
+            *FAST,
+            *data_overrides(smoke_data),
+        ],
+        tmp_path,
+    )
     run(cfg)
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert saved["global_step"] == 4
     for split in ("val", "test"):
-        assert saved[split]["log_evidence"] is not None and saved[split]["angle_deg"] is not None
+        assert saved[split]["log_evidence"] is not None
+        assert saved[split]["angle_deg"] is not None
     ckpt = torch.load(tmp_path / "checkpoints" / "last.ckpt", weights_only=False)
     if precision == "16-mixed":
-        # float16 autocast with a GradScaler, also on CPU; its first steps overflow at the initial scale 2**16,
+        # float16 autocast with a GradScaler, also on CPU; its first steps overflow at the initial scale
+        # 2**16,
         # the scaler skips them and backs off: the gradient guard must let those steps through
         assert ckpt["MixedPrecision"]["scale"] < 2.0**16
     else:
@@ -77,7 +89,8 @@ def test_real_grad_scaler_on_cpu_skips_an_overflowing_step():
     assert not torch.isfinite(w.grad).all()
     scaler.step(opt)
     scaler.update()
-    assert torch.equal(w.detach(), torch.ones(4)) and scaler.get_scale() == 2.0**15
+    assert torch.equal(w.detach(), torch.ones(4))
+    assert scaler.get_scale() == 2.0**15
 
 
 def test_heads_flow_posterior_and_losses_are_float32_under_bf16_autocast(tmp_path):

@@ -10,6 +10,7 @@ from omegaconf import OmegaConf
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
+from vmfcontact import CONF_DIR
 from vmfcontact.sim.gripper import FINGER_Z, FrankaHand, _mesh_dir, execute_grasp, hand_pose
 from vmfcontact.sim.labels import LabelConfig, label_grasps
 from vmfcontact.sim.mesh import load_mesh, sample_surface, signed_distance
@@ -17,7 +18,7 @@ from vmfcontact.sim.objects import load_object_set
 from vmfcontact.sim.pipeline import GenConfig, generate_scene, rebuild_scene
 from vmfcontact.sim.scene import SceneConfig, build_scene
 
-CONF = Path(__file__).resolve().parents[1] / "conf" / "objects"
+CONF = Path(CONF_DIR) / "objects"
 
 
 def small_config() -> GenConfig:
@@ -66,11 +67,13 @@ def test_stored_grasps_are_geometrically_sound(objects, scenes):
                 assert np.abs(signed_distance(mesh, _local(d, k, c[sel]))).max() < 1e-4
             # ...and within 3 mm of the stored ground-truth surface samples
             dist, _ = tree.query(c)
-            assert np.quantile(dist, 0.99) < 3e-3 and dist.max() < 5e-3, dist.max()
+            assert np.quantile(dist, 0.99) < 3e-3, dist.max()
+            assert dist.max() < 5e-3, dist.max()
         # both contacts of a pair are stored: each contact's partner is in the set, baseline flipped
         t2 = cKDTree(d.grasp_contacts)
         dist, j = t2.query(other)
-        assert dist.max() < 1e-5 and np.allclose(d.grasp_baselines[j], -b, atol=1e-5)
+        assert dist.max() < 1e-5
+        assert np.allclose(d.grasp_baselines[j], -b, atol=1e-5)
         # approaches come from above or the side (0-180 degrees about the baseline)
         assert (a[:, 2] < 1e-5).all()
 
@@ -103,7 +106,8 @@ def test_labels_are_dense_on_everyday_piles():
     """Default labels (the cut after the collision check, 4 mm margin, the way in checked) on 3 everyday piles
     of 5: the median labelled object has >= 6 distinct contacts (5 mm apart) and half the objects get labels.
     Measured: median 7-19 by seed; flat thin objects (jenga block, domino, lego, slab lying down) have none:
-    the fingertips reach 9 mm below the contact line and would touch the floor, in the clearing benchmark too."""
+    the fingertips reach 9 mm below the contact line and would touch the floor, in the clearing benchmark
+    too."""
     objs = load_object_set(OmegaConf.to_container(OmegaConf.load(CONF / "everyday.yaml")))
     cfg = small_config()
     cfg.labels = LabelConfig()  # the defaults
@@ -118,7 +122,8 @@ def test_labels_are_dense_on_everyday_piles():
         f"\ndistinct contacts per labelled object: median {np.median(counts)}, min {min(counts)}; "
         f"{labelled} of 15 objects labelled"
     )
-    assert np.median(counts) >= 6 and labelled >= 7
+    assert np.median(counts) >= 6
+    assert labelled >= 7
 
 
 def test_stored_grasps_lift_objects_with_the_franka_hand(objects, scenes):
@@ -195,7 +200,8 @@ def test_rejected_grasps_collide_and_accepted_ones_do_not():
     scene = build_scene(objs, SceneConfig(min_objects=4, max_objects=4), rng)
     try:
         acc, rej = label_grasps(scene, LabelConfig(pairs_per_object=6), rng)
-        assert len(rej) > 0 and len(acc) > 0
+        assert len(rej) > 0
+        assert len(acc) > 0
         hand_meshes = _hand_meshes()
 
         def depths(g, idx):

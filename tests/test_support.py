@@ -3,8 +3,10 @@ the generator's views agreeing with their world-frame ground truth after the cor
 
 import numpy as np
 import pytest
+from conftest import sim_config
 from omegaconf import OmegaConf
 
+from vmfcontact import CONF_DIR
 from vmfcontact.geometry.support import Plane, correct_depth_scale, fit_support_plane, height_above
 
 
@@ -18,7 +20,9 @@ def test_fit_finds_the_table_and_heights_are_signed_distances():
     rng = np.random.default_rng(0)
     pts = _tabletop(rng, z0=0.02)
     plane = fit_support_plane(pts, seed=1)
-    assert plane is not None and plane.normal[2] > 0.999 and abs(plane.offset - 0.02) < 1e-3
+    assert plane is not None
+    assert plane.normal[2] > 0.999
+    assert abs(plane.offset - 0.02) < 1e-3
     h = height_above(pts, plane)
     np.testing.assert_allclose(h, pts @ plane.normal - plane.offset)
     assert (h[6000:] > 0.009).all()
@@ -42,7 +46,8 @@ def test_depth_scale_correction_recovers_the_true_cloud(scale):
     # a fit that implies an absurd scale corrects nothing
     far = Plane(np.array([0.0, 0.0, 1.0]), -0.3)
     same, s = correct_depth_scale(observed, eye, far)
-    assert s == 1.0 and np.array_equal(same, observed)
+    assert s == 1.0
+    assert np.array_equal(same, observed)
 
 
 def test_generated_views_agree_with_their_ground_truth_after_the_correction():
@@ -55,12 +60,11 @@ def test_generated_views_agree_with_their_ground_truth_after_the_correction():
     from vmfcontact.sim.objects import load_object_set
     from vmfcontact.sim.pipeline import GenConfig, generate_scene
 
-    conf = Path(__file__).resolve().parents[1] / "conf"
+    conf = Path(CONF_DIR)
     objs = load_object_set(OmegaConf.to_container(OmegaConf.load(conf / "objects" / "everyday.yaml")))
     errors = {}
     for corr in (True, False):
-        cfg = GenConfig.from_dict(OmegaConf.to_container(OmegaConf.load(conf / "sim" / "default.yaml")))
-        cfg.camera.width, cfg.camera.height, cfg.camera.fx, cfg.camera.fy = 320, 240, 270.0, 270.0
+        cfg = GenConfig.from_dict({**sim_config("default"), "camera": sim_config("small")["camera"]})
         cfg.labels.pairs_per_object, cfg.labels.gt_points, cfg.depth_correction = 1, 8000, corr
         med = []
         for i in range(3):
@@ -69,6 +73,8 @@ def test_generated_views_agree_with_their_ground_truth_after_the_correction():
             med.append(np.median(cKDTree(d.gt_points).query(d.points[on])[0]))
         errors[corr] = float(np.median(med))
     print(
-        f"\nmedian object point to surface: corrected {1000 * errors[True]:.1f} mm, raw {1000 * errors[False]:.1f} mm"
+        f"\nmedian object point to surface: corrected {1000 * errors[True]:.1f} mm, raw "
+        f"{1000 * errors[False]:.1f} mm"
     )
-    assert errors[True] < 2.5e-3 and errors[False] > 1.5 * errors[True]
+    assert errors[True] < 2.5e-3
+    assert errors[False] > 1.5 * errors[True]

@@ -60,16 +60,24 @@ def test_consistent_matching_is_nearest_consistent_within_radius(generator):
 
 
 def test_matching_with_no_ground_truth():
-    t = match_grasps(torch.rand(1, 5, 3), torch.zeros(1, 0, 3), torch.zeros(1, 0, 3), torch.zeros(1, 0, 3),
-                     torch.zeros(1, 0), torch.zeros(1, 0, dtype=torch.bool))  # fmt: skip
-    assert not t.matched.any() and t.baseline.shape == (1, 5, 3)
+    t = match_grasps(
+        torch.rand(1, 5, 3),
+        torch.zeros(1, 0, 3),
+        torch.zeros(1, 0, 3),
+        torch.zeros(1, 0, 3),
+        torch.zeros(1, 0),
+        torch.zeros(1, 0, dtype=torch.bool),
+    )
+    assert not t.matched.any()
+    assert t.baseline.shape == (1, 5, 3)
 
 
 def test_surface_patches(generator):
     gt = torch.rand(1, 300, 3, generator=generator) * 0.1
     c = torch.rand(1, 7, 3, generator=generator) * 0.1
     pts, mask = surface_patches(c, gt, k=10, radius=0.03)
-    assert pts.shape == (1, 7, 10, 3) and mask.shape == (1, 7, 10)
+    assert pts.shape == (1, 7, 10, 3)
+    assert mask.shape == (1, 7, 10)
     for m in range(7):
         d = (gt[0] - c[0, m]).norm(dim=-1)
         want = set(torch.nonzero(d < 0.03).flatten().tolist())
@@ -85,11 +93,17 @@ def test_surface_patches_kdtree_matches_reference(generator, radius):
     from vmfcontact.data.targets import surface_patches_reference
 
     gt = torch.rand(3, 2048, 3, generator=generator) * torch.tensor([0.3, 0.3, 0.1])
-    c = torch.cat([gt[:, :200] + 0.002 * torch.randn(3, 200, 3, generator=generator),
-                   torch.rand(3, 40, 3, generator=generator) + 1.0], 1)  # fmt: skip
+    c = torch.cat(
+        [
+            gt[:, :200] + 0.002 * torch.randn(3, 200, 3, generator=generator),
+            torch.rand(3, 40, 3, generator=generator) + 1.0,
+        ],
+        1,
+    )
     pts, mask = surface_patches(c, gt, k=32, radius=radius, method="kdtree")
     rpts, rmask = surface_patches_reference(c, gt, k=32, radius=radius)
-    assert pts.shape == rpts.shape and mask.shape == rmask.shape
+    assert pts.shape == rpts.shape
+    assert mask.shape == rmask.shape
     assert torch.equal(mask.sum(-1), rmask.sum(-1))
     assert 0 < int(mask.sum()) < mask.numel()
     for b in range(3):

@@ -1,4 +1,5 @@
-"""Training end to end on real generated scenes: every ablation cell, the CLI, resume, bad batches, learning."""
+"""Training end to end on real generated scenes: every ablation cell, the CLI, resume, bad batches,
+learning."""
 
 import json
 import math
@@ -26,9 +27,9 @@ def data_overrides(smoke_data):
 
 
 ABLATION = [
-    (e, l, r)
+    (e, loss, r)
     for e in ("pointnet2", "pointnext", "spotr")
-    for l in ("cosine", "nll", "bayes")
+    for loss in ("cosine", "nll", "bayes")
     for r in (False, True)
 ]
 
@@ -36,12 +37,22 @@ ABLATION = [
 @pytest.mark.parametrize("encoder,loss,recon", ABLATION)
 def test_every_ablation_cell_trains_and_writes_metrics(encoder, loss, recon, smoke_data, tmp_path):
     cfg = compose_cfg(
-        ["experiment=smoke", f"encoder={encoder}", f"loss={loss}", f"recon={str(recon).lower()}", *FAST,
-         *data_overrides(smoke_data)], tmp_path)  # fmt: skip
+        [
+            "experiment=smoke",
+            f"encoder={encoder}",
+            f"loss={loss}",
+            f"recon={str(recon).lower()}",
+            *FAST,
+            *data_overrides(smoke_data),
+        ],
+        tmp_path,
+    )
     result = run(cfg)
     saved = json.loads((tmp_path / "metrics.json").read_text())
-    assert saved["config"] == {**result["config"]} and saved["config"]["encoder"] == encoder
-    assert saved["config"]["loss"] == loss and saved["config"]["recon"] is recon
+    assert saved["config"] == {**result["config"]}
+    assert saved["config"]["encoder"] == encoder
+    assert saved["config"]["loss"] == loss
+    assert saved["config"]["recon"] is recon
     assert saved["global_step"] == 4
     for split in ("val", "test", "ood"):
         assert split in saved
@@ -54,34 +65,70 @@ def test_every_ablation_cell_trains_and_writes_metrics(encoder, loss, recon, smo
     v = saved["test"]["one_minus_cos"]
     assert v is None or 0.0 <= v <= 2.0
     ckpt = torch.load(tmp_path / "checkpoints" / "last.ckpt", weights_only=False)
-    assert ckpt["global_step"] == 4 and ckpt["vmfcontact_config"]["recon"] is recon
+    assert ckpt["global_step"] == 4
+    assert ckpt["vmfcontact_config"]["recon"] is recon
     model, _ = build_model(cfg)
-    assert (model.flow is not None) == (loss == "bayes") and (model.folding is not None) == recon
+    assert (model.flow is not None) == (loss == "bayes")
+    assert (model.folding is not None) == recon
 
 
 def test_cli_runs_the_smoke_experiment(smoke_data, tmp_path):
     env = {**os.environ, "WANDB_MODE": "offline", "WANDB_SILENT": "true"}
-    cmd = [sys.executable, "train.py", "experiment=smoke", "encoder=pointnext", "loss=bayes", "recon=true",
-           "max_steps=4", "pretrain_steps=2", *data_overrides(smoke_data), f"hydra.run.dir={tmp_path}"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "train.py",
+        "experiment=smoke",
+        "encoder=pointnext",
+        "loss=bayes",
+        "recon=true",
+        "max_steps=4",
+        "pretrain_steps=2",
+        *data_overrides(smoke_data),
+        f"hydra.run.dir={tmp_path}",
+    ]
     proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     saved = json.loads((tmp_path / "metrics.json").read_text())
-    assert saved["global_step"] == 4 and math.isfinite(saved["val"]["log_evidence"])
+    assert saved["global_step"] == 4
+    assert math.isfinite(saved["val"]["log_evidence"])
     assert list((tmp_path / "wandb").glob("offline-run-*")), "the default logger is wandb, offline"
     assert list((tmp_path / "plots").glob("sparsification_step*.png"))
+    # the smoke preset has no progress bar: one status line per 5% of the steps instead
+    out = proc.stdout + proc.stderr
+    assert "[vmfcontact] step 4/4  loss " in out
+    assert "steps/s  eta " in out
+    # each Lightning log line once, through Hydra's handlers (console and the run's train.log)
+    assert out.count("`Trainer.fit` stopped: `max_steps=4` reached.") == 1
+    assert "`Trainer.fit` stopped" in (tmp_path / "train.log").read_text()
     # a bad key is named
-    bad = subprocess.run([sys.executable, "train.py", "experiment=smoke", "loss.weigths.width=3"], cwd=ROOT,
-                         env=env, capture_output=True, text=True, timeout=300)  # fmt: skip
-    assert bad.returncode != 0 and "weigths" in bad.stderr
+    bad = subprocess.run(
+        [sys.executable, "train.py", "experiment=smoke", "loss.weigths.width=3"],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert bad.returncode != 0
+    assert "weigths" in bad.stderr
 
 
 def test_resume_continues_from_the_saved_step(smoke_data, tmp_path):
-    base = ["experiment=smoke", "encoder=pointnet2", "loss=nll", *data_overrides(smoke_data), "logger=none",
-            "trainer.check_val_every_n_epoch=100", "pretrain_steps=2"]  # fmt: skip
+    base = [
+        "experiment=smoke",
+        "encoder=pointnet2",
+        "loss=nll",
+        *data_overrides(smoke_data),
+        "logger=none",
+        "trainer.check_val_every_n_epoch=100",
+        "pretrain_steps=2",
+    ]
     first = run(compose_cfg([*base, "max_steps=4"], tmp_path))
-    assert first["global_step"] == 4 and first["start_step"] == 0
+    assert first["global_step"] == 4
+    assert first["start_step"] == 0
     second = run(compose_cfg([*base, "max_steps=8", "ckpt_path=last"], tmp_path))
-    assert second["start_step"] == 4 and second["global_step"] == 8
+    assert second["start_step"] == 4
+    assert second["global_step"] == 8
 
 
 def test_nan_batches_are_caught_with_a_clear_message(smoke_data, tmp_path):
@@ -146,7 +193,8 @@ def test_learning_drives_the_error_down(smoke_data, tmp_path):
     before, _ = _evaluate(_fit(["loss=cosine"], batch, 0, tmp_path), batch)
     after, _ = _evaluate(_fit(["loss=cosine"], batch, 100, tmp_path), batch)
     print(f"1 - cos: {before:.3f} before, {after:.3f} after 100 steps")
-    assert before > 0.6 and after < 0.3, (before, after)
+    assert before > 0.6, (before, after)
+    assert after < 0.3, (before, after)
 
 
 def test_nll_and_bayesian_means_learn_as_fast_as_the_cosine_one(smoke_data, tmp_path):
@@ -170,10 +218,12 @@ def test_nll_and_bayesian_means_learn_as_fast_as_the_cosine_one(smoke_data, tmp_
     bayes, bayes_kappa = mean_error(["loss=bayes", "pretrain_steps=40"])
     joint, joint_kappa = mean_error(["loss=nll", "loss.mean_loss=joint"])
     print(
-        f"1 - cos of the mean after {STEPS} steps: cosine {cosine:.3f}, nll {nll:.3f} (kappa {nll_kappa:.1f}), "
+        f"1 - cos of the mean after {STEPS} steps: cosine {cosine:.3f}, nll {nll:.3f} (kappa "
+        f"{nll_kappa:.1f}), "
         f"bayes {bayes:.3f} (kappa {bayes_kappa:.1f}), nll joint {joint:.3f} (kappa {joint_kappa:.1f})"
     )
-    assert nll <= 1.1 * cosine and bayes <= 1.1 * cosine, (cosine, nll, bayes)
+    assert nll <= 1.1 * cosine, (cosine, nll, bayes)
+    assert bayes <= 1.1 * cosine, (cosine, nll, bayes)
     assert nll_kappa > 3.0, nll_kappa
 
 
@@ -235,5 +285,6 @@ def test_scene_cache_gives_the_same_items(smoke_data):
             a = plain[i]
             torch.manual_seed(10 * epoch + i)
             b = cached[i]
-            assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+            assert a.keys() == b.keys()
+            assert all(torch.equal(a[k], b[k]) for k in a)
     assert sorted(cached.cache) == [0, 1]

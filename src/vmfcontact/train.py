@@ -1,11 +1,13 @@
 """Training entry: compose the model from the Hydra config, fit, test, write ``metrics.json``.
 
-``train.py`` at the repository root calls :func:`run`; see ``conf/train.yaml`` for every option.
+``python -m vmfcontact.train <overrides>`` (or ``train.py`` at the repository root) runs :func:`main`, which
+calls :func:`run`; ``vmfcontact/conf/train.yaml`` lists every option.
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import math
 import netrc
 import os
@@ -45,6 +47,8 @@ __all__ = [
     "strategy_setup",
     "resume_checkpoint",
     "launch_rank",
+    "ProgressLine",
+    "main",
     "TrainConfigError",
 ]
 
@@ -54,7 +58,8 @@ class TrainConfigError(ValueError):
 
 
 def wandb_offline_default() -> bool:
-    """Offline unless the user is logged in (``WANDB_API_KEY`` or a netrc entry) or ``WANDB_MODE`` says otherwise."""
+    """Offline unless the user is logged in (``WANDB_API_KEY`` or a netrc entry) or ``WANDB_MODE`` says
+    otherwise."""
     mode = os.environ.get("WANDB_MODE", "").lower()
     if mode in ("offline", "disabled", "dryrun"):
         return True
@@ -138,12 +143,14 @@ def check_run_config(cfg: DictConfig, out_dir: Path) -> None:
     _positive_int(cfg, "data.num_points")
     if OmegaConf.select(cfg, "trainer.max_steps") not in (None, max_steps):
         raise TrainConfigError(
-            f"trainer.max_steps ({cfg.trainer.max_steps}) differs from max_steps ({max_steps}): set max_steps only"
+            f"trainer.max_steps ({cfg.trainer.max_steps}) differs from max_steps ({max_steps}): set "
+            "max_steps only"
         )
     ckpt = cfg.get("ckpt_path")
     if ckpt not in (None, "last") and not Path(str(ckpt)).is_file():
         raise TrainConfigError(
-            f"ckpt_path={ckpt}: no such checkpoint file (ckpt_path=last resumes this run directory's last.ckpt)"
+            f"ckpt_path={ckpt}: no such checkpoint file (ckpt_path=last resumes this run directory's "
+            "last.ckpt)"
         )
     check_writable_dir(out_dir, "run directory (hydra.run.dir)", TrainConfigError)
 
@@ -177,8 +184,11 @@ def resume_checkpoint(ckpt_path: Any, ckpt_dir: Path, module: L.LightningModule)
     missing, extra = sorted(set(want) - set(have)), sorted(set(have) - set(want))
     shape = sorted(k for k in set(want) & set(have) if want[k] != have[k])
     if missing or extra or shape:
-        what = "; ".join(f"{name} {keys[:2]}{' ...' if len(keys) > 2 else ''}" for name, keys in
-                         (("missing", missing), ("unexpected", extra), ("shape differs", shape)) if keys)  # fmt: skip
+        what = "; ".join(
+            f"{name} {keys[:2]}{' ...' if len(keys) > 2 else ''}"
+            for name, keys in (("missing", missing), ("unexpected", extra), ("shape differs", shape))
+            if keys
+        )
         raise CheckpointError(f"checkpoint {path} is of another model or config ({what})")
     return str(path)
 
@@ -199,7 +209,8 @@ PRECISIONS = (
 
 
 def launch_rank() -> int:
-    """This process's global rank as its launcher set it (Lightning's DDP children, torchrun, SLURM); 0 alone."""
+    """This process's global rank as its launcher set it (Lightning's DDP children, torchrun, SLURM); 0
+    alone."""
     for key in ("RANK", "SLURM_PROCID", "LOCAL_RANK"):
         if os.environ.get(key, "").isdigit():
             return int(os.environ[key])
@@ -207,7 +218,8 @@ def launch_rank() -> int:
 
 
 def check_trainer_config(cfg: DictConfig) -> None:
-    """Refuse, before anything is built, a trainer that asks for GPUs this torch cannot see, or an unknown precision."""
+    """Refuse, before anything is built, a trainer that asks for GPUs this torch cannot see, or an unknown
+    precision."""
     t = cfg.get("trainer") or {}
     accel = str(t.get("accelerator", "auto")).lower()
     if accel in ("gpu", "cuda"):
@@ -216,7 +228,8 @@ def check_trainer_config(cfg: DictConfig) -> None:
         if have == 0:
             build = torch.__version__ + ("" if torch.version.cuda else " (a CPU-only build)")
             raise TrainConfigError(
-                f"trainer.accelerator={accel} but torch {build} sees no CUDA GPU; use trainer=cpu, or install a CUDA "
+                f"trainer.accelerator={accel} but torch {build} sees no CUDA GPU; use trainer=cpu, or "
+                "install a CUDA "
                 "torch (TORCH_VARIANT=cu124 scripts/setup.sh) on a machine with a GPU"
             )
         want = len(devices) if isinstance(devices, (list, tuple)) or OmegaConf.is_list(devices) else devices
@@ -254,6 +267,71 @@ def strategy_setup(trainer_cfg: Any, model: VmfContact) -> dict[str, Any]:
     return {}
 
 
+def _duration(seconds: float) -> str:
+    """``42s``, ``9m``, ``1h05m``."""
+    if not math.isfinite(seconds):
+        return "?"
+    if seconds < 60:
+        return f"{seconds:.0f}s"
+    if seconds < 3600:
+        return f"{seconds / 60:.0f}m"
+    return f"{int(seconds // 3600)}h{int(seconds % 3600 // 60):02d}m"
+
+
+class ProgressLine(L.Callback):
+    """Training progress as one printed line every ``every`` optimiser steps (for runs without Lightning's
+    progress bar, e.g. logs and the presets): ``step 500/7500  loss 1.23  12.3 steps/s  eta 9m``; validation
+    and test runs say when they start and how long they took. Rank zero only."""
+
+    def __init__(self, every: int) -> None:
+        self.every = max(1, int(every))
+        self._t0, self._step0, self._last, self._eval_t0 = 0.0, 0, -1, 0.0
+
+    @staticmethod
+    def _print(trainer: L.Trainer, text: str) -> None:
+        if trainer.is_global_zero:
+            print(f"[vmfcontact] {text}", flush=True)
+
+    def on_train_start(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+        self._t0, self._step0 = time.perf_counter(), trainer.global_step
+        self._print(trainer, f"training: step {trainer.global_step}/{trainer.max_steps}")
+
+    def on_train_batch_end(
+        self, trainer: L.Trainer, module: L.LightningModule, outputs: Any, batch: Any, batch_idx: int
+    ) -> None:
+        step, total = trainer.global_step, trainer.max_steps
+        if step == self._last or (step % self.every and step != total):
+            return
+        self._last = step
+        elapsed = time.perf_counter() - self._t0
+        rate = (step - self._step0) / elapsed if elapsed > 0 else float("nan")
+        eta = (total - step) / rate if rate > 0 else float("nan")
+        loss = outputs.get("loss") if isinstance(outputs, dict) else outputs
+        shown = f"  loss {float(loss):.4g}" if isinstance(loss, torch.Tensor) else ""
+        self._print(trainer, f"step {step}/{total}{shown}  {rate:.2f} steps/s  eta {_duration(eta)}")
+
+    def _eval_start(self, trainer: L.Trainer, what: str) -> None:
+        if not trainer.sanity_checking:
+            self._eval_t0 = time.perf_counter()
+            self._print(trainer, f"{what} at step {trainer.global_step} ...")
+
+    def _eval_end(self, trainer: L.Trainer, what: str) -> None:
+        if not trainer.sanity_checking:
+            self._print(trainer, f"{what} done in {_duration(time.perf_counter() - self._eval_t0)}")
+
+    def on_validation_start(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+        self._eval_start(trainer, "validation")
+
+    def on_validation_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+        self._eval_end(trainer, "validation")
+
+    def on_test_start(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+        self._eval_start(trainer, "test (in-distribution and OOD)")
+
+    def on_test_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+        self._eval_end(trainer, "test")
+
+
 def _clean(d: dict[str, float]) -> dict[str, float | None]:
     return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in d.items()}
 
@@ -271,10 +349,16 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     L.seed_everything(cfg.seed, workers=True)
     model, objective = build_model(cfg)
     module = VmfContactModule(
-        model, objective, lr=cfg.optim.lr, flow_lr=cfg.optim.flow_lr, weight_decay=cfg.optim.weight_decay,
-        scheduler=cfg.optim.scheduler, max_steps=cfg.max_steps, lipschitz_iterations=cfg.optim.lipschitz_iterations,
+        model,
+        objective,
+        lr=cfg.optim.lr,
+        flow_lr=cfg.optim.flow_lr,
+        weight_decay=cfg.optim.weight_decay,
+        scheduler=cfg.optim.scheduler,
+        max_steps=cfg.max_steps,
+        lipschitz_iterations=cfg.optim.lipschitz_iterations,
         plot_dir=str(out_dir),
-    )  # fmt: skip
+    )
     module.run_config = OmegaConf.to_container(cfg, resolve=True)
     try:
         datamodule = hydra.utils.instantiate(cfg.data, _convert_="all")
@@ -290,10 +374,18 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     ckpt_path = resume_checkpoint(cfg.get("ckpt_path"), ckpt_dir, module)
     every = min(int(cfg.get("checkpoint_every") or 500), int(cfg.max_steps))
     checkpoint = ModelCheckpoint(dirpath=ckpt_dir, save_last=True, save_top_k=0, every_n_train_steps=every)
+    callbacks = [checkpoint]
+    if not cfg.trainer.get("enable_progress_bar", True):  # no bar: a status line every 5% of the steps
+        callbacks.append(ProgressLine(max(1, int(cfg.max_steps) // 20)))
     precision_kw, precision_plugins = precision_setup(cfg.trainer)
-    trainer = hydra.utils.instantiate(cfg.trainer, logger=_logger(cfg), callbacks=[checkpoint],
-                                      plugins=[AtomicCheckpointIO(), *precision_plugins], **precision_kw,
-                                      **strategy_setup(cfg.trainer, model))  # fmt: skip
+    trainer = hydra.utils.instantiate(
+        cfg.trainer,
+        logger=_logger(cfg),
+        callbacks=callbacks,
+        plugins=[AtomicCheckpointIO(), *precision_plugins],
+        **precision_kw,
+        **strategy_setup(cfg.trainer, model),
+    )
     # the evaluation metrics are pooled over DDP ranks by torchmetrics before they are logged
     warnings.filterwarnings("ignore", message=r"It is recommended to use `self.log\('(val|test|ood)/")
     if (
@@ -344,7 +436,10 @@ def evaluation_pictures(ckpt: Path, out_dir: Path, logger: Any) -> dict[str, Any
     from vmfcontact.evaluate import evaluate, ood_summary
     from vmfcontact.lit.module import _wandb_run
 
+    t0 = time.perf_counter()
+    print(f"[vmfcontact] evaluating {ckpt} (test and OOD sets) -> {out_dir / 'eval.json'} ...", flush=True)
     res = evaluate(ckpt=ckpt, run_dir=out_dir)
+    print(f"[vmfcontact] evaluation done in {_duration(time.perf_counter() - t0)}", flush=True)
     for line in ood_summary(res, ("epistemic",)):  # the flow's evidence; eval.json has the other scores
         print(f"[vmfcontact] {line}", flush=True)
     run = _wandb_run(logger)
@@ -365,8 +460,13 @@ def clearing_check(ckpt: Path, clear_cfg: Any, out_dir: Path) -> dict[str, Any]:
     from vmfcontact.metrics import wilson_interval
 
     rows = {}
-    common = [f"rounds={clear_cfg.rounds}", f"objects={clear_cfg.objects}", f"scene={clear_cfg.scene}",
-              f"seed={clear_cfg.seed}", "progress=false"]  # fmt: skip
+    common = [
+        f"rounds={clear_cfg.rounds}",
+        f"objects={clear_cfg.objects}",
+        f"scene={clear_cfg.scene}",
+        f"seed={clear_cfg.seed}",
+        "progress=false",
+    ]
     for name, policy in (("model", [f"ckpt={ckpt}"]), ("oracle", ["policy=oracle"])):
         out = out_dir / f"clear_{name}.json"
         cmd = [sys.executable, "-m", "vmfcontact.clear", *policy, *common, f"out={out}"]
@@ -374,15 +474,25 @@ def clearing_check(ckpt: Path, clear_cfg: Any, out_dir: Path) -> dict[str, Any]:
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
         r = json.loads(out.read_text())
         lo, hi = wilson_interval(r["successes"], r["attempts"])
-        rows[name] = {"success_rate": r["success_rate"], "wilson_95": [lo, hi], "attempts": r["attempts"],
-                      "clearing_rate": r["clearing_rate"], "file": str(out)}  # fmt: skip
-    lines = [f"\n[vmfcontact] clearing check: {clear_cfg.rounds} rounds of {clear_cfg.objects} ({clear_cfg.scene}), seed {clear_cfg.seed}",
-             "| policy | success % (95% Wilson) | attempts | clearing % |", "|---|---|---|---|"]  # fmt: skip
+        rows[name] = {
+            "success_rate": r["success_rate"],
+            "wilson_95": [lo, hi],
+            "attempts": r["attempts"],
+            "clearing_rate": r["clearing_rate"],
+            "file": str(out),
+        }
+    lines = [
+        f"\n[vmfcontact] clearing check: {clear_cfg.rounds} rounds of {clear_cfg.objects} "
+        f"({clear_cfg.scene}), seed {clear_cfg.seed}",
+        "| policy | success % (95% Wilson) | attempts | clearing % |",
+        "|---|---|---|---|",
+    ]
     for name, r in rows.items():
         sr = (
             "/"
             if r["success_rate"] is None
-            else f"{100 * r['success_rate']:.1f} ({100 * r['wilson_95'][0]:.0f}-{100 * r['wilson_95'][1]:.0f})"
+            else f"{100 * r['success_rate']:.1f} "
+            f"({100 * r['wilson_95'][0]:.0f}-{100 * r['wilson_95'][1]:.0f})"
         )
         cr = "/" if r["clearing_rate"] is None else f"{100 * r['clearing_rate']:.1f}"
         lines.append(f"| {name} | {sr} | {r['attempts']} | {cr} |")
@@ -392,22 +502,79 @@ def clearing_check(ckpt: Path, clear_cfg: Any, out_dir: Path) -> dict[str, Any]:
 
 def summary(result: dict[str, Any], out_dir: Path) -> str:
     """A printed table of the final metrics and where the run's files are."""
-    keys = ["one_minus_cos", "angle_deg", "ausc_al", "ause_al", "gap_al", "ausc_ep", "ause_ep", "gap_ep", "ausc_total",
-            "ause_total", "gap_total", "score_ap", "width_mae", "log_evidence"]  # fmt: skip
+    keys = [
+        "one_minus_cos",
+        "angle_deg",
+        "ausc_al",
+        "ause_al",
+        "gap_al",
+        "ausc_ep",
+        "ause_ep",
+        "gap_ep",
+        "ausc_total",
+        "ause_total",
+        "gap_total",
+        "score_ap",
+        "width_mae",
+        "log_evidence",
+    ]
     splits = [s for s in ("val", "test", "ood") if s in result]
-    lines = [f"\n[vmfcontact] {result['config']['encoder']} loss={result['config']['loss']} "
-             f"recon={result['config']['recon']}: {result['global_step']} steps in {result['seconds']} s", ""]  # fmt: skip
+    lines = [
+        f"\n[vmfcontact] {result['config']['encoder']} loss={result['config']['loss']} "
+        f"recon={result['config']['recon']}: {result['global_step']} steps in {result['seconds']} s",
+        "",
+    ]
     lines.append("| metric | " + " | ".join(splits) + " |")
     lines.append("|---|" + "---|" * len(splits))
     for k in keys:
         if any(k in result[s] for s in splits):
             cells = [("/" if result[s].get(k) is None else f"{result[s][k]:.4g}") for s in splits]
             lines.append(f"| {k} | " + " | ".join(cells) + " |")
-    lines += ["", f"metrics:    {out_dir / 'metrics.json'}", f"plots:      {out_dir / 'plots'}",
-              f"checkpoint: {result['checkpoint']}"]  # fmt: skip
+    lines += [
+        "",
+        f"metrics:    {out_dir / 'metrics.json'}",
+        f"plots:      {out_dir / 'plots'}",
+        f"checkpoint: {result['checkpoint']}",
+    ]
     wandb_dirs = sorted((out_dir / "wandb").glob("offline-run-*")) if (out_dir / "wandb").is_dir() else []
     if wandb_dirs:
         lines.append(f"dashboard:  offline wandb run {wandb_dirs[-1]} (upload: wandb sync {wandb_dirs[-1]})")
     elif (out_dir / "wandb").is_dir():
         lines.append("dashboard:  online wandb run (see the link printed above)")
     return "\n".join(lines)
+
+
+def log_lines_once() -> None:
+    """Lightning's log lines once, through the handlers the application configured (Hydra's: the console and
+    the run's ``train.log``). The ``lightning`` logger has a console handler of its own (and
+    ``lightning.pytorch`` / ``lightning.fabric`` one each when imported before logging was configured): with
+    the root logger's, every line was printed twice."""
+    if not logging.getLogger().handlers:
+        return
+    for name in ("lightning", "lightning.pytorch", "lightning.fabric"):
+        lg = logging.getLogger(name)
+        for h in [h for h in lg.handlers if type(h) is logging.StreamHandler]:
+            lg.removeHandler(h)
+        lg.propagate = True
+
+
+def _cli(cfg: DictConfig) -> None:
+    # expected failures (a bad option, a missing or corrupt scene file or checkpoint, an unwritable run
+    # directory, a diverged loss) end in one line naming the key or file and exit status 1; the ValueErrors
+    # include TrainConfigError, SceneFileError and CheckpointError
+    log_lines_once()
+    try:
+        run(cfg)
+    except (OSError, ValueError, FloatingPointError) as e:
+        sys.exit(f"[vmfcontact.train] error: {e}")
+
+
+def main() -> None:
+    """The Hydra CLI: ``python -m vmfcontact.train encoder=pointnext loss=bayes recon=true`` (also the
+    repository's ``train.py``); the task function is module-level so launchers (joblib, submitit) pickle
+    it."""
+    hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="train")(_cli)()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,2 +1,0 @@
-# @package _global_
-# Paper-scale widths: the encoder files as they are.
