@@ -7,7 +7,9 @@
 # Measured at 2000 steps against the default recipe at 2000 steps (experiment=table2 recon=false), same
 # data (results/cpu/README.md, "The paper's configuration"): per-scene OOD AUROC by evidence 0.92 vs 0.48
 # (blobs) and 0.62 vs 0.50 (EGAD), test baseline error 20.4 vs 22.2 deg, gap closed by the aleatoric
-# ranking 0.54 vs 0.40. Most test contacts reach the evidence clamp (log m = 30).
+# ranking 0.54 vs 0.40. With the old clamp at log m = 30 most test contacts reached it; evaluated without it
+# (the same checkpoint) the per-scene AUROC is 0.90 (blobs) and 0.72 (EGAD), the epistemic gap 0.21 (was 0.16):
+# the clamp now ends at 40 nats (the exact posterior update squares m in float32: at most ~44).
 defaults:
   - cpu
   - override /flow: residual_truncated
@@ -20,6 +22,7 @@ flow:
   n_modes: 20
   detach_input: false
   evidence_gradient: true
+  log_evidence_range: [-30.0, 40.0]
 
 loss:
   mean_loss: joint
