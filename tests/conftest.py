@@ -9,7 +9,10 @@ os.environ.setdefault("WANDB_SILENT", "true")
 import pytest
 import torch
 
-torch.set_num_threads(int(os.environ.get("VMFCONTACT_TEST_THREADS", "2")))
+# One thread by default: the training tests' outcomes depend on the order of float reductions, so a file run
+# alone must see the same thread count as the whole suite (a module that set 1 thread at import used to
+# change it for every test after collection). VMFCONTACT_TEST_THREADS=2 runs the suite on both cores.
+torch.set_num_threads(int(os.environ.get("VMFCONTACT_TEST_THREADS", "1")))
 
 
 @pytest.fixture

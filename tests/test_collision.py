@@ -16,8 +16,6 @@ from vmfcontact.geometry.collision import FRANKA_HAND, swept_hand_collisions, sw
 from vmfcontact.sim.gripper import FINGER_Z, FrankaHand, hand_pose_from_grasp_pose
 from vmfcontact.sim.scene import new_client
 
-torch.set_num_threads(1)
-
 IMPLEMENTATIONS = {"reference": swept_hand_collisions_reference, "fast": swept_hand_collisions}
 
 
