@@ -11,8 +11,24 @@ from pathlib import Path
 
 __all__ = ["check_cloud_file", "check_ply", "check_pcd"]
 
-_PLY_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2, "uint16": 2,
-              "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8}  # fmt: skip
+_PLY_SIZES = {
+    "char": 1,
+    "uchar": 1,
+    "int8": 1,
+    "uint8": 1,
+    "short": 2,
+    "ushort": 2,
+    "int16": 2,
+    "uint16": 2,
+    "int": 4,
+    "uint": 4,
+    "int32": 4,
+    "uint32": 4,
+    "float": 4,
+    "float32": 4,
+    "double": 8,
+    "float64": 8,
+}
 _MAX_HEADER = 1 << 16
 
 
@@ -39,8 +55,9 @@ def _count_data_lines(path: Path, offset: int) -> int:
 
 
 def _short(path: Path, announced: int, found: int) -> ValueError:
-    return ValueError(f"{path}: truncated point-cloud file: the header announces {announced} points, "
-                      f"the file holds {found}")  # fmt: skip
+    return ValueError(
+        f"{path}: truncated point-cloud file: the header announces {announced} points, the file holds {found}"
+    )
 
 
 def check_ply(path: str | os.PathLike) -> int:
@@ -83,7 +100,9 @@ def check_ply(path: str | os.PathLike) -> int:
 
 
 def check_pcd(path: str | os.PathLike) -> int:
-    """The point count of a ``.pcd`` file, checked against its data (ascii and binary; compressed: unchecked)."""
+    """The point count of a ``.pcd`` file, checked against its data (ascii and binary; compressed:
+    unchecked).
+    """
     path = Path(path)
     lines, start = _header(path, b"DATA")
     fields = {ln.split()[0]: ln.split()[1:] for ln in lines if ln and not ln.startswith("#")}

@@ -102,7 +102,8 @@ def approach_bin_loss(
     """
     if scores.shape[-1] != bin_vectors.shape[-2] or bin_vectors.shape[-1] != 3:
         raise ValueError(
-            f"scores (..., T) and bin_vectors (..., T, 3) disagree: {tuple(scores.shape)} vs {tuple(bin_vectors.shape)}"
+            f"scores (..., T) and bin_vectors (..., T, 3) disagree: {tuple(scores.shape)} "
+            f"vs {tuple(bin_vectors.shape)}"
         )
     target = (bin_vectors * approach.unsqueeze(-2)).sum(-1)
     return _reduce(((scores - target) ** 2).sum(-1), weight, reduction)
@@ -125,8 +126,9 @@ def score_loss(
     )
 
 
-def _check_chamfer(pred: Tensor, target: Tensor, pred_mask: Tensor | None, target_mask: Tensor | None,
-                   point_reduction: str) -> tuple[Tensor, Tensor]:  # fmt: skip
+def _check_chamfer(
+    pred: Tensor, target: Tensor, pred_mask: Tensor | None, target_mask: Tensor | None, point_reduction: str
+) -> tuple[Tensor, Tensor]:
     if (
         pred.ndim != 3
         or target.ndim != 3

@@ -53,7 +53,9 @@ class VonMisesFisherPrior:
     concentration: Tensor | float = 1.0
 
     def update(self, mu: Tensor, evidence: Tensor, exact: bool = True) -> VonMisesFisherPosterior:
-        """Posterior after evidence ``(...)`` pointing along mu ``(..., 3)`` (see :func:`vmf.posterior_update`)."""
+        """Posterior after evidence ``(...)`` pointing along mu ``(..., 3)`` (see
+        :func:`vmf.posterior_update`).
+        """
         kappa0 = torch.as_tensor(self.concentration, dtype=mu.dtype, device=mu.device)
         mean, conc = vmf.posterior_update(self.mean_direction, kappa0, mu, evidence, exact=exact)
         return VonMisesFisherPosterior(mean, conc)

@@ -101,9 +101,10 @@ def _work(t: Tensor) -> Tensor:
 def _log_c3_branches(kappa: Tensor) -> tuple[Tensor, Tensor, Tensor]:
     """float64 pieces of log C3: ``(small, series, closed_plus_k)``.
 
-    ``series`` is log C3 itself (valid where ``small``); ``closed_plus_k = log k - log(2 pi) - log(1 - e^-2k)``
-    is ``log C3 + k`` (valid elsewhere). Keeping the ``+ k`` lets log-densities be formed as
-    ``(log C3 + k) - k (1 - mu.x)`` without subtracting two numbers of size k.
+    ``series`` is log C3 itself (valid where ``small``);
+    ``closed_plus_k = log k - log(2 pi) - log(1 - e^-2k)`` is ``log C3 + k`` (valid elsewhere). Keeping the
+    ``+ k`` lets log-densities be formed as ``(log C3 + k) - k (1 - mu.x)`` without subtracting two numbers
+    of size k.
     """
     small = kappa < _SERIES_LOG_C3
     ks = torch.where(small, kappa, torch.zeros_like(kappa))
@@ -200,7 +201,9 @@ def entropy(kappa: Tensor | float) -> Tensor:
 
 
 def log_prob(x: Tensor, mu: Tensor, kappa: Tensor | float) -> Tensor:
-    """``log vMF(x | mu, k)``. x, mu: ``(..., 3)`` unit vectors; kappa: ``(...)``. Returns the broadcast ``(...)``."""
+    """``log vMF(x | mu, k)``. x, mu: ``(..., 3)`` unit vectors; kappa: ``(...)``. Returns the broadcast
+    ``(...)``.
+    """
     x = _direction("x", x)
     mu = _direction("mu", mu)
     kappa = _concentration("kappa", kappa)
@@ -214,7 +217,8 @@ def log_prob(x: Tensor, mu: Tensor, kappa: Tensor | float) -> Tensor:
 def expected_log_likelihood(
     x: Tensor, mu_post: Tensor, kappa_post: Tensor | float, kappa: Tensor | float
 ) -> Tensor:
-    """``E_{mu ~ vMF(mu_post, kappa_post)}[log vMF(x | mu, kappa)] = log C3(kappa) + kappa A3(kappa_post) x.mu_post``.
+    """``E_{mu ~ vMF(mu_post, kappa_post)}[log vMF(x | mu, kappa)]
+    = log C3(kappa) + kappa A3(kappa_post) x.mu_post``.
 
     x: ``(..., 3)`` unit observations (ground-truth baselines); mu_post: ``(..., 3)`` posterior mean
     direction (unit for the exact update; the paper's update may give ``||mu_post|| < 1``, which is used as

@@ -9,5 +9,11 @@ from vmfcontact.metrics.sparsification import (
     sparsification,
 )
 
-__all__ = ["Sparsification", "sparsification", "default_fractions", "angular_error_deg", "plot_sparsification",
-           "wilson_interval"]  # fmt: skip
+__all__ = [
+    "Sparsification",
+    "sparsification",
+    "default_fractions",
+    "angular_error_deg",
+    "plot_sparsification",
+    "wilson_interval",
+]

@@ -105,9 +105,13 @@ def detect(
 
 
 def plot_score_histogram(
-    id_score: Tensor, ood_scores: Mapping[str, Tensor], path: str | Path | None = None,
-    xlabel: str = "log evidence", title: str = "", id_label: str = "test (ID)",
-):  # fmt: skip
+    id_score: Tensor,
+    ood_scores: Mapping[str, Tensor],
+    path: str | Path | None = None,
+    xlabel: str = "log evidence",
+    title: str = "",
+    id_label: str = "test (ID)",
+):
     """Overlaid density histograms of an ID score and one or more OOD scores (1-D each); PNG when ``path``.
 
     Returns the matplotlib Figure (Agg backend, headless).
@@ -125,6 +129,14 @@ def plot_score_histogram(
     fig, ax = plt.subplots(figsize=(5, 3.4), dpi=120)
     for i, (label, s) in enumerate(zip(sets, finite)):
         if len(s):
-            ax.hist(s.numpy(), bins=edges, density=True, histtype="stepfilled" if i == 0 else "step",
-                    alpha=0.35 if i == 0 else 1.0, lw=1.5, color=f"C{i}", label=f"{label} (mean {float(s.mean()):.2f})")  # fmt: skip
+            ax.hist(
+                s.numpy(),
+                bins=edges,
+                density=True,
+                histtype="stepfilled" if i == 0 else "step",
+                alpha=0.35 if i == 0 else 1.0,
+                lw=1.5,
+                color=f"C{i}",
+                label=f"{label} (mean {float(s.mean()):.2f})",
+            )
     return finish_figure(fig, ax, xlabel, "density", title, path)

@@ -8,7 +8,9 @@ __all__ = ["wilson_interval"]
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score interval ``(low, high)`` of ``successes / trials`` (z = 1.96: 95%); NaNs when trials = 0."""
+    """Wilson score interval ``(low, high)`` of ``successes / trials`` (z = 1.96: 95%); NaNs when
+    trials = 0.
+    """
     if trials < 0 or not 0 <= successes <= trials:
         raise ValueError(f"need 0 <= successes <= trials, got {successes} / {trials}")
     if trials == 0:

@@ -1,13 +1,14 @@
-"""Feature density -> evidence: a normflows flow on a trainable Gaussian-mixture base, with a chosen estimator.
+"""Feature density -> evidence: a normflows flow on a trainable Gaussian-mixture base, with a chosen
+estimator.
 
 Evaluating a flow's log-density is the hidden cost of "uncertainty in one forward pass". normflows' residual
 flow, in eval mode, sums at least 21 power-series terms of its log-det with a fresh random probe on every
 call: seconds per cloud at the paper's 240-d features, and two calls disagree. This
 module therefore makes the estimator an explicit, configured choice (``conf/flow/<option>.yaml``):
 
-* ``family="residual"`` (normflows ``Residual(LipschitzMLP)`` blocks, each followed by an ``AffineConstFlow``).
-  Training always uses normflows' unbiased stochastic log-det (Neumann-series gradients). Evaluation uses
-  ``estimator``:
+* ``family="residual"`` (normflows ``Residual(LipschitzMLP)`` blocks, each followed by an
+  ``AffineConstFlow``). Training always uses normflows' unbiased stochastic log-det (Neumann-series
+  gradients). Evaluation uses ``estimator``:
 
   - ``"exact"``: the block Jacobian from ``H`` vector-Jacobian products (VJPs), then ``slogdet``. Exact and
     deterministic; cheap on a small latent, ``H`` VJPs per block at full dimension.
@@ -16,9 +17,10 @@ module therefore makes the estimator an explicit, configured choice (``conf/flow
     point's evidence depends on that point alone); ``eval_probes`` of them cost ``K`` VJPs each. With
     ``eval_probes=None`` (or >= H) the probes are the basis vectors and the traces are exact.
 
-* ``family="coupling"`` (RealNVP: normflows ``MaskedAffineFlow`` with alternating masks and tanh-bounded log-scales),
-  ``"autoregressive"`` (MAF: ``MaskedAffineAutoregressive`` + ``Permute``, evaluated in MADE's one-pass
-  direction), ``"radial"`` (``Radial``). Their log-det is exact and closed-form, the same in training and eval.
+* ``family="coupling"`` (RealNVP: normflows ``MaskedAffineFlow`` with alternating masks and tanh-bounded
+  log-scales), ``"autoregressive"`` (MAF: ``MaskedAffineAutoregressive`` + ``Permute``, evaluated in MADE's
+  one-pass direction), ``"radial"`` (``Radial``). Their log-det is exact and closed-form, the same in
+  training and eval.
 
 Every family models ``latent_dim`` features: the contact features are projected by a matrix with orthonormal
 rows (NatPN; a learned subspace; orthonormality stops the projection collapsing the latent onto a line,
@@ -64,7 +66,8 @@ BUDGETS = {
     "half_dim": lambda h: 0.5 * h,
     "dim": lambda h: float(h),
     "normal": lambda h: 0.5 * math.log(4 * math.pi) * h,
-    "centered": lambda h: 0.0,  # plus target_log_evidence minus a running mean of log f (see the module docstring)
+    # plus target_log_evidence minus a running mean of log f (see the module docstring)
+    "centered": lambda h: 0.0,
 }
 CENTER_MOMENTUM = 0.01  # weight of each training batch in the running mean of the ``centered`` budget
 ESTIMATORS = ("exact", "truncated")  # eval-mode log-det of the residual family
@@ -133,7 +136,8 @@ def _autoregressive_layers(
 
 
 def _radial_layers(d: int, hidden: int, num_blocks: int, lipschitz_const: float) -> list[nf.flows.Flow]:
-    # normflows' Radial only has the map and its log-det in ``forward``; ``Reverse`` makes that the density side
+    # normflows' Radial only has the map and its log-det in ``forward``;
+    # ``Reverse`` makes that the density side
     return [nf.flows.Reverse(nf.flows.Radial((d,))) for _ in range(num_blocks)]
 
 
@@ -146,7 +150,9 @@ FAMILIES: dict[str, Callable[[int, int, int, float], list[nf.flows.Flow]]] = {
 
 
 def probe_vectors(d: int, num: int | None, seed: int) -> Tensor:
-    """Fixed trace probes ``(P, d)`` with ``sum_p v_p v_p^T = I`` exactly (basis) or in expectation (Rademacher / sqrt(P))."""
+    """Fixed trace probes ``(P, d)`` with ``sum_p v_p v_p^T = I`` exactly (basis) or in expectation
+    (Rademacher / sqrt(P)).
+    """
     if num is None or num >= d:
         return torch.eye(d)
     g = torch.Generator().manual_seed(seed)
@@ -179,7 +185,8 @@ class DensityFlow(nn.Module):
             how many contacts reach the top of ``log_evidence_range``. With the earlier, broken labels it
             had ranked OOD objects *above* training objects.
         family: the flow layers, one of :data:`FAMILIES`.
-        estimator: the residual family's eval-mode log-det, one of :data:`ESTIMATORS` (other families: ``"exact"``).
+        estimator: the residual family's eval-mode log-det, one of :data:`ESTIMATORS` (other families:
+            ``"exact"``).
         eval_terms: power-series terms K of ``estimator="truncated"``.
         eval_probes: fixed probe vectors of ``estimator="truncated"``; ``None``: exact traces (H probes).
         probe_seed: seed of those probes (they are rebuilt from it, not stored in checkpoints).
@@ -217,7 +224,8 @@ class DensityFlow(nn.Module):
             )
         if int(eval_terms) < 1 or (eval_probes is not None and int(eval_probes) < 1):
             raise ValueError(
-                f"eval_terms and eval_probes must be >= 1 (eval_probes may be None), got {eval_terms}, {eval_probes}"
+                f"eval_terms and eval_probes must be >= 1 (eval_probes may be None), "
+                f"got {eval_terms}, {eval_probes}"
             )
         if latent_dim and latent_dim > in_dim:
             raise ValueError(f"latent_dim ({latent_dim}) must not exceed in_dim ({in_dim})")
@@ -262,7 +270,8 @@ class DensityFlow(nn.Module):
         return lp.reshape(shape)
 
     def latent_log_prob(self, u: Tensor, estimator: str | None = None) -> Tensor:
-        """Deterministic log-density of latents ``u (M, H)`` -> ``(M,)``; ``estimator`` overrides the configured one.
+        """Deterministic log-density of latents ``u (M, H)`` -> ``(M,)``; ``estimator`` overrides the
+        configured one.
 
         Non-residual families use normflows' closed-form log-det (``estimator`` must then be ``"exact"``).
         """
@@ -318,7 +327,9 @@ class DensityFlow(nn.Module):
         return -self.log_prob(features).mean()
 
     def update_lipschitz(self, n_iterations: int = 5) -> None:
-        """Re-project every Lipschitz layer (call after each optimiser step; a no-op without residual blocks)."""
+        """Re-project every Lipschitz layer (call after each optimiser step; a no-op without residual
+        blocks).
+        """
         if self.family == "residual":
             nf.utils.update_lipschitz(self.flow, n_iterations)
 
@@ -331,7 +342,8 @@ def _vjp_input(x: Tensor) -> tuple[Tensor, bool]:
 
 
 def residual_log_det_exact(net: nn.Module, x: Tensor) -> tuple[Tensor, Tensor]:
-    """``y = x + g(x)`` ``(M, d)`` and ``log |det(I + dg/dx)|`` ``(M,)`` exactly, for x ``(M, d)`` (d VJPs, then slogdet).
+    """``y = x + g(x)`` ``(M, d)`` and ``log |det(I + dg/dx)|`` ``(M,)`` exactly, for x ``(M, d)`` (d VJPs,
+    then slogdet).
 
     Works under ``torch.no_grad()`` too; the results carry a graph only when x does (and grad mode is on).
     """
@@ -368,7 +380,8 @@ def residual_log_det_series(net: nn.Module, x: Tensor, probes: Tensor, n_terms: 
 
     J = dg/dx at each point; ``tr(J^k) ~ sum_p v_p^T J^k v_p`` with probes ``(P, d)`` shared by all points
     (exact for the basis vectors). Costs one forward and ``P * n_terms`` VJPs; deterministic given the probes.
-    The series converges to ``log det(I + J)`` because ``||J|| <= Lip(g) < 1``. Works under ``torch.no_grad()``.
+    The series converges to ``log det(I + J)`` because ``||J|| <= Lip(g) < 1``. Works under
+    ``torch.no_grad()``.
     """
     xi, needs_graph = _vjp_input(x)
     log_det = torch.zeros(len(x), dtype=x.dtype, device=x.device)

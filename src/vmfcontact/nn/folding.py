@@ -65,8 +65,9 @@ class FoldingHead(nn.Module):
 
 
 def _split_first_layer(mlp: nn.Sequential, features: Tensor, extra: Tensor) -> Tensor:
-    """``mlp(cat([features expanded per point, extra], -1))`` for features ``(B, N, C)`` and extra ``(P, E)`` or
-    ``(B, N, P, E)``, with the first linear layer applied to each part separately -> ``(B, N, P, out)``."""
+    """``mlp(cat([features expanded per point, extra], -1))`` for features ``(B, N, C)`` and extra
+    ``(P, E)`` or ``(B, N, P, E)``, with the first linear layer applied to each part separately ->
+    ``(B, N, P, out)``."""
     first = mlp[0]
     c = features.shape[-1]
     h = F.linear(features, first.weight[:, :c]).unsqueeze(2) + F.linear(

@@ -29,5 +29,7 @@ def float32_region(like: Tensor) -> Iterator[None]:
 
 
 def to_float32(x: Tensor) -> Tensor:
-    """``x`` as float32 when it is a half or bfloat16 tensor; otherwise unchanged (float64 and integers stay)."""
+    """``x`` as float32 when it is a half or bfloat16 tensor; otherwise unchanged (float64 and integers
+    stay).
+    """
     return x.float() if x.dtype in (torch.float16, torch.bfloat16) else x

@@ -10,7 +10,6 @@ import numpy as np
 import torch
 from torch import Tensor
 
-
 _TRUSTED: contextvars.ContextVar[bool] = contextvars.ContextVar("vmfcontact_trusted_inputs", default=False)
 
 

@@ -2,10 +2,11 @@
 
 Each query has a plain reference implementation (a loop over centres, obviously correct) and a fast one
 (vectorised over a chunk of centres, at most ``chunk_elems`` = 2^20 distances at a time by default, i.e.
-~16 MB of temporaries for 20000 points x 2000 centres; 2^24 on CUDA). The fast ball query on CPU also sorts points and
-centres by x and compares each chunk of centres only with the points in its x-window. Squared distances
-are computed as ``dx*dx + dy*dy + dz*dz`` in the input dtype in every implementation, so reference and fast
-agree exactly, boundary cases included. Units: those of the coordinates (metres in this project).
+~16 MB of temporaries for 20000 points x 2000 centres; 2^24 on CUDA). The fast ball query on CPU also
+sorts points and centres by x and compares each chunk of centres only with the points in its x-window.
+Squared distances are computed as ``dx*dx + dy*dy + dz*dz`` in the input dtype in every implementation, so
+reference and fast agree exactly, boundary cases included. Units: those of the coordinates (metres in this
+project).
 No compiled ops: CPU and GPU alike.
 """
 

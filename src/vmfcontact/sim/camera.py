@@ -145,7 +145,7 @@ def load_egl(cid: int) -> bool:
     try:
         with quiet_stdout():
             return p.loadPlugin(loader.get_filename(), "_eglRendererPlugin", physicsClientId=cid) >= 0
-    except Exception:  # noqa: BLE001 - any failure means "no EGL"
+    except Exception:  # any failure means "no EGL"
         return False
 
 

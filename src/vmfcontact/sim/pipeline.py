@@ -212,5 +212,11 @@ def restore_scene(data: SceneData, objects: ObjectSet) -> SimScene:
 
     cid, bodies = rebuild_scene(data, objects, with_floor=False)
     floor = add_floor(cid)
-    return SimScene(client=cid, objects=objects, bodies=list(bodies), object_index=[int(i) for i in data.meta["object_set_indices"]],
-                    statics=[floor], config=SceneConfig())  # fmt: skip
+    return SimScene(
+        client=cid,
+        objects=objects,
+        bodies=list(bodies),
+        object_index=[int(i) for i in data.meta["object_set_indices"]],
+        statics=[floor],
+        config=SceneConfig(),
+    )
