@@ -34,7 +34,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ops import round_robin, table  # noqa: E402
 
-from vmfcontact.geometry import contact_grasp_to_pose  # noqa: E402
+from vmfcontact.grasp import contact_grasp_to_pose  # noqa: E402
 from vmfcontact.geometry.collision import swept_hand_collisions, swept_hand_collisions_reference  # noqa: E402
 from vmfcontact.predict import GraspPredictor  # noqa: E402
 

@@ -10,8 +10,9 @@ import pytest
 import torch
 
 from test_train import ROOT
-from vmfcontact.geometry import contact_grasp_to_pose, pose_to_contact_grasp
-from vmfcontact.sim.clearing import ClearingConfig, ModelPolicy, OraclePolicy, RandomPolicy, run_clearing
+from vmfcontact.clear import ModelPolicy, OraclePolicy, RandomPolicy
+from vmfcontact.grasp import contact_grasp_to_pose, pose_to_contact_grasp
+from vmfcontact.sim.clearing import ClearingConfig, run_clearing
 from vmfcontact.sim.gripper import FrankaHand, grasp_and_lift, hand_pose, hand_pose_from_grasp_pose
 from vmfcontact.sim.objects import load_object_set
 from vmfcontact.sim.pipeline import GenConfig

@@ -11,9 +11,9 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from vmfcontact.geometry import FRANKA_DEPTH, contact_grasp_to_pose
-from vmfcontact.geometry.collision import FRANKA_HAND, swept_hand_collisions, swept_hand_collisions_reference
-from vmfcontact.sim.gripper import FINGER_Z, FrankaHand, hand_pose_from_grasp_pose
+from vmfcontact.geometry.collision import swept_hand_collisions, swept_hand_collisions_reference
+from vmfcontact.grasp import FRANKA, contact_grasp_to_pose
+from vmfcontact.sim.gripper import FrankaHand, hand_pose_from_grasp_pose
 from vmfcontact.sim.scene import new_client
 
 torch.set_num_threads(1)
@@ -79,7 +79,7 @@ def test_fast_matches_reference_on_box_faces():
     poses[:, :3, :3] = perms
     poses[:, :3, 3] = [[0.25, -0.5, 0.125], [0.0, 0.0, 0.0], [-1.5, 0.75, 2.0]]
     openings = np.array([0.04, 0.0625, 0.08])
-    lo, hi = FRANKA_HAND.boxes(openings, 0.05, 0.0)
+    lo, hi = FRANKA.boxes(openings, 0.05, 0.0)
     for g in range(len(perms)):
         local = np.concatenate([np.where(rng.random((60, 3)) < 0.5, lo[g, k], hi[g, k]) for k in range(3)])
         local = np.concatenate([local, np.nextafter(local, np.inf), np.nextafter(local, -np.inf)])
@@ -109,20 +109,20 @@ def _world(local) -> np.ndarray:
 @pytest.mark.parametrize(
     "local,clearance,margin,collides",
     [
-        ((0, 0, FRANKA_DEPTH), 0.05, 0.0, False),  # between the open fingers, on the contact line
+        ((0, 0, FRANKA.depth), 0.05, 0.0, False),  # between the open fingers, on the contact line
         ((OPENING / 2 + 0.01, 0, 0.1), 0.05, 0.0, True),  # inside the +x finger
         ((-OPENING / 2 - 0.01, 0.005, 0.07), 0.0, 0.0, True),  # inside the -x finger
         ((0.05, 0.02, 0.0), 0.0, 0.0, True),  # inside the palm
-        ((0, 0, FRANKA_HAND.palm_z[0] - 0.03), 0.05, 0.0, True),  # 3 cm behind the palm: swept through
-        ((0, 0, FRANKA_HAND.palm_z[0] - 0.03), 0.0, 0.0, False),  # ... not without a clearance
-        ((0, 0, FRANKA_HAND.palm_z[0] - 0.08), 0.05, 0.0, False),  # 8 cm behind: beyond the clearance
-        ((0, 0, FRANKA_HAND.finger_z[1] + 0.005), 0.05, 0.0, False),  # ahead of the fingertips
+        ((0, 0, FRANKA.palm_z[0] - 0.03), 0.05, 0.0, True),  # 3 cm behind the palm: swept through
+        ((0, 0, FRANKA.palm_z[0] - 0.03), 0.0, 0.0, False),  # ... not without a clearance
+        ((0, 0, FRANKA.palm_z[0] - 0.08), 0.05, 0.0, False),  # 8 cm behind: beyond the clearance
+        ((0, 0, FRANKA.finger_z[1] + 0.005), 0.05, 0.0, False),  # ahead of the fingertips
         ((OPENING / 2 - 0.002, 0, 0.1), 0.05, 0.0, False),  # 2 mm inside the opening ...
         ((OPENING / 2 - 0.002, 0, 0.1), 0.05, 0.001, False),  # ... a 1 mm margin does not reach it
         ((OPENING / 2 - 0.002, 0, 0.1), 0.05, 0.003, True),  # ... a 3 mm margin does
-        ((OPENING / 2 + FRANKA_HAND.finger_thickness + 0.002, 0, 0.1), 0.05, 0.0, False),  # 2 mm outside
-        ((OPENING / 2 + FRANKA_HAND.finger_thickness + 0.002, 0, 0.1), 0.05, 0.003, True),  # ... margin
-        ((0, FRANKA_HAND.palm_half_y + 0.002, 0.03), 0.05, 0.0, False),  # beside the palm
+        ((OPENING / 2 + FRANKA.finger_thickness + 0.002, 0, 0.1), 0.05, 0.0, False),  # 2 mm outside
+        ((OPENING / 2 + FRANKA.finger_thickness + 0.002, 0, 0.1), 0.05, 0.003, True),  # ... margin
+        ((0, FRANKA.palm_half_y + 0.002, 0.03), 0.05, 0.0, False),  # beside the palm
     ],
 )
 def test_hand_built_cases(impl, local, clearance, margin, collides):
@@ -200,17 +200,17 @@ def _obj_vertices(name: str) -> np.ndarray:
 
 def test_boxes_are_the_meshes_bounding_boxes():
     """In the gripper frame (x = the sim hand's y, y = -its x): palm = hand.obj's box made symmetric,
-    finger = finger.obj's box at z + FINGER_Z with its inner face at the opening (0.13 mm overhang)."""
+    finger = finger.obj's box at z + the finger joints' z with its inner face at the opening (0.13 mm overhang)."""
     hand, finger = _obj_vertices("hand.obj"), _obj_vertices("finger.obj")
     palm_x, palm_y = np.abs(hand[:, 1]).max(), np.abs(hand[:, 0]).max()
-    assert 0 <= FRANKA_HAND.palm_half_x - palm_x < 2e-4 and 0 <= FRANKA_HAND.palm_half_y - palm_y < 2e-4
-    assert 0 <= hand[:, 2].min() - FRANKA_HAND.palm_z[0] < 2e-4
-    assert 0 <= FRANKA_HAND.palm_z[1] - hand[:, 2].max() < 2e-4
-    assert 0 <= FRANKA_HAND.finger_thickness - finger[:, 1].max() < 2e-4 and finger[:, 1].min() > -2e-4
-    assert 0 <= FRANKA_HAND.finger_half_width - np.abs(finger[:, 0]).max() < 2e-4
-    z = finger[:, 2] + FINGER_Z
-    assert 0 <= z.min() - FRANKA_HAND.finger_z[0] < 2e-4 and 0 <= FRANKA_HAND.finger_z[1] - z.max() < 2e-4
-    assert FRANKA_HAND.finger_z[0] < FRANKA_DEPTH < FRANKA_HAND.finger_z[1]
+    assert 0 <= FRANKA.palm_half_x - palm_x < 2e-4 and 0 <= FRANKA.palm_half_y - palm_y < 2e-4
+    assert 0 <= hand[:, 2].min() - FRANKA.palm_z[0] < 2e-4
+    assert 0 <= FRANKA.palm_z[1] - hand[:, 2].max() < 2e-4
+    assert 0 <= FRANKA.finger_thickness - finger[:, 1].max() < 2e-4 and finger[:, 1].min() > -2e-4
+    assert 0 <= FRANKA.finger_half_width - np.abs(finger[:, 0]).max() < 2e-4
+    z = finger[:, 2] + FRANKA.finger_joint_z
+    assert 0 <= z.min() - FRANKA.finger_z[0] < 2e-4 and 0 <= FRANKA.finger_z[1] - z.max() < 2e-4
+    assert FRANKA.finger_z[0] < FRANKA.depth < FRANKA.finger_z[1]
 
 
 def test_boxes_cover_pybullet_hand():
@@ -235,7 +235,7 @@ def test_boxes_cover_pybullet_hand():
             pose = np.eye(4)
             pose[:3, :3], pose[:3, 3] = R, rng.uniform(-0.5, 0.5, 3)
             hand.set_pose(*hand_pose_from_grasp_pose(pose), opening)
-            lo, hi = FRANKA_HAND.boxes(np.array([opening]))
+            lo, hi = FRANKA.boxes(np.array([opening]))
             box = rng.integers(3, size=150)  # near and inside each box
             local = rng.uniform(lo[0, box] - 0.006, hi[0, box] + 0.006)
             world = local @ R.T + pose[:3, 3]

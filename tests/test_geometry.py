@@ -4,7 +4,7 @@ import math
 
 import torch
 
-from vmfcontact.geometry import approach_bins, approach_frame, contact_grasp_to_pose, pose_to_contact_grasp
+from vmfcontact.grasp import approach_bins, approach_frame, contact_grasp_to_pose, pose_to_contact_grasp
 
 
 def _unit(n, g):

@@ -9,8 +9,8 @@ import torch
 
 from test_train import ROOT
 from vmfcontact.data.scene import load_scene
-from vmfcontact.geometry import pose_to_contact_grasp
 from vmfcontact.geometry.normals import estimate_normals
+from vmfcontact.grasp import pose_to_contact_grasp
 from vmfcontact.predict import Grasps, GraspPredictor, load_cloud, main, match_to_ground_truth
 from vmfcontact.viz import FINGER_BASE, FINGER_TIP, gripper_outline
 
@@ -175,7 +175,7 @@ def test_gripper_outline_puts_the_contacts_on_the_fingers():
     g = _toy([1.0])
     pts = gripper_outline(g.poses[0], float(g.widths[0]))
     tip_l, base_l = pts[3], pts[4]
-    # the contact lies on the first finger segment, at FRANKA_DEPTH between its base and its tip
+    # the contact lies on the first finger segment, at FRANKA.depth between its base and its tip
     s = (0.1034 - FINGER_BASE) / (FINGER_TIP - FINGER_BASE)
     np.testing.assert_allclose(base_l + s * (tip_l - base_l), g.contacts[0], atol=1e-9)
 

@@ -10,7 +10,8 @@ from omegaconf import OmegaConf
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
-from vmfcontact.sim.gripper import FINGER_Z, FrankaHand, _mesh_dir, execute_grasp, hand_pose
+from vmfcontact.grasp import FRANKA
+from vmfcontact.sim.gripper import FrankaHand, _mesh_dir, execute_grasp, hand_pose
 from vmfcontact.sim.labels import LabelConfig, label_grasps
 from vmfcontact.sim.mesh import load_mesh, sample_surface, signed_distance
 from vmfcontact.sim.objects import load_object_set
@@ -78,7 +79,7 @@ def test_stored_grasps_are_geometrically_sound(objects, scenes):
 def test_every_stored_grasp_is_within_5_degrees_of_a_bin_of_its_own_baseline(scenes):
     import torch
 
-    from vmfcontact.geometry import approach_bins
+    from vmfcontact.grasp import approach_bins
 
     for d in scenes:
         bins = approach_bins(torch.as_tensor(d.grasp_baselines, dtype=torch.float64), 19)
@@ -170,8 +171,8 @@ def _independent_collision(scene, hand_meshes, R, t, width, rng, tol=2e-3) -> fl
     flip = np.diag([-1.0, -1.0, 1.0])  # right finger: rotated by pi about z
     parts = [
         (hand, np.eye(3), np.zeros(3)),
-        (finger, np.eye(3), np.array([0, q, FINGER_Z])),
-        (finger, flip, np.array([0, -q, FINGER_Z])),
+        (finger, np.eye(3), np.array([0, q, FRANKA.finger_joint_z])),
+        (finger, flip, np.array([0, -q, FRANKA.finger_joint_z])),
     ]
     depth = 0.0
     for mesh, Rl, tl in parts:

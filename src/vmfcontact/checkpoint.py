@@ -8,6 +8,9 @@
 * :class:`AtomicCheckpointIO` writes ``<name>.tmp-<pid>`` beside the target, fsyncs and renames: a run killed
   mid-write leaves the previous checkpoint intact and its temporary file in the run directory.
 * :func:`rng_state` / :func:`set_rng_state`: Python, NumPy and torch global RNG states as plain data.
+* :func:`build_model` builds the network and objective a config describes; :func:`load_checkpoint` builds
+  them from a checkpoint's stored config and loads its weights (what ``predict``, ``evaluate`` and
+  ``train`` share).
 """
 
 from __future__ import annotations
@@ -23,8 +26,10 @@ import numpy as np
 import torch
 from lightning.pytorch.plugins.io import TorchCheckpointIO
 
+from vmfcontact.nn.model import VmfContact
+
 __all__ = ["CheckpointError", "MODEL_TARGETS", "read_checkpoint", "check_model_config", "AtomicCheckpointIO",
-           "rng_state", "set_rng_state", "remove_stale_temporaries"]  # fmt: skip
+           "rng_state", "set_rng_state", "remove_stale_temporaries", "build_model", "load_checkpoint"]  # fmt: skip
 
 # the only classes a stored config may name (those the conf/ groups encoder, loss, flow and model use)
 MODEL_TARGETS = frozenset({
@@ -183,3 +188,60 @@ def set_rng_state(state: Mapping[str, Any]) -> None:
     torch.set_rng_state(state["torch"])
     if "cuda" in state and torch.cuda.is_available():
         torch.cuda.set_rng_state_all(state["cuda"])
+
+
+def build_model(cfg: Any) -> tuple[VmfContact, Any]:
+    """The network and the objective described by ``cfg`` (encoder, loss, flow, recon, model)."""
+    import hydra
+
+    objective = hydra.utils.instantiate(cfg.loss, _convert_="all")
+    model = VmfContact(
+        encoder=hydra.utils.instantiate(cfg.encoder),
+        heads=hydra.utils.instantiate(
+            cfg.model.heads, _convert_="all", detach_concentration=objective.mean_loss == "cosine"
+        ),
+        flow=hydra.utils.instantiate(cfg.flow, _convert_="all") if objective.uses_flow else None,
+        folding=hydra.utils.instantiate(cfg.model.folding) if cfg.recon else None,
+        prior_concentration=cfg.model.prior_concentration,
+        exact_posterior=cfg.model.exact_posterior,
+    )
+    return model, objective
+
+
+def load_checkpoint(path: str | Path) -> tuple[VmfContact, Any, dict[str, Any], int]:
+    """The model (eval mode, CPU), objective, composed config and global step stored in a Lightning checkpoint.
+
+    Raises FileNotFoundError / ValueError naming ``path`` when it is missing, unreadable, unsafe (a pickled
+    object, a ``_target_`` outside :data:`MODEL_TARGETS`) or not a vmfcontact checkpoint.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {path} does not exist")
+    ckpt = read_checkpoint(path)  # weights_only: a pickled object is refused, never constructed
+    if "vmfcontact_config" not in ckpt or "state_dict" not in ckpt:
+        raise ValueError(
+            f"checkpoint {path} has no 'vmfcontact_config'/'state_dict' (not written by vmfcontact.train)"
+        )
+    cfg = ckpt["vmfcontact_config"]
+    check_model_config(cfg, path)  # only this package's model classes are instantiated
+    from omegaconf import OmegaConf
+
+    try:
+        model, objective = build_model(OmegaConf.create(cfg))
+    except Exception as e:  # a stored config of another version: wrong or missing arguments
+        raise ValueError(
+            f"checkpoint {path}: its stored config does not build a model: {type(e).__name__}: {str(e)[:200]}"
+        ) from e
+    state = {k[len("model.") :]: v for k, v in ckpt["state_dict"].items() if k.startswith("model.")}
+    try:
+        model.load_state_dict(state, strict=True)
+    except RuntimeError as e:
+        lines = [ln.strip() for ln in str(e).splitlines()[1:] if ln.strip()] or [str(e)]
+        more = f" ... ({len(lines) - 3} more)" if len(lines) > 3 else ""
+        raise ValueError(
+            f"checkpoint {path}: weights do not match its config (a checkpoint of another config?): "
+            + "; ".join(lines[:3])
+            + more
+        ) from e
+    model.eval()
+    return model, objective, cfg, int(ckpt.get("global_step", -1))

@@ -5,27 +5,121 @@
     python -m vmfcontact.clear policy=oracle objects=blobs rounds=10      # or policy=random
 
 Prints the rates and writes them, with every round and attempt, to ``out`` (atomically). The protocol is
-in :mod:`vmfcontact.sim.clearing`.
+in :mod:`vmfcontact.sim.clearing`; the policies (model, oracle, random) are here.
 """
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from vmfcontact import CONF_DIR
+from vmfcontact.grasp import FRANKA, RANKINGS, Grasps
 from vmfcontact.metrics import wilson_interval
+from vmfcontact.sim.clearing import Observation
+from vmfcontact.sim.gripper import FrankaHand
+from vmfcontact.sim.labels import LabelConfig, label_grasps
 
-__all__ = ["run", "main", "POLICIES"]
+if TYPE_CHECKING:
+    from vmfcontact.predict import GraspPredictor
+
+__all__ = ["run", "main", "POLICIES", "ModelPolicy", "OraclePolicy", "RandomPolicy", "make_policy"]
 
 POLICIES = ("model", "oracle", "random")
 
 
+class ModelPolicy:
+    """A trained model: grasps with score >= ``min_score``, ranked by ``sort`` (score | uncertainty |
+    expected: ``Grasps.order``), one
+    drawn at random among the ``top_k`` best (the paper's rule).
+
+    ``pool``: with ``sort="uncertainty"``, only the ``pool`` best-scoring grasps are ranked by total certainty
+    (None: all of them). Without it the most certain grasps are floor contacts: the floor is the most
+    familiar surface and its normal agrees with the likelihood, so it is the most certain while the score says
+    no grasp is possible (measured before the model saw only points above the table: 0% success).
+
+    ``collision_check``: drop grasps whose swept hand hits the observed cloud (``GraspPredictor.predict``);
+    the table's height is known here (z = 0), as on a calibrated robot.
+    """
+
+    def __init__(
+        self, predictor: GraspPredictor, sort: str = "score", top_k: int = 10, min_score: float = 0.0,
+        pool: int | None = 50, collision_check: bool = True,
+    ) -> None:  # fmt: skip
+        if sort not in RANKINGS:
+            raise ValueError(f"sort must be one of {RANKINGS}, got {sort!r}")
+        if pool is not None and pool < top_k:
+            raise ValueError(f"pool ({pool}) must be None or >= top_k ({top_k})")
+        self.predictor, self.sort, self.top_k, self.min_score = predictor, sort, int(top_k), float(min_score)
+        self.pool = None if pool is None else int(pool)
+        self.collision_check = bool(collision_check)
+        self.name = (
+            f"model[{sort}|top{pool}]" if sort == "uncertainty" and pool is not None else f"model[{sort}]"
+        )
+        if not self.collision_check:
+            self.name += "[no collision check]"
+
+    def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None:
+        if len(obs.points) < self.predictor.min_points:
+            return None
+        grasps = self.predictor.predict(obs.points, obs.normals, viewpoint=obs.camera_pose[:3, 3],
+                                        seed=int(rng.integers(2**31)), table_height=0.0,
+                                        collision_check=self.collision_check)  # fmt: skip
+        grasps = grasps.threshold(min_score=self.min_score)
+        if self.sort == "uncertainty" and self.pool is not None:
+            grasps = grasps.ranked("score")[: self.pool]
+        pick = grasps.select(self.top_k, self.sort, rng)
+        return pick if len(pick) else None
+
+
+class OraclePolicy:
+    """Scripted oracle: ground-truth antipodal grasps of the current scene (full state: every object's mesh
+    and pose), collision-checked against the scene; one drawn among the ``top_k`` by friction-cone margin."""
+
+    name = "oracle"
+
+    def __init__(self, top_k: int = 10, labels: LabelConfig | None = None) -> None:
+        """labels: the sampler's options; default: the training labels' (collision margin and the way in checked),
+        16 collision-free pairs per object (it only needs the best few)."""
+        self.top_k = int(top_k)
+        self.labels = labels or LabelConfig(pairs_per_object=16)
+
+    def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None:
+        hand = FrankaHand(obs.scene.client)
+        try:
+            acc, _ = label_grasps(obs.scene, self.labels, rng, hand)
+        finally:
+            hand.remove()
+        if len(acc) == 0:
+            return None
+        return Grasps.from_arrays(acc.contacts, acc.baselines, acc.approaches, acc.widths, acc.scores).select(
+            self.top_k, "score", rng
+        )
+
+
+class RandomPolicy:
+    """Random grasps: a random observed point as the contact, a uniformly random baseline, a random approach
+    perpendicular to it from above (a_z <= 0), a width uniform in [1 cm, the hand's opening] (8 cm)."""
+
+    name = "random"
+
+    def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None:
+        if len(obs.points) == 0:
+            return None
+        c = obs.points[rng.integers(len(obs.points))]
+        b = rng.normal(size=3)
+        b /= np.linalg.norm(b)
+        a = np.cross(b, rng.normal(size=3))
+        a /= np.linalg.norm(a)
+        a = -a if a[2] > 0 else a
+        return Grasps.from_arrays(c[None], b[None], a[None], np.array([rng.uniform(0.01, FRANKA.max_width)]))
+
+
 def make_policy(cfg: dict[str, Any]):
     """The grasp policy a clear config describes."""
-    from vmfcontact.sim.clearing import ModelPolicy, OraclePolicy, RandomPolicy
-
     name = cfg["policy"]
     if name not in POLICIES:
         raise ValueError(f"policy must be one of {POLICIES}, got {name!r}")
@@ -33,7 +127,7 @@ def make_policy(cfg: dict[str, Any]):
         return OraclePolicy(cfg["top_k"])
     if name == "random":
         return RandomPolicy()
-    from vmfcontact.predict import RANKINGS, GraspPredictor
+    from vmfcontact.predict import GraspPredictor
 
     if cfg["sort"] not in RANKINGS:  # before the (slow) checkpoint load; ModelPolicy checks it too
         raise ValueError(f"sort must be one of {RANKINGS}, got {cfg['sort']!r}")

@@ -35,10 +35,10 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from omegaconf import OmegaConf
 from torch import Tensor
 from torch.utils.data import DataLoader
 
+from vmfcontact.checkpoint import load_checkpoint
 from vmfcontact.cli import parse_key_values
 from vmfcontact.data.datamodule import SceneDataModule, SceneDataset, collate_scenes
 from vmfcontact.lit.module import UNCERTAINTIES, EvalMetrics
@@ -46,7 +46,6 @@ from vmfcontact.metrics import plot_sparsification
 from vmfcontact.metrics.ood import GROUPINGS, ContactScores, detect, ood_detection, plot_score_histogram
 from vmfcontact.nn.model import VmfContact
 from vmfcontact.objective import GraspObjective
-from vmfcontact.train import build_model
 
 __all__ = [
     "load_checkpoint",
@@ -75,45 +74,6 @@ OOD_SCORES = {
 
 def _finite_or_none(v: Any) -> Any:
     return None if isinstance(v, float) and not math.isfinite(v) else v
-
-
-def load_checkpoint(path: str | Path) -> tuple[VmfContact, GraspObjective, dict[str, Any], int]:
-    """The model (eval mode, CPU), objective, composed config and global step stored in a Lightning checkpoint.
-
-    Raises FileNotFoundError / ValueError naming ``path`` when it is missing, unreadable, unsafe (a pickled
-    object, a ``_target_`` outside :data:`vmfcontact.checkpoint.MODEL_TARGETS`) or not a vmfcontact checkpoint.
-    """
-    from vmfcontact.checkpoint import check_model_config, read_checkpoint
-
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"checkpoint {path} does not exist")
-    ckpt = read_checkpoint(path)  # weights_only: a pickled object is refused, never constructed
-    if "vmfcontact_config" not in ckpt or "state_dict" not in ckpt:
-        raise ValueError(
-            f"checkpoint {path} has no 'vmfcontact_config'/'state_dict' (not written by vmfcontact.train)"
-        )
-    cfg = ckpt["vmfcontact_config"]
-    check_model_config(cfg, path)  # only this package's model classes are instantiated
-    try:
-        model, objective = build_model(OmegaConf.create(cfg))
-    except Exception as e:  # a stored config of another version: wrong or missing arguments
-        raise ValueError(
-            f"checkpoint {path}: its stored config does not build a model: {type(e).__name__}: {str(e)[:200]}"
-        ) from e
-    state = {k[len("model.") :]: v for k, v in ckpt["state_dict"].items() if k.startswith("model.")}
-    try:
-        model.load_state_dict(state, strict=True)
-    except RuntimeError as e:
-        lines = [ln.strip() for ln in str(e).splitlines()[1:] if ln.strip()] or [str(e)]
-        more = f" ... ({len(lines) - 3} more)" if len(lines) > 3 else ""
-        raise ValueError(
-            f"checkpoint {path}: weights do not match its config (a checkpoint of another config?): "
-            + "; ".join(lines[:3])
-            + more
-        ) from e
-    model.eval()
-    return model, objective, cfg, int(ckpt.get("global_step", -1))
 
 
 @torch.no_grad()

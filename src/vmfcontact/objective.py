@@ -50,7 +50,7 @@ class GraspObjective:
     patch_radius / patch_points: the ground-truth patch for the
     reconstruction target; pretrain_steps: steps before the flow and reconstruction join.
     mean_loss (``nll`` and ``bayes`` only): ``cosine`` (default) trains the likelihood mean mu_c with the cosine
-    loss and the concentration with the NLL / Bayesian loss of the detached mean (``train.build_model`` also
+    loss and the concentration with the NLL / Bayesian loss of the detached mean (``checkpoint.build_model`` also
     gives the concentration head detached features, so the encoder learns exactly what the cosine model's
     does); ``joint`` is the paper: one loss for both. Jointly, the mean's gradient scales with kappa (which
     collapses on noisy targets) and the kappa gradient reshapes the mean's features: after 60 steps on 2 fixed

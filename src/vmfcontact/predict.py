@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import os
 import sys
-from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -45,174 +44,18 @@ from vmfcontact.cli import (
     parse_int,
     parse_key_values,
 )
-from vmfcontact.distributions import vmf
-from vmfcontact.geometry import contact_grasp_to_pose
+from vmfcontact.checkpoint import load_checkpoint
 from vmfcontact.geometry.collision import swept_hand_collisions
 from vmfcontact.geometry.normals import estimate_normals
 from vmfcontact.geometry.support import fit_support_plane, height_above
+from vmfcontact.grasp import RANKINGS, Grasps, contact_grasp_to_pose, match_to_ground_truth
 
 __all__ = ["Grasps", "GraspPredictor", "load_cloud", "match_to_ground_truth", "main", "CLOUD_EXTENSIONS"]
 
 CLOUD_EXTENSIONS = (".ply", ".pcd", ".npy", ".npz")
-RANKINGS = ("score", "uncertainty", "expected")
-EXPECTED_TOLERANCE_DEG = 15.0  # sort=expected: the baseline error a grasp is taken to tolerate
 PREGRASP_CLEARANCE = (
     0.02  # m: the hand opens to width + this (clipped to the hand's opening) before closing, as in clearing
 )
-
-
-@dataclass
-class Grasps:
-    """G contact grasps (numpy, world frame, metres), one per contact candidate unless filtered.
-
-    poses ``(G, 4, 4)`` gripper to world (rotation columns ``[b, a x b, a]``, origin ``FRANKA_DEPTH`` behind
-    the baseline); contacts, baselines, approaches ``(G, 3)``; widths ``(G,)`` m; scores ``(G,)`` in [0, 1];
-    kappa ``(G,)`` likelihood concentration (aleatoric: low = uncertain); log_evidence ``(G,)`` log m
-    (epistemic: low = unfamiliar) and posterior_kappa ``(G,)`` k' (total) — NaN for models without a flow;
-    point_index ``(G,)`` the index of each contact in the input cloud.
-    """
-
-    poses: np.ndarray
-    contacts: np.ndarray
-    baselines: np.ndarray
-    approaches: np.ndarray
-    widths: np.ndarray
-    scores: np.ndarray
-    kappa: np.ndarray
-    log_evidence: np.ndarray
-    posterior_kappa: np.ndarray
-    point_index: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.scores)
-
-    @staticmethod
-    def from_arrays(
-        contacts: np.ndarray, baselines: np.ndarray, approaches: np.ndarray, widths: np.ndarray,
-        scores: np.ndarray | None = None,
-    ) -> Grasps:  # fmt: skip
-        """Grasps from contact-grasp arrays ``(G, 3)`` x 3 and widths ``(G,)`` (e.g. ground truth or a scripted
-        policy); scores default to 1, the uncertainty fields are NaN, point_index is -1."""
-        t = lambda x: torch.as_tensor(np.asarray(x, dtype=np.float64).copy())  # noqa: E731
-        c, b, a, w = (
-            t(contacts).reshape(-1, 3),
-            t(baselines).reshape(-1, 3),
-            t(approaches).reshape(-1, 3),
-            t(widths).reshape(-1),
-        )
-        poses = contact_grasp_to_pose(c, b, a, w)
-        g = len(w)
-        nan = np.full(g, np.nan)
-        return Grasps(poses=poses.numpy(), contacts=c.numpy(), baselines=torch.nn.functional.normalize(b, dim=-1).numpy(),
-                      approaches=poses[:, :3, 2].numpy(), widths=w.numpy(),
-                      scores=np.ones(g) if scores is None else np.asarray(scores, dtype=np.float64).reshape(g),
-                      kappa=nan.copy(), log_evidence=nan.copy(), posterior_kappa=nan.copy(),
-                      point_index=np.full(g, -1, dtype=np.int64))  # fmt: skip
-
-    def __getitem__(self, idx: Any) -> Grasps:
-        """The grasps at ``idx`` (an index array, a boolean mask or a slice), as a new ``Grasps``."""
-        if isinstance(idx, (int, np.integer)):
-            idx = [int(idx)]
-        return Grasps(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
-
-    @property
-    def total_uncertainty(self) -> np.ndarray:
-        """Total uncertainty of the baseline ``(G,)`` in [0, 1]: ``1 - A3(kappa) A3(k')``, the circular variance
-        of the predictive (likelihood kappa and posterior k' combined, ``vmf.predictive_circular_variance``).
-        A missing (NaN) kappa or k' is left out of the product; NaN when both are."""
-        k, kp = np.asarray(self.kappa, np.float64), np.asarray(self.posterior_kappa, np.float64)
-        known = lambda x: torch.from_numpy(np.where(np.isfinite(x), x, 1e300))  # noqa: E731  (A3 -> 1: no term)
-        out = vmf.predictive_circular_variance(known(k), known(kp)).numpy()
-        out[~np.isfinite(k) & ~np.isfinite(kp)] = np.nan
-        return out
-
-    @property
-    def certainty(self) -> np.ndarray:
-        """Total certainty ``(G,)``: ``1 / total_uncertainty``, a concentration (``~ 1 / (1/kappa + 1/k')`` for
-        large values: the likelihood's and the posterior's concentrations combined like resistors in parallel)."""
-        with np.errstate(divide="ignore"):
-            return 1.0 / self.total_uncertainty
-
-    @property
-    def evidence(self) -> np.ndarray:
-        """Evidence m ``(G,)`` (NaN without a flow)."""
-        return np.exp(self.log_evidence)
-
-    def order(self, by: str = "score") -> np.ndarray:
-        """Indices best first: by ``score`` (descending), by ``uncertainty`` (lowest total uncertainty, i.e.
-        highest :attr:`certainty`, first) or by ``expected`` (:attr:`expected_success`). Ties keep the input order."""
-        if by not in RANKINGS:
-            raise ValueError(f"unknown ranking {by!r}; use one of {RANKINGS}")
-        key = {"score": self.scores, "uncertainty": self.certainty, "expected": self.expected_success}[by]
-        return np.argsort(-key, kind="stable")
-
-    @property
-    def expected_success(self) -> np.ndarray:
-        """``score x P(baseline error < 15 deg)`` ``(G,)``: the score discounted by the chance that the direction
-        is off by more than a grasp tolerates, under a vMF with the total :attr:`certainty` as concentration
-        (``P(angle < t) = (1 - exp(-k (1 - cos t))) / (1 - exp(-2 k))`` on S²). Without any concentration
-        (NaN) the score alone."""
-        k = np.asarray(self.certainty, np.float64)
-        c = 1.0 - np.cos(np.deg2rad(EXPECTED_TOLERANCE_DEG))
-        with np.errstate(over="ignore", invalid="ignore"):
-            p = -np.expm1(-k * c) / -np.expm1(-2.0 * k)
-        return self.scores * np.where(np.isfinite(k) & (k > 0), p, 1.0)
-
-    def ranked(self, by: str = "score") -> Grasps:
-        """These grasps sorted best first (see :meth:`order`)."""
-        return self[self.order(by)]
-
-    def threshold(
-        self,
-        min_score: float | None = None,
-        min_certainty: float | None = None,
-        min_log_evidence: float | None = None,
-    ) -> Grasps:
-        """The grasps with score >= ``min_score``, certainty >= ``min_certainty`` and log m >= ``min_log_evidence``
-        (each test skipped when None; a NaN evidence fails its test)."""
-        keep = np.ones(len(self), dtype=bool)
-        if min_score is not None:
-            keep &= self.scores >= min_score
-        if min_certainty is not None:
-            keep &= self.certainty >= min_certainty
-        if min_log_evidence is not None:
-            keep &= self.log_evidence >= min_log_evidence
-        return self[keep]
-
-    def select(
-        self, k: int = 10, by: str = "score", generator: np.random.Generator | int | None = None
-    ) -> Grasps:
-        """One grasp drawn uniformly among the ``k`` best by ``by`` (the paper's rule against stagnation).
-
-        Returns a ``Grasps`` of length 1 (length 0 when there is none). ``generator``: a NumPy generator or seed.
-        """
-        if k < 1:
-            raise ValueError(f"k must be >= 1, got {k}")
-        if len(self) == 0:
-            return self[np.zeros(0, dtype=np.int64)]
-        rng = generator if isinstance(generator, np.random.Generator) else np.random.default_rng(generator)
-        best = self.order(by)[:k]
-        return self[best[int(rng.integers(len(best)))]]
-
-    def save(self, path: str | os.PathLike) -> Path:
-        """Write every field to an ``.npz`` file atomically; :meth:`load` reads it back."""
-        path = Path(path)
-        if path.suffix != ".npz":
-            raise ValueError(f"grasps are saved as .npz, got {path}")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp.npz")
-        np.savez(tmp, **{f.name: getattr(self, f.name) for f in fields(self)})
-        tmp.replace(path)
-        return path
-
-    @staticmethod
-    def load(path: str | os.PathLike) -> Grasps:
-        """Read a file written by :meth:`save`."""
-        with np.load(path) as z:
-            missing = {f.name for f in fields(Grasps)} - set(z.files)
-            if missing:
-                raise ValueError(f"{path} is not a grasps file: missing {sorted(missing)}")
-            return Grasps(**{f.name: z[f.name] for f in fields(Grasps)})
 
 
 def _as_cloud(x: Any, name: str) -> np.ndarray:
@@ -262,8 +105,6 @@ class GraspPredictor:
         cls, path: str | os.PathLike, device: str | torch.device = "cpu", **kwargs: Any
     ) -> GraspPredictor:
         """Load a checkpoint written by ``train.py``; errors name the file and the problem."""
-        from vmfcontact.evaluate import load_checkpoint
-
         model, _, cfg, step = load_checkpoint(path)
         kwargs.setdefault("min_height", cfg["data"].get("min_height"))
         pred = cls(model, num_points=int(cfg["data"]["num_points"]), device=device, **kwargs)
@@ -447,27 +288,6 @@ def load_cloud(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | None, 
         raise
     except Exception as e:  # truncated or foreign files raise many different errors
         raise ValueError(f"{path}: cannot read: {type(e).__name__}: {e}") from e
-
-
-def match_to_ground_truth(
-    grasps: Grasps, gt_contacts: np.ndarray, gt_baselines: np.ndarray, radius: float = 0.02
-) -> dict[str, Any]:
-    """Nearest ground-truth contact of each grasp: distances (m), baseline angles (degrees), summary.
-
-    Returns ``{"distance": (G,), "angle_deg": (G,), "nearest": (G,), "within_radius": fraction of grasps whose
-    nearest ground-truth contact is closer than ``radius``, "median_distance", "median_angle_deg"}``.
-    """
-    if len(gt_contacts) == 0 or len(grasps) == 0:
-        return {"distance": np.zeros(0), "angle_deg": np.zeros(0), "nearest": np.zeros(0, dtype=np.int64),
-                "within_radius": None, "median_distance": None, "median_angle_deg": None}  # fmt: skip
-    from scipy.spatial import cKDTree
-
-    dist, nearest = cKDTree(gt_contacts).query(grasps.contacts)
-    b = gt_baselines[nearest] / np.linalg.norm(gt_baselines[nearest], axis=1, keepdims=True)
-    cos = np.clip(np.einsum("ij,ij->i", b, grasps.baselines), -1.0, 1.0)
-    angle = np.degrees(np.arccos(cos))
-    return {"distance": dist, "angle_deg": angle, "nearest": nearest, "within_radius": float((dist < radius).mean()),
-            "median_distance": float(np.median(dist)), "median_angle_deg": float(np.median(angle))}  # fmt: skip
 
 
 _ARGS = {"ckpt", "input", "out", "render", "top", "min_score", "sort", "device", "seed", "viewpoint", "camera_pose",

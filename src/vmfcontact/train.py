@@ -27,6 +27,7 @@ from vmfcontact import CONF_DIR
 from vmfcontact.checkpoint import (
     AtomicCheckpointIO,
     CheckpointError,
+    build_model,
     read_checkpoint,
     remove_stale_temporaries,
 )
@@ -80,22 +81,6 @@ def compose_config(overrides: list[str], out_dir: str | os.PathLike) -> DictConf
     with open_dict(cfg):
         del cfg["hydra"]
     return cfg
-
-
-def build_model(cfg: DictConfig) -> tuple[VmfContact, Any]:
-    """The network and the objective described by ``cfg`` (encoder, loss, flow, recon, model)."""
-    objective = hydra.utils.instantiate(cfg.loss, _convert_="all")
-    model = VmfContact(
-        encoder=hydra.utils.instantiate(cfg.encoder),
-        heads=hydra.utils.instantiate(
-            cfg.model.heads, _convert_="all", detach_concentration=objective.mean_loss == "cosine"
-        ),
-        flow=hydra.utils.instantiate(cfg.flow, _convert_="all") if objective.uses_flow else None,
-        folding=hydra.utils.instantiate(cfg.model.folding) if cfg.recon else None,
-        prior_concentration=cfg.model.prior_concentration,
-        exact_posterior=cfg.model.exact_posterior,
-    )
-    return model, objective
 
 
 def _logger(cfg: DictConfig):

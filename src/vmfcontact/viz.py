@@ -6,17 +6,15 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from vmfcontact.predict import Grasps  # noqa: F811
+from vmfcontact.grasp import FRANKA, Grasps
 
 __all__ = ["gripper_outline", "render_grasps"]
 
-FINGER_BASE = 0.0584  # m along the approach from the hand origin (Franka hand)
-FINGER_TIP = 0.1120  # beyond the contacts, which sit at FRANKA_DEPTH = 0.1034
+FINGER_BASE = FRANKA.finger_joint_z  # m along the approach from the hand origin (Franka hand)
+FINGER_TIP = FRANKA.finger_z[1]  # beyond the contacts, which sit at FRANKA.depth = 0.1034
 
 
 def gripper_outline(pose: np.ndarray, width: float) -> np.ndarray:
@@ -48,8 +46,6 @@ def render_grasps(
     import matplotlib
     from matplotlib import cm, colors
     from matplotlib.figure import Figure  # no pyplot: headless whatever the session's backend
-
-    from vmfcontact.predict import Grasps
 
     path = Path(path)
     if path.suffix.lower() != ".png":

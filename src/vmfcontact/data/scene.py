@@ -41,8 +41,10 @@ from typing import Any
 
 import numpy as np
 
+from vmfcontact.gripper import FRANKA
+
 FORMAT_VERSION = 1
-MAX_WIDTH = 0.08
+MAX_WIDTH = FRANKA.max_width  # the widest stored grasp: the gripper's opening
 
 _FLOAT_SHAPES: dict[str, tuple] = {
     "points": ("P", 3),

@@ -1,19 +1,6 @@
-"""Geometry shared across the package: frames on the sphere, approach bins, grasp poses."""
+"""Geometry shared across the package: frames on the sphere, normals, support planes, descriptors, the swept
+hand's collisions. (Grasp poses and approach bins: :mod:`vmfcontact.grasp`.)"""
 
 from vmfcontact.geometry.frames import orthonormal_basis
-from vmfcontact.geometry.grasp import (
-    FRANKA_DEPTH,
-    approach_bins,
-    approach_frame,
-    contact_grasp_to_pose,
-    pose_to_contact_grasp,
-)
 
-__all__ = [
-    "orthonormal_basis",
-    "FRANKA_DEPTH",
-    "approach_bins",
-    "approach_frame",
-    "contact_grasp_to_pose",
-    "pose_to_contact_grasp",
-]
+__all__ = ["orthonormal_basis"]

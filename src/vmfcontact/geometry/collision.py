@@ -1,8 +1,9 @@
 """Swept Franka hand vs the observed point cloud: which model grasps would hit the scene on the way in.
 
 The hand is three axis-aligned boxes in the Contact-GraspNet gripper frame of
-:func:`vmfcontact.geometry.contact_grasp_to_pose` (x = baseline / closing direction, y = a x b,
-z = approach; origin ``FRANKA_DEPTH`` = 0.1034 m behind the contact line, fingers centred on x = 0):
+:func:`vmfcontact.grasp.contact_grasp_to_pose` (x = baseline / closing direction, y = a x b,
+z = approach; origin ``depth`` = 0.1034 m behind the contact line, fingers centred on x = 0; the
+dimensions are a :class:`vmfcontact.gripper.Gripper`'s, the Franka hand's by default):
 two fingers with inner faces at x = +-opening/2, and the palm. The hand comes in along its +z from
 ``clearance`` m back to the final pose, so every box's z range is extended by ``clearance`` towards -z
 (the swept volume of a box moving along one of its axes is a longer box). A grasp collides when at least
@@ -23,64 +24,9 @@ import numpy as np
 import torch
 from torch import Tensor
 
-__all__ = ["HandGeometry", "FRANKA_HAND", "swept_hand_collisions", "swept_hand_collisions_reference"]
+from vmfcontact.gripper import FRANKA, Gripper
 
-
-@dataclass(frozen=True)
-class HandGeometry:
-    """The Franka hand as boxes in the gripper frame (metres; x = closing direction, z = approach).
-
-    Measured from pybullet_data's ``franka_panda/meshes/collision/{hand,finger}.obj`` (the meshes that
-    :class:`vmfcontact.sim.gripper.FrankaHand` collides with), axes mapped from that hand frame
-    (x', y' = opening, z; same origin) by x = y', y = -x'; bounds rounded outwards to 0.1 mm:
-
-    - finger.obj spans x' [-0.01048, 0.01049], y' [-0.00013, 0.02640], z [0.00013, 0.05385] in its link
-      frame, which sits at z = ``FINGER_Z`` = 0.0584 with its inner face (y' = 0) at q = opening/2. So a
-      finger is ``finger_thickness`` = 0.0265 thick along x (from its inner face outwards),
-      ``finger_half_width`` = 0.0105 along y, and spans z ``finger_z`` = (0.0585, 0.1123); the contact
-      line (z = ``FRANKA_DEPTH`` = 0.1034) runs 9 mm below the fingertips. Near the tip the mesh pokes
-      0.13 mm past the inner face into the opening: ignored, so that the faces sit at +-opening/2.
-    - hand.obj spans x' [-0.03164, 0.03162], y' [-0.10399, 0.10043], z [-0.02592, 0.06596]: the palm is
-      ``palm_half_x`` = 0.1040 along x (the larger side, made symmetric), ``palm_half_y`` = 0.0317 along
-      y, and spans z ``palm_z`` = (-0.0260, 0.0660), overlapping the fingers' base.
-    - ``max_opening`` = 0.08: openings are clipped to it, as the simulated hand does.
-
-    pybullet collides each mesh as its convex hull, whose bounding box these are: the boxes hold every
-    point of the simulated hand (but that 0.13 mm sliver), and more. pybullet adds its own ~1 mm
-    collision margin around the hulls.
-    """
-
-    finger_thickness: float = 0.0265
-    finger_half_width: float = 0.0105
-    finger_z: tuple[float, float] = (0.0585, 0.1123)
-    palm_half_x: float = 0.1040
-    palm_half_y: float = 0.0317
-    palm_z: tuple[float, float] = (-0.0260, 0.0660)
-    max_opening: float = 0.08
-
-    def boxes(
-        self, openings: np.ndarray, clearance: float = 0.0, margin: float = 0.0
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper corners, each ``(G, 3, 3)`` float64 (grasp, box, axis), of the swept boxes.
-
-        openings ``(G,)`` m (clipped to ``[0, max_opening]``). Box 0: the +x finger, box 1: the -x finger,
-        box 2: the palm; z ranges extended by ``clearance`` m towards -z, all sides grown by ``margin`` m.
-        A point is inside box k when ``lo[k] <= x <= hi[k]`` on every axis.
-        """
-        half = np.clip(np.asarray(openings, dtype=np.float64), 0.0, self.max_opening) / 2
-        g = len(half)
-        lo, hi = np.empty((g, 3, 3)), np.empty((g, 3, 3))
-        lo[:, 0, 0], hi[:, 0, 0] = half, half + self.finger_thickness
-        lo[:, 1, 0], hi[:, 1, 0] = -half - self.finger_thickness, -half
-        lo[:, :2, 1], hi[:, :2, 1] = -self.finger_half_width, self.finger_half_width
-        lo[:, :2, 2], hi[:, :2, 2] = self.finger_z
-        lo[:, 2] = -self.palm_half_x, -self.palm_half_y, self.palm_z[0]
-        hi[:, 2] = self.palm_half_x, self.palm_half_y, self.palm_z[1]
-        lo[:, :, 2] -= clearance
-        return lo - margin, hi + margin
-
-
-FRANKA_HAND = HandGeometry()
+__all__ = ["swept_hand_collisions", "swept_hand_collisions_reference"]
 
 
 def _gripper_coords(d: Any, R: Any) -> Any:
@@ -135,12 +81,12 @@ def swept_hand_collisions_reference(
     clearance: float = 0.05,
     margin: float = 0.0,
     min_points: int = 1,
-    hand: HandGeometry = FRANKA_HAND,
+    hand: Gripper = FRANKA,
 ) -> np.ndarray:
     """Reference swept-hand collision test, one grasp at a time (numpy float64).
 
     points ``(P, 3)`` m, world frame; poses ``(G, 4, 4)`` gripper to world (Contact-GraspNet frame);
-    openings ``(G,)`` m (pre-grasp finger opening, clipped to ``hand.max_opening``); clearance: m of
+    openings ``(G,)`` m (pre-grasp finger opening, clipped to ``hand.max_width``); clearance: m of
     approach swept before the final pose; margin: m added to every side of every box; min_points: the
     fewest points inside the hand that count as a collision. Returns ``(G,)`` bool, True = collides.
     """
@@ -272,7 +218,7 @@ def _classify(local: Tensor, extent: Tensor, finger: Tensor, palm: Tensor) -> tu
 def _in_hand_exact(local: Tensor, finger_x: Tensor, lo: np.ndarray, hi: np.ndarray) -> Tensor:
     """Whether gripper-frame points ``local (3, N)`` lie in the hand: the reference's comparisons on
     ``(|x|, |y|, z)`` with the +x finger (x range ``finger_x (2, N)``) and the palm (``lo, hi``:
-    :meth:`HandGeometry.boxes` of one grasp, ``(3, 3)``)."""
+    :meth:`vmfcontact.gripper.Gripper.boxes` of one grasp, ``(3, 3)``)."""
     ax, ay, z = local[0].abs(), local[1].abs(), local[2]
     in_finger = (finger_x[0] <= ax) & (ax <= finger_x[1]) & (ay <= hi[0, 1])
     in_finger &= (lo[0, 2] <= z) & (z <= hi[0, 2])
@@ -287,7 +233,7 @@ def swept_hand_collisions(
     clearance: float = 0.05,
     margin: float = 0.0,
     min_points: int = 1,
-    hand: HandGeometry = FRANKA_HAND,
+    hand: Gripper = FRANKA,
     *,
     finest_cell: float = 0.005,
     num_levels: int = 5,

@@ -9,6 +9,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from vmfcontact.gripper import FRANKA
+
 __all__ = ["ContactHeads", "HeadOutput"]
 
 
@@ -42,11 +44,11 @@ class ContactHeads(nn.Module):
 
     Args:
         in_dim: feature size C. hidden_dim: width of each head's hidden layer.
-        num_bins: approach bins T. max_width: metres (Franka hand: 0.08).
+        num_bins: approach bins T. max_width: metres (default: the Franka hand's opening).
         kappa_range: bounds of the concentration; parametrised in log space, starting near their geometric mean.
         max_offset: metres; ``0`` disables the contact-offset head.
         detach_concentration: the concentration head sees detached features, so its loss (NLL / Bayesian)
-            shapes neither the mean nor the encoder (set by ``train.build_model`` from ``loss.mean_loss``).
+            shapes neither the mean nor the encoder (set by ``checkpoint.build_model`` from ``loss.mean_loss``).
     """
 
     def __init__(
@@ -54,7 +56,7 @@ class ContactHeads(nn.Module):
         in_dim: int = 240,
         hidden_dim: int = 128,
         num_bins: int = 19,
-        max_width: float = 0.08,
+        max_width: float = FRANKA.max_width,
         kappa_range: tuple[float, float] = (0.01, 500.0),
         max_offset: float = 0.0,
         detach_concentration: bool = False,

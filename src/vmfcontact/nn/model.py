@@ -10,7 +10,7 @@ import torch
 from torch import Tensor, nn
 
 from vmfcontact.distributions import vmf
-from vmfcontact.geometry import approach_bins
+from vmfcontact.grasp import approach_bins
 from vmfcontact.nn.flow import DensityFlow
 from vmfcontact.nn.folding import FoldingHead
 from vmfcontact.nn.heads import ContactHeads

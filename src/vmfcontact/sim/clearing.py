@@ -11,30 +11,29 @@ Rates (pooled over rounds): success rate = successes / attempts; clearing rate =
 
 Reproducible: round r depends only on (seed, r) (``SeedSequence([seed, r])`` streams for the layout, the
 views and the policy), and every round runs in its own fresh client.
+
+Policies (anything with ``propose(observation, rng) -> Grasps | None``, :class:`GraspPolicy`): the model,
+oracle and random ones live with the clearing application, :mod:`vmfcontact.clear`.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass, field
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 import pybullet as p
 
+from ..grasp import FRANKA, Grasps
 from .camera import gl_matrices, intrinsics, look_at
 from .gripper import FrankaHand, grasp_and_lift, hand_pose_from_grasp_pose
-from .labels import LabelConfig, label_grasps
 from .objects import ObjectSet
 from .pipeline import GenConfig, observe
 from .scene import SimScene, build_scene, remove_escaped, settle
 
-if TYPE_CHECKING:
-    from vmfcontact.predict import GraspPredictor, Grasps
-
 __all__ = [
-    "ClearingConfig", "Observation", "GraspPolicy", "ModelPolicy", "OraclePolicy", "RandomPolicy",
-    "attempt_grasp", "run_round", "run_clearing", "save_frames",
+    "ClearingConfig", "Observation", "GraspPolicy", "attempt_grasp", "run_round", "run_clearing", "save_frames",
 ]  # fmt: skip
 
 
@@ -46,7 +45,7 @@ class ClearingConfig:
     max_consecutive_failures: int = 2
     lift: float = 0.1
     approach_clearance: float = 0.05  # the hand comes in along the approach from this far back
-    pregrasp_clearance: float = 0.02  # opening before closing = min(width + clearance, 0.08)
+    pregrasp_clearance: float = 0.02  # opening before closing = min(width + clearance, max opening)
     max_attempts: int = 50  # a safety cap per round (the protocol ends rounds long before)
     sim: GenConfig = field(default_factory=GenConfig)
 
@@ -69,104 +68,12 @@ class Observation:
 
 
 class GraspPolicy(Protocol):
-    """``propose(observation, rng) -> Grasps`` of length 1, or None when it has no grasp to offer."""
+    """``propose(observation, rng) -> Grasps`` (:class:`vmfcontact.grasp.Grasps`) of length 1, or None when it has
+    no grasp to offer."""
 
     name: str
 
     def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None: ...
-
-
-class ModelPolicy:
-    """A trained model: grasps with score >= ``min_score``, ranked by ``sort`` (score | uncertainty |
-    expected: ``Grasps.order``), one
-    drawn at random among the ``top_k`` best (the paper's rule).
-
-    ``pool``: with ``sort="uncertainty"``, only the ``pool`` best-scoring grasps are ranked by total certainty
-    (None: all of them). Without it the most certain grasps are floor contacts: the floor is the most
-    familiar surface and its normal agrees with the likelihood, so it is the most certain while the score says
-    no grasp is possible (measured before the model saw only points above the table: 0% success).
-
-    ``collision_check``: drop grasps whose swept hand hits the observed cloud (``GraspPredictor.predict``);
-    the table's height is known here (z = 0), as on a calibrated robot.
-    """
-
-    def __init__(
-        self, predictor: GraspPredictor, sort: str = "score", top_k: int = 10, min_score: float = 0.0,
-        pool: int | None = 50, collision_check: bool = True,
-    ) -> None:  # fmt: skip
-        from vmfcontact.predict import RANKINGS
-
-        if sort not in RANKINGS:
-            raise ValueError(f"sort must be one of {RANKINGS}, got {sort!r}")
-        if pool is not None and pool < top_k:
-            raise ValueError(f"pool ({pool}) must be None or >= top_k ({top_k})")
-        self.predictor, self.sort, self.top_k, self.min_score = predictor, sort, int(top_k), float(min_score)
-        self.pool = None if pool is None else int(pool)
-        self.collision_check = bool(collision_check)
-        self.name = (
-            f"model[{sort}|top{pool}]" if sort == "uncertainty" and pool is not None else f"model[{sort}]"
-        )
-        if not self.collision_check:
-            self.name += "[no collision check]"
-
-    def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None:
-        if len(obs.points) < self.predictor.min_points:
-            return None
-        grasps = self.predictor.predict(obs.points, obs.normals, viewpoint=obs.camera_pose[:3, 3],
-                                        seed=int(rng.integers(2**31)), table_height=0.0,
-                                        collision_check=self.collision_check)  # fmt: skip
-        grasps = grasps.threshold(min_score=self.min_score)
-        if self.sort == "uncertainty" and self.pool is not None:
-            grasps = grasps.ranked("score")[: self.pool]
-        pick = grasps.select(self.top_k, self.sort, rng)
-        return pick if len(pick) else None
-
-
-class OraclePolicy:
-    """Scripted oracle: ground-truth antipodal grasps of the current scene (full state: every object's mesh
-    and pose), collision-checked against the scene; one drawn among the ``top_k`` by friction-cone margin."""
-
-    name = "oracle"
-
-    def __init__(self, top_k: int = 10, labels: LabelConfig | None = None) -> None:
-        """labels: the sampler's options; default: the training labels' (collision margin and the way in checked),
-        16 collision-free pairs per object (it only needs the best few)."""
-        self.top_k = int(top_k)
-        self.labels = labels or LabelConfig(pairs_per_object=16)
-
-    def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None:
-        from vmfcontact.predict import Grasps
-
-        hand = FrankaHand(obs.scene.client)
-        try:
-            acc, _ = label_grasps(obs.scene, self.labels, rng, hand)
-        finally:
-            hand.remove()
-        if len(acc) == 0:
-            return None
-        return Grasps.from_arrays(acc.contacts, acc.baselines, acc.approaches, acc.widths, acc.scores).select(
-            self.top_k, "score", rng
-        )
-
-
-class RandomPolicy:
-    """Random grasps: a random observed point as the contact, a uniformly random baseline, a random approach
-    perpendicular to it from above (a_z <= 0), a width uniform in [1, 8] cm."""
-
-    name = "random"
-
-    def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None:
-        from vmfcontact.predict import Grasps
-
-        if len(obs.points) == 0:
-            return None
-        c = obs.points[rng.integers(len(obs.points))]
-        b = rng.normal(size=3)
-        b /= np.linalg.norm(b)
-        a = np.cross(b, rng.normal(size=3))
-        a /= np.linalg.norm(a)
-        a = -a if a[2] > 0 else a
-        return Grasps.from_arrays(c[None], b[None], a[None], np.array([rng.uniform(0.01, 0.08)]))
 
 
 def attempt_grasp(
@@ -181,7 +88,7 @@ def attempt_grasp(
     cid = scene.client
     R, t = hand_pose_from_grasp_pose(grasp.poses[0])
     w = float(grasp.widths[0])
-    pre = min(w + cfg.pregrasp_clearance, 0.08)
+    pre = min(w + cfg.pregrasp_clearance, FRANKA.max_width)
     everything = set(scene.bodies) | set(scene.statics)
     hand = FrankaHand(cid, dynamic=True, visual=record)
     frame = None

@@ -1,11 +1,13 @@
 """A free-floating Franka hand (pybullet_data ``franka_panda`` meshes) for collision checks and grasp trials.
 
 Hand frame: z = approach, y = finger opening direction (left finger moves along +y), x = y cross z; the
-finger joints sit at z = 0.0584 and each finger's inner face is at |y| = q (joint position), so the
-opening is 2q, at most 0.08 m. The finger-pad centre line is ``GRIPPER_DEPTH`` = 0.1034 m along z.
+finger joints sit at z = ``FRANKA.finger_joint_z`` (0.0584) and each finger's inner face is at |y| = q
+(joint position), so the opening is 2q, at most ``FRANKA.max_width`` (0.08 m). The finger-pad centre line
+is ``FRANKA.depth`` = 0.1034 m along z (:mod:`vmfcontact.gripper`).
 
 A contact grasp ``(c, b, a, w)`` (contact, unit baseline towards the other contact, unit approach, width)
-places the hand at ``t = c + (w/2) b - GRIPPER_DEPTH a`` with rotation columns ``[b x a, b, a]``.
+places the hand at ``t = c + (w/2) b - depth a`` with rotation columns ``[b x a, b, a]``
+(:func:`vmfcontact.grasp.hand_pose`).
 """
 
 from __future__ import annotations
@@ -16,34 +18,16 @@ import numpy as np
 import pybullet as p
 from scipy.spatial.transform import Rotation
 
-MAX_WIDTH = 0.08
-GRIPPER_DEPTH = 0.1034
-FINGER_Z = 0.0584
+from ..grasp import hand_pose, hand_pose_from_grasp_pose
+from ..gripper import FRANKA
+
+__all__ = ["FrankaHand", "grasp_and_lift", "execute_grasp", "hand_pose", "hand_pose_from_grasp_pose"]
 
 
 def _mesh_dir() -> Path:
     import pybullet_data
 
     return Path(pybullet_data.getDataPath()) / "franka_panda" / "meshes" / "collision"
-
-
-def hand_pose(
-    contact: np.ndarray, baseline: np.ndarray, approach: np.ndarray, width: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Hand rotation ``(3,3)`` and position ``(3,)`` m for one contact grasp (approach re-orthogonalised)."""
-    b = baseline / np.linalg.norm(baseline)
-    a = approach - np.dot(approach, b) * b
-    a /= np.linalg.norm(a)
-    R = np.stack([np.cross(b, a), b, a], 1)
-    t = contact + 0.5 * width * b - GRIPPER_DEPTH * a
-    return R, t
-
-
-def hand_pose_from_grasp_pose(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Hand rotation ``(3,3)`` and position ``(3,)`` of a Contact-GraspNet gripper pose ``(4,4)`` (columns
-    ``[b, a x b, a]``, ``vmfcontact.geometry.contact_grasp_to_pose``): same origin, axes ``[b x a, b, a]``."""
-    R = np.asarray(pose, dtype=np.float64)[:3, :3]
-    return np.stack([-R[:, 1], R[:, 0], R[:, 2]], 1), np.asarray(pose, dtype=np.float64)[:3, 3].copy()
 
 
 class FrankaHand:
@@ -75,7 +59,7 @@ class FrankaHand:
             linkMasses=[0.1, 0.1],
             linkCollisionShapeIndices=[finger, finger_r],
             linkVisualShapeIndices=vis[1:],
-            linkPositions=[[0, 0, FINGER_Z], [0, 0, FINGER_Z]],
+            linkPositions=[[0, 0, FRANKA.finger_joint_z], [0, 0, FRANKA.finger_joint_z]],
             linkOrientations=[[0, 0, 0, 1]] * 2,
             linkInertialFramePositions=[[0, 0.01, 0.02], [0, -0.01, 0.02]],
             linkInertialFrameOrientations=[[0, 0, 0, 1]] * 2,
@@ -95,7 +79,7 @@ class FrankaHand:
         q = Rotation.from_matrix(R).as_quat()
         p.resetBasePositionAndOrientation(self.body, t.tolist(), q.tolist(), physicsClientId=self.cid)
         for j in (0, 1):
-            p.resetJointState(self.body, j, min(width, MAX_WIDTH) / 2, physicsClientId=self.cid)
+            p.resetJointState(self.body, j, min(width, FRANKA.max_width) / 2, physicsClientId=self.cid)
 
     def remove(self) -> None:
         """Delete the hand (and its holding constraint) from the client."""

@@ -6,7 +6,7 @@ fingers would touch it), found by exact ray casts against the object's convex pi
 pybullet collides with). A pair is kept when its width is in (``min_width``, ``max_width``] and both
 surface normals lie within the friction cone (half-angle ``friction_angle``) of the baseline. Each pair
 gets ``num_approaches`` approach directions at rotations about the baseline spanning 0-180 degrees in
-the project's one approach convention (``vmfcontact.geometry.approach_frame``: from horizontal through
+the project's one approach convention (``vmfcontact.grasp.approach_frame``: from horizontal through
 straight down, the half-turn the model's approach bins cover), and every one is checked for collisions
 of the hand, opened to the pre-grasp width, against the whole scene (pybullet ``getClosestPoints`` after
 an AABB broad phase), with a safety margin and along the way in (``collision_margin``,
@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from ..geometry.grasp import approach_frame
-from .gripper import MAX_WIDTH, FrankaHand, hand_pose
+from ..grasp import FRANKA, approach_frame, hand_pose
+from .gripper import FrankaHand
 from .mesh import ray_cast, sample_surface
 from .scene import SimScene
 
@@ -45,7 +45,7 @@ class LabelConfig:
     max_tilt: float = float(np.pi / 16)
     friction_angle: float = float(np.pi / 8)  # friction cone half-angle (mu ~ 0.4)
     min_width: float = 0.002
-    max_width: float = MAX_WIDTH
+    max_width: float = FRANKA.max_width
     pregrasp_clearance: float = 0.02  # pre-grasp opening = min(width + clearance, max_width)
     collision_margin: float = (
         0.004  # the open hand keeps this far from everything (robust to a few mm of error)
@@ -149,7 +149,7 @@ def label_grasps(
                     acc.append((c1, b, a, w, s, k))
                     acc.append((c2, -b, a, w, s, k))
             kept += free
-    hand.set_pose(np.eye(3), np.array([0.0, 0.0, 10.0]), MAX_WIDTH)  # park it out of the way
+    hand.set_pose(np.eye(3), np.array([0.0, 0.0, 10.0]), FRANKA.max_width)  # park it out of the way
     return Grasps.stack(acc), Grasps.stack(rej)
 
 

@@ -1,4 +1,5 @@
-"""Shared pieces of the point encoders: the output record, the base class and channels-last blocks.
+"""Shared pieces of the point encoders: the output record, the base class, channels-last blocks, and the
+stage runner and feature-propagation decoder PointNeXt and SPoTr share.
 
 All tensors are channels-last: points ``(B, N, 3)`` in metres, features ``(B, N, C)``, grouped features
 ``(B, M, k, C)``. Shared MLPs are ``Linear -> BatchNorm -> ReLU`` applied to the flattened leading dims
@@ -15,7 +16,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from vmfcontact.ops import gather_points, three_nn_interpolate
+from vmfcontact.ops import ball_query, gather_points, three_nn_interpolate
 from vmfcontact.ops._checks import check_points, trusted_inputs
 
 __all__ = [
@@ -25,6 +26,9 @@ __all__ = [
     "SharedMLP",
     "FeaturePropagation",
     "scale_width",
+    "PointNeXtDecoder",
+    "stage_sizes",
+    "run_stages",
 ]
 
 
@@ -180,3 +184,53 @@ class PointEncoder(nn.Module):
             if self.attention is not None:
                 feats = self.attention(pts, feats, cxyz, cfeats)
         return EncoderOutput(xyz=pts, features=feats, index=index, coarse_xyz=cxyz, coarse_features=cfeats)
+
+
+class PointNeXtDecoder(nn.Module):
+    """Feature propagation from the coarsest level back to level 0 of ``channels``: at each step
+    ``MLP([C_fine + C_coarse, C_fine x layers])``."""
+
+    def __init__(self, channels: Sequence[int], layers: int = 2) -> None:
+        super().__init__()
+        self.fp = nn.ModuleList()
+        c_coarse = channels[-1]
+        for c_fine in reversed(channels[:-1]):
+            self.fp.append(FeaturePropagation(c_fine, c_coarse, [c_fine] * layers))
+            c_coarse = c_fine
+
+    def forward(self, xyz: list[Tensor], features: list[Tensor]) -> Tensor:
+        up = features[-1]
+        for j, fp in enumerate(self.fp):
+            lvl = len(xyz) - 2 - j
+            up = fp(xyz[lvl], features[lvl], xyz[lvl + 1], up)
+        return up
+
+
+def stage_sizes(num_contacts: int, strides: Sequence[int]) -> list[int]:
+    """Points per stage: ``num_contacts`` at the contact level, then divided by each stride (at least 1)."""
+    n = [num_contacts]
+    for s in strides:
+        n.append(max(1, n[-1] // s))
+    return n
+
+
+def run_stages(
+    stages: nn.ModuleList, xyz: Tensor, features: Tensor, sizes: Sequence[int]
+) -> tuple[list[Tensor], list[Tensor], Tensor]:
+    """Run ``[set abstraction, block, block, ...]`` stages (PointNeXt, SPoTr) from the input cloud down.
+
+    xyz ``(B, N, 3)``, features ``(B, N, C)``; ``sizes[i]`` points at stage i. Returns the positions and
+    features of every stage and the input indices ``(B, sizes[0])`` of the first (contact) level.
+    """
+    p, f = xyz, features
+    pts, feats, index = [], [], None
+    for stage, npoint in zip(stages, sizes):
+        p, f, sub = stage[0](p, f, npoint)
+        index = sub if index is None else index
+        if len(stage) > 1:  # the blocks of a stage share radius and nsample: one ball query
+            nbr = ball_query(p, p, stage[1].radius, stage[1].nsample)
+            for block in stage[1:]:
+                f = block(p, f, nbr)
+        pts.append(p)
+        feats.append(f)
+    return pts, feats, index

@@ -22,7 +22,14 @@ from typing import Any, Literal
 import torch
 from torch import Tensor, nn
 
-from vmfcontact.nn.encoders.base import FeaturePropagation, LinearBNAct, PointEncoder, SharedMLP
+from vmfcontact.nn.encoders.base import (
+    LinearBNAct,
+    PointEncoder,
+    PointNeXtDecoder,
+    SharedMLP,
+    run_stages,
+    stage_sizes,
+)
 from vmfcontact.ops import ball_query, farthest_point_sample, gather_points
 
 __all__ = ["PointNeXtSetAbstraction", "InvResMLP", "PointNeXtEncoder", "PointNeXtDecoder", "VARIANTS"]
@@ -91,26 +98,6 @@ class InvResMLP(nn.Module):
         dp = (gather_points(xyz, idx) - xyz.unsqueeze(2)) / self.radius
         f = self.local.forward_grouped(dp, features, idx).amax(dim=2)  # = local(cat([dp, f_j]))
         return self.act(self.pw(f) + features)
-
-
-class PointNeXtDecoder(nn.Module):
-    """Feature propagation from the coarsest level back to level 0 of ``channels``: at each step
-    ``MLP([C_fine + C_coarse, C_fine x layers])``."""
-
-    def __init__(self, channels: Sequence[int], layers: int = 2) -> None:
-        super().__init__()
-        self.fp = nn.ModuleList()
-        c_coarse = channels[-1]
-        for c_fine in reversed(channels[:-1]):
-            self.fp.append(FeaturePropagation(c_fine, c_coarse, [c_fine] * layers))
-            c_coarse = c_fine
-
-    def forward(self, xyz: list[Tensor], features: list[Tensor]) -> Tensor:
-        up = features[-1]
-        for j, fp in enumerate(self.fp):
-            lvl = len(xyz) - 2 - j
-            up = fp(xyz[lvl], features[lvl], xyz[lvl + 1], up)
-        return up
 
 
 class PointNeXtEncoder(PointEncoder):
@@ -186,33 +173,3 @@ class PointNeXtEncoder(PointEncoder):
             self.stages, xyz, self.stem(xyz), stage_sizes(self.num_contacts, self.strides)
         )
         return pts[0], self.decoder(pts, feats), index, pts[-1], feats[-1]
-
-
-def stage_sizes(num_contacts: int, strides: Sequence[int]) -> list[int]:
-    """Points per stage: ``num_contacts`` at the contact level, then divided by each stride (at least 1)."""
-    n = [num_contacts]
-    for s in strides:
-        n.append(max(1, n[-1] // s))
-    return n
-
-
-def run_stages(
-    stages: nn.ModuleList, xyz: Tensor, features: Tensor, sizes: Sequence[int]
-) -> tuple[list[Tensor], list[Tensor], Tensor]:
-    """Run ``[set abstraction, block, block, ...]`` stages (PointNeXt, SPoTr) from the input cloud down.
-
-    xyz ``(B, N, 3)``, features ``(B, N, C)``; ``sizes[i]`` points at stage i. Returns the positions and
-    features of every stage and the input indices ``(B, sizes[0])`` of the first (contact) level.
-    """
-    p, f = xyz, features
-    pts, feats, index = [], [], None
-    for stage, npoint in zip(stages, sizes):
-        p, f, sub = stage[0](p, f, npoint)
-        index = sub if index is None else index
-        if len(stage) > 1:  # the blocks of a stage share radius and nsample: one ball query
-            nbr = ball_query(p, p, stage[1].radius, stage[1].nsample)
-            for block in stage[1:]:
-                f = block(p, f, nbr)
-        pts.append(p)
-        feats.append(f)
-    return pts, feats, index

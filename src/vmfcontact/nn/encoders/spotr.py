@@ -32,9 +32,15 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
-from vmfcontact.nn.encoders.base import LinearBNAct, PointEncoder, SharedMLP
+from vmfcontact.nn.encoders.base import (
+    LinearBNAct,
+    PointEncoder,
+    PointNeXtDecoder,
+    SharedMLP,
+    run_stages,
+    stage_sizes,
+)
 from vmfcontact.nn.precision import float32_region, to_float32
-from vmfcontact.nn.encoders.pointnext import PointNeXtDecoder, run_stages, stage_sizes
 from vmfcontact.ops import ball_query, farthest_point_sample, gather_points
 
 __all__ = ["SPoTrSetAbstraction", "LPAMLP", "SPoTrEncoder"]
