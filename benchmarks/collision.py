@@ -62,7 +62,8 @@ def load_scene_cloud(path: str | None) -> tuple[object, str]:
 
 def tiny_predictor(num_contacts: int) -> GraspPredictor:
     """A randomly initialised tiny model (the smoke preset's widths) behind ``GraspPredictor``."""
-    from vmfcontact.train import build_model, compose_config
+    from vmfcontact.checkpoint import build_model
+    from vmfcontact.train import compose_config
 
     overrides = ["experiment=smoke", "encoder=pointnext", "loss=bayes", "logger=none",
                  f"encoder.num_contacts={num_contacts}"]  # fmt: skip

@@ -334,7 +334,8 @@ SAME_WEIGHTS = (
 
 def _quality_of_encoder(args, ckpt: Path, encoder: int, rows: dict[tuple[str, str], list[dict]]) -> int:
     """Fit every option's flow (``args.seeds`` seeds) on one checkpoint's frozen features; append to ``rows``."""
-    from vmfcontact.evaluate import evaluate_split, load_checkpoint, ood_detection
+    from vmfcontact.checkpoint import load_checkpoint
+    from vmfcontact.evaluate import evaluate_split, ood_detection
 
     model, objective, cfg, step = load_checkpoint(ckpt)
     data = dict(cfg["data"])

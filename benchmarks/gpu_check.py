@@ -18,7 +18,8 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from vmfcontact.train import build_model, compose_config  # noqa: E402
+from vmfcontact.checkpoint import build_model  # noqa: E402
+from vmfcontact.train import compose_config  # noqa: E402
 
 
 def _time(fn, repeats: int = 10, warmup: int = 3) -> float:

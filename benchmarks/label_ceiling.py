@@ -28,7 +28,7 @@ from omegaconf import OmegaConf
 from vmfcontact.data.targets import match_grasps
 from vmfcontact.metrics import wilson_interval
 from vmfcontact.ops import farthest_point_sample
-from vmfcontact.predict import Grasps
+from vmfcontact.grasp import Grasps
 from vmfcontact.sim.clearing import ClearingConfig, attempt_grasp
 from vmfcontact.sim.objects import load_object_set
 from vmfcontact.sim.pipeline import GenConfig, generate_scene, restore_scene

@@ -37,7 +37,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     base = _baseline.load(args.before)
     from vmfcontact.predict import GraspPredictor
-    from vmfcontact.train import build_model
+    from vmfcontact.checkpoint import build_model
 
     cfg = _baseline.compose(["encoder=pointnext", "loss=bayes", "recon=true", "logger=none"])
     torch.manual_seed(0)

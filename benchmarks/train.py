@@ -87,7 +87,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
 
     from vmfcontact.lit import VmfContactModule
-    from vmfcontact.train import build_model
+    from vmfcontact.checkpoint import build_model
 
     rows = []
     for enc in args.encoders:

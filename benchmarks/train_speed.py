@@ -88,7 +88,7 @@ def main() -> None:
     base = _baseline.load(args.before)
     import vmfcontact.data.datamodule as new_dm
     from vmfcontact.lit import VmfContactModule
-    from vmfcontact.train import build_model
+    from vmfcontact.checkpoint import build_model
 
     over = [] if args.batch is None else [f"data.batch_size={args.batch}"]
     cfg = _baseline.compose(

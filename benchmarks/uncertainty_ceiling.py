@@ -36,8 +36,9 @@ from pathlib import Path
 import torch
 from torch import Tensor
 
+from vmfcontact.checkpoint import load_checkpoint
 from vmfcontact.data.datamodule import SceneDataModule
-from vmfcontact.evaluate import _loader, load_checkpoint
+from vmfcontact.evaluate import _loader
 from vmfcontact.geometry.descriptors import local_shape_descriptor
 from vmfcontact.distributions import vmf
 from vmfcontact.metrics import angular_error_deg, sparsification

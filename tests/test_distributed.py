@@ -154,7 +154,8 @@ def test_ddp_finds_unused_parameters_only_for_models_with_a_flow_or_folding_head
     """Flow and FoldingNet parameters get no gradient before pretrain_steps: DDP must look for unused ones."""
     from test_train import compose_cfg
 
-    from vmfcontact.train import build_model, strategy_setup
+    from vmfcontact.checkpoint import build_model
+    from vmfcontact.train import strategy_setup
 
     for loss, recon, expect in (("bayes", "false", True), ("nll", "true", True), ("cosine", "false", False)):
         cfg = compose_cfg(

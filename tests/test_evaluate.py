@@ -9,7 +9,8 @@ import pytest
 import torch
 
 from test_train import FAST, ROOT, compose_cfg, data_overrides
-from vmfcontact.evaluate import METRIC_KEYS, evaluate, load_checkpoint
+from vmfcontact.checkpoint import load_checkpoint
+from vmfcontact.evaluate import METRIC_KEYS, evaluate
 from vmfcontact.train import run
 
 

@@ -301,7 +301,7 @@ def test_every_flow_option_instantiates_at_paper_scale(option):
 def test_every_flow_option_gives_the_same_evidence_twice_in_the_whole_model(option):
     """model.eval(): two forwards of one batch give identical evidence, and a contact's evidence does not
     depend on the other contacts it is evaluated with."""
-    from vmfcontact.train import build_model
+    from vmfcontact.checkpoint import build_model
 
     torch.manual_seed(0)
     np.random.seed(0)

@@ -8,7 +8,8 @@ import pytest
 import torch
 from test_train import compose_cfg, data_overrides
 
-from vmfcontact.train import TrainConfigError, build_model, check_trainer_config, run
+from vmfcontact.checkpoint import build_model
+from vmfcontact.train import TrainConfigError, check_trainer_config, run
 
 FAST = ["max_steps=4", "pretrain_steps=2", "trainer.check_val_every_n_epoch=100", "logger=none"]
 

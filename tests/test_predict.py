@@ -10,8 +10,8 @@ import torch
 from test_train import ROOT
 from vmfcontact.data.scene import load_scene
 from vmfcontact.geometry.normals import estimate_normals
-from vmfcontact.grasp import pose_to_contact_grasp
-from vmfcontact.predict import Grasps, GraspPredictor, load_cloud, main, match_to_ground_truth
+from vmfcontact.grasp import Grasps, match_to_ground_truth, pose_to_contact_grasp
+from vmfcontact.predict import GraspPredictor, load_cloud, main
 from vmfcontact.viz import FINGER_BASE, FINGER_TIP, gripper_outline
 
 
@@ -154,6 +154,34 @@ def test_save_load_round_trip(tmp_path):
     np.savez(tmp_path / "other.npz", points=np.zeros((3, 3)))
     with pytest.raises(ValueError, match="not a grasps file"):
         Grasps.load(tmp_path / "other.npz")
+
+
+def test_label_rows_stack_into_the_same_grasps():
+    """The label sampler's rows (Grasps.stack) keep their arrays and get the poses from_arrays builds."""
+    rng = np.random.default_rng(2)
+    c, b, a, w, sc = (
+        rng.normal(size=(5, 3)),
+        rng.normal(size=(5, 3)),
+        rng.normal(size=(5, 3)),
+        np.full(5, 0.04),
+        rng.random(5),
+    )
+    g = Grasps.from_arrays(c, b, a, w, sc)
+    s = Grasps.stack([(c[i], b[i], a[i], w[i], sc[i], i % 2) for i in range(5)])
+    np.testing.assert_array_equal(s.poses, g.poses)
+    np.testing.assert_array_equal(s.baselines, b)
+    np.testing.assert_array_equal(s.scores, g.scores)
+    np.testing.assert_array_equal(s.object_ids, [0, 1, 0, 1, 0])
+    np.testing.assert_array_equal(g.object_ids, -1)
+    assert len(Grasps.stack([])) == 0
+
+
+def test_grasps_files_without_object_ids_load(tmp_path):
+    g = _toy([0.3, 0.6])
+    old = {name: getattr(g, name) for name in g.__dataclass_fields__ if name != "object_ids"}
+    np.savez(tmp_path / "old.npz", **old)
+    back = Grasps.load(tmp_path / "old.npz")
+    np.testing.assert_array_equal(back.object_ids, [-1, -1])
 
 
 def test_match_to_ground_truth_against_brute_force():

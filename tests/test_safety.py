@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from vmfcontact.checkpoint import CheckpointError, check_model_config, read_checkpoint
-from vmfcontact.evaluate import load_checkpoint
+from vmfcontact.checkpoint import CheckpointError, check_model_config, load_checkpoint, read_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMITTED = ROOT / "results" / "cpu_runs" / "cpu" / "checkpoints" / "last.ckpt"

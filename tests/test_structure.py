@@ -30,6 +30,7 @@ LOW = {
     "vmfcontact.geometry.support",
     "vmfcontact.grasp",
     "vmfcontact.gripper",
+    "vmfcontact.io",
     "vmfcontact.ops",
     "vmfcontact.ops._checks",
     "vmfcontact.ops.grouping",

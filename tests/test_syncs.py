@@ -15,9 +15,9 @@ import torch
 from test_train import compose_cfg
 from torch.utils._python_dispatch import TorchDispatchMode
 
+from vmfcontact.checkpoint import build_model
 from vmfcontact.ops import ball_query
 from vmfcontact.ops._checks import trusted_inputs
-from vmfcontact.train import build_model
 
 SYNC_OPS = ("aten::_local_scalar_dense", "aten::nonzero", "aten::equal", "aten::unique", "aten::_unique",
             "aten::masked_select", "aten::repeat_interleave")  # fmt: skip

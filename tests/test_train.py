@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from vmfcontact.train import build_model, compose_config, run
+from vmfcontact.checkpoint import build_model
+from vmfcontact.train import compose_config, run
 
 ROOT = Path(__file__).resolve().parents[1]
 FAST = ["max_steps=4", "pretrain_steps=2", "trainer.check_val_every_n_epoch=100", "logger=none"]

@@ -10,14 +10,13 @@ in :mod:`vmfcontact.sim.clearing`; the policies (model, oracle, random) are here
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from vmfcontact import CONF_DIR
 from vmfcontact.grasp import FRANKA, RANKINGS, Grasps
+from vmfcontact.io import atomic_write_json
 from vmfcontact.metrics import wilson_interval
 from vmfcontact.sim.clearing import Observation
 from vmfcontact.sim.gripper import FrankaHand
@@ -95,9 +94,7 @@ class OraclePolicy:
             hand.remove()
         if len(acc) == 0:
             return None
-        return Grasps.from_arrays(acc.contacts, acc.baselines, acc.approaches, acc.widths, acc.scores).select(
-            self.top_k, "score", rng
-        )
+        return acc.select(self.top_k, "score", rng)
 
 
 class RandomPolicy:
@@ -189,11 +186,7 @@ def run(cfg: dict[str, Any]) -> dict[str, Any]:
     if cfg.get("frames") and frames:
         res["frames"] = save_frames(frames, cfg["frames"])
     if cfg.get("out"):
-        out = Path(cfg["out"])
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_name(out.name + ".tmp")
-        tmp.write_text(json.dumps(res, indent=2))
-        tmp.replace(out)
+        atomic_write_json(cfg["out"], res, indent=2)
     print(table([res]))
     return res
 

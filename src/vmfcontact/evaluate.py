@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -41,6 +40,7 @@ from torch.utils.data import DataLoader
 from vmfcontact.checkpoint import load_checkpoint
 from vmfcontact.cli import parse_key_values
 from vmfcontact.data.datamodule import SceneDataModule, SceneDataset, collate_scenes
+from vmfcontact.io import atomic_write_json
 from vmfcontact.lit.module import UNCERTAINTIES, EvalMetrics
 from vmfcontact.metrics import plot_sparsification
 from vmfcontact.metrics.ood import GROUPINGS, ContactScores, detect, ood_detection, plot_score_histogram
@@ -48,7 +48,6 @@ from vmfcontact.nn.model import VmfContact
 from vmfcontact.objective import GraspObjective
 
 __all__ = [
-    "load_checkpoint",
     "evaluate_split",
     "ood_detection",
     "ood_summary",
@@ -115,13 +114,6 @@ def _detection(id_scores: ContactScores, ood_scores: ContactScores) -> dict[str,
     for name in ("aleatoric", "total"):
         res[name] = detect(id_scores, ood_scores, name)
     return res
-
-
-def _atomic_json(path: Path, obj: Any) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True))
-    os.replace(tmp, path)
 
 
 def _as_list(dirs: str | Path | list[str | Path]) -> list[Path]:
@@ -249,7 +241,7 @@ def evaluate(
                                    title="log evidence of object contacts")  # fmt: skip
         plt.close(fig)
         result["plots"]["log_evidence"] = png.name
-    _atomic_json(out_path, result)
+    atomic_write_json(out_path, result, indent=2, sort_keys=True)
     return result
 
 

@@ -24,6 +24,7 @@ from .data.scene import SceneFileError, load_scene, save_scene, scene_filename
 
 from . import CONF_DIR
 from .cli import check_writable_dir
+from .io import atomic_write_json
 
 _TOP_KEYS = {
     "objects",
@@ -207,9 +208,7 @@ def run(cfg: dict[str, Any]) -> dict[str, Any]:
                 "another seed are regenerated",
                 file=sys.stderr,
             )
-    tmp = mpath.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(manifest, indent=1))
-    os.replace(tmp, mpath)
+    atomic_write_json(mpath, manifest, indent=1)
 
     todo, skipped, corrupt = [], 0, []
     for i in range(start, start + n):

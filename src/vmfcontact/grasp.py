@@ -28,10 +28,13 @@ from torch import Tensor
 
 from vmfcontact.distributions import vmf
 from vmfcontact.gripper import FRANKA, Gripper
+from vmfcontact.io import atomic_open
+from vmfcontact.ops import knn
 
 __all__ = [
     "Gripper", "FRANKA", "approach_frame", "approach_bins", "contact_grasp_to_pose", "pose_to_contact_grasp",
-    "hand_pose", "hand_pose_from_grasp_pose", "Grasps", "RANKINGS", "match_to_ground_truth",
+    "hand_pose", "hand_pose_from_grasp_pose", "Grasps", "RANKINGS", "GraspTargets", "match_grasps",
+    "match_to_ground_truth",
 ]  # fmt: skip
 
 
@@ -133,7 +136,11 @@ class Grasps:
     the baseline); contacts, baselines, approaches ``(G, 3)``; widths ``(G,)`` m; scores ``(G,)`` in [0, 1];
     kappa ``(G,)`` likelihood concentration (aleatoric: low = uncertain); log_evidence ``(G,)`` log m
     (epistemic: low = unfamiliar) and posterior_kappa ``(G,)`` k' (total) — NaN for models without a flow;
-    point_index ``(G,)`` the index of each contact in the input cloud.
+    point_index ``(G,)`` the index of each contact in the input cloud (-1: none); object_ids ``(G,)`` the object
+    each grasp is on (an index into the scene's objects; -1: unknown, e.g. a model's grasps).
+
+    Ground-truth labels (:func:`vmfcontact.sim.labels.label_grasps`, :meth:`stack`), scripted policies
+    (:meth:`from_arrays`) and the model (:class:`vmfcontact.predict.GraspPredictor`) all give this type.
     """
 
     poses: np.ndarray
@@ -146,6 +153,7 @@ class Grasps:
     log_evidence: np.ndarray
     posterior_kappa: np.ndarray
     point_index: np.ndarray
+    object_ids: np.ndarray
 
     def __len__(self) -> int:
         return len(self.scores)
@@ -153,10 +161,11 @@ class Grasps:
     @staticmethod
     def from_arrays(
         contacts: np.ndarray, baselines: np.ndarray, approaches: np.ndarray, widths: np.ndarray,
-        scores: np.ndarray | None = None,
+        scores: np.ndarray | None = None, object_ids: np.ndarray | None = None,
     ) -> Grasps:  # fmt: skip
         """Grasps from contact-grasp arrays ``(G, 3)`` x 3 and widths ``(G,)`` (e.g. ground truth or a scripted
-        policy); scores default to 1, the uncertainty fields are NaN, point_index is -1."""
+        policy): baselines normalised, approaches re-orthogonalised (the poses' z axes); scores default to 1,
+        the uncertainty fields are NaN, point_index and (by default) object_ids are -1."""
         t = lambda x: torch.as_tensor(np.asarray(x, dtype=np.float64).copy())  # noqa: E731
         c, b, a, w = (
             t(contacts).reshape(-1, 3),
@@ -171,7 +180,25 @@ class Grasps:
                       approaches=poses[:, :3, 2].numpy(), widths=w.numpy(),
                       scores=np.ones(g) if scores is None else np.asarray(scores, dtype=np.float64).reshape(g),
                       kappa=nan.copy(), log_evidence=nan.copy(), posterior_kappa=nan.copy(),
-                      point_index=np.full(g, -1, dtype=np.int64))  # fmt: skip
+                      point_index=np.full(g, -1, dtype=np.int64),
+                      object_ids=_ids(object_ids, g))  # fmt: skip
+
+    @staticmethod
+    def stack(rows: list[tuple]) -> Grasps:
+        """Grasps from rows ``(contact (3,), baseline (3,), approach (3,), width, score, object_id)`` (the label
+        sampler's), the arrays kept as given (float64) and the poses built from them; the uncertainty fields
+        are NaN, point_index is -1."""
+        c, b, a, w, s, o = zip(*rows) if rows else ((), (), (), (), (), ())
+        as3 = lambda x: np.array(x, dtype=np.float64).reshape(-1, 3)  # noqa: E731
+        c, b, a = as3(c), as3(b), as3(a)
+        w = np.array(w, dtype=np.float64).reshape(-1)
+        t = lambda x: torch.from_numpy(x)  # noqa: E731
+        g = len(w)
+        nan = np.full(g, np.nan)
+        return Grasps(poses=contact_grasp_to_pose(t(c), t(b), t(a), t(w)).numpy(), contacts=c, baselines=b,
+                      approaches=a, widths=w, scores=np.array(s, dtype=np.float64).reshape(g), kappa=nan.copy(),
+                      log_evidence=nan.copy(), posterior_kappa=nan.copy(), point_index=np.full(g, -1, dtype=np.int64),
+                      object_ids=np.array(o, dtype=np.int64).reshape(g))  # fmt: skip
 
     def __getitem__(self, idx: Any) -> Grasps:
         """The grasps at ``idx`` (an index array, a boolean mask or a slice), as a new ``Grasps``."""
@@ -263,26 +290,99 @@ class Grasps:
         path = Path(path)
         if path.suffix != ".npz":
             raise ValueError(f"grasps are saved as .npz, got {path}")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp.npz")
-        np.savez(tmp, **{f.name: getattr(self, f.name) for f in fields(self)})
-        tmp.replace(path)
+        with atomic_open(path) as f:
+            np.savez(f, **{f.name: getattr(self, f.name) for f in fields(self)})
         return path
 
     @staticmethod
     def load(path: str | os.PathLike) -> Grasps:
         """Read a file written by :meth:`save`."""
         with np.load(path) as z:
-            missing = {f.name for f in fields(Grasps)} - set(z.files)
+            missing = (
+                {f.name for f in fields(Grasps)} - set(z.files) - {"object_ids"}
+            )  # optional (older files)
             if missing:
                 raise ValueError(f"{path} is not a grasps file: missing {sorted(missing)}")
-            return Grasps(**{f.name: z[f.name] for f in fields(Grasps)})
+            got = {f.name: z[f.name] for f in fields(Grasps) if f.name in z.files}
+            got.setdefault("object_ids", _ids(None, len(got["scores"])))
+            return Grasps(**got)
+
+
+_FAR = 1e6  # metres: where padded ground-truth entries are parked so that no query matches them
+
+
+@dataclass
+class GraspTargets:
+    """Per predicted contact: matched ``(B, M)`` bool; gt_index ``(B, M)`` into the padded ground truth
+    (0 where unmatched); baseline/approach ``(B, M, 3)`` unit; width ``(B, M)`` metres; distance ``(B, M)`` m."""
+
+    matched: Tensor
+    gt_index: Tensor
+    baseline: Tensor
+    approach: Tensor
+    width: Tensor
+    distance: Tensor
+
+
+def match_grasps(
+    contacts: Tensor,
+    gt_contacts: Tensor,
+    gt_baselines: Tensor,
+    gt_approaches: Tensor,
+    gt_widths: Tensor,
+    gt_mask: Tensor,
+    radius: float = 0.01,
+    inward: Tensor | None = None,
+    max_angle_deg: float | None = None,
+    candidates: int = 32,
+) -> GraspTargets:
+    """Each predicted contact takes its nearest ground-truth contact within ``radius`` that is consistent.
+
+    contacts ``(B, M, 3)``; gt_* ``(B, G, ...)`` padded, with gt_mask ``(B, G)`` True for real grasps
+    (each stored contact of a pair is its own entry, baseline pointing away from it). Consistent: with
+    ``inward (B, M, 3)`` (unit, the negated surface normal at each contact) and ``max_angle_deg``, only
+    ground-truth baselines within that angle of the contact's inward normal count, so a contact is not
+    given the grasp of another face of the object (a ground-truth baseline lies within the friction cone
+    of its own contact's inward normal). Among the ``candidates`` nearest ground-truth entries the first
+    consistent one is taken. Contacts with none are unmatched (negatives for the grasp score).
+
+    The paper matches within 2 cm without a consistency test; ``benchmarks/label_ceiling.py`` measures
+    what executing these targets achieves for each option (the ceiling of a perfect learner).
+    """
+    b, m = contacts.shape[:2]
+    if gt_contacts.shape[1] == 0:
+        z = contacts.new_zeros(b, m)
+        return GraspTargets(
+            z.bool(), z.long(), contacts.new_zeros(b, m, 3), contacts.new_zeros(b, m, 3), z, z + _FAR
+        )
+    parked = torch.where(gt_mask[..., None], gt_contacts, torch.full_like(gt_contacts, _FAR))
+    k = 1 if max_angle_deg is None else min(candidates, gt_contacts.shape[1])
+    d2, idx = knn(parked, contacts, k)  # (B, M, k), nearest first
+    ok = d2 <= radius**2
+    if max_angle_deg is not None:
+        if inward is None:
+            raise ValueError("max_angle_deg needs the contacts' inward normals (inward=)")
+        nb = torch.gather(gt_baselines, 1, idx.reshape(b, m * k, 1).expand(-1, -1, 3)).reshape(b, m, k, 3)
+        ok &= (nb * inward.unsqueeze(2)).sum(-1) >= math.cos(math.radians(max_angle_deg))
+    first = torch.where(ok, torch.arange(k, device=ok.device), k).min(-1).values  # k where none is ok
+    matched = first < k
+    pick = first.clamp_max(k - 1).unsqueeze(-1)
+    d2 = torch.gather(d2, 2, pick).squeeze(-1)
+    idx = torch.where(
+        matched, torch.gather(idx, 2, pick).squeeze(-1), torch.zeros_like(matched, dtype=idx.dtype)
+    )
+
+    def take(x: Tensor) -> Tensor:
+        return torch.gather(x, 1, idx.view(b, m, *([1] * (x.ndim - 2))).expand(b, m, *x.shape[2:]))
+
+    return GraspTargets(matched, idx, take(gt_baselines), take(gt_approaches), take(gt_widths), d2.sqrt())
 
 
 def match_to_ground_truth(
     grasps: Grasps, gt_contacts: np.ndarray, gt_baselines: np.ndarray, radius: float = 0.02
 ) -> dict[str, Any]:
-    """Nearest ground-truth contact of each grasp: distances (m), baseline angles (degrees), summary.
+    """Nearest ground-truth contact of each grasp (:func:`match_grasps` without a radius): distances (m),
+    baseline angles (degrees), summary.
 
     Returns ``{"distance": (G,), "angle_deg": (G,), "nearest": (G,), "within_radius": fraction of grasps whose
     nearest ground-truth contact is closer than ``radius``, "median_distance", "median_angle_deg"}``.
@@ -290,11 +390,21 @@ def match_to_ground_truth(
     if len(gt_contacts) == 0 or len(grasps) == 0:
         return {"distance": np.zeros(0), "angle_deg": np.zeros(0), "nearest": np.zeros(0, dtype=np.int64),
                 "within_radius": None, "median_distance": None, "median_angle_deg": None}  # fmt: skip
-    from scipy.spatial import cKDTree
-
-    dist, nearest = cKDTree(gt_contacts).query(grasps.contacts)
+    gt_c = np.asarray(gt_contacts, dtype=np.float64)
+    t = lambda x: torch.as_tensor(np.asarray(x, dtype=np.float64))[None]  # noqa: E731
+    q = len(gt_c)
+    nearest = match_grasps(t(grasps.contacts), t(gt_c), t(gt_baselines), t(gt_baselines), t(np.zeros(q)),
+                           torch.ones(1, q, dtype=torch.bool), radius=math.inf).gt_index[0].numpy()  # fmt: skip
+    dist = np.linalg.norm(grasps.contacts - gt_c[nearest], axis=1)
     b = gt_baselines[nearest] / np.linalg.norm(gt_baselines[nearest], axis=1, keepdims=True)
     cos = np.clip(np.einsum("ij,ij->i", b, grasps.baselines), -1.0, 1.0)
     angle = np.degrees(np.arccos(cos))
     return {"distance": dist, "angle_deg": angle, "nearest": nearest, "within_radius": float((dist < radius).mean()),
             "median_distance": float(np.median(dist)), "median_angle_deg": float(np.median(angle))}  # fmt: skip
+
+
+def _ids(object_ids: np.ndarray | None, g: int) -> np.ndarray:
+    """Object ids ``(g,)`` int64: the given ones, or -1 (unknown)."""
+    return (
+        np.full(g, -1, dtype=np.int64) if object_ids is None else np.asarray(object_ids, np.int64).reshape(g)
+    )

@@ -233,6 +233,7 @@ class GraspPredictor:
             log_evidence=as_np(out.log_evidence[0] if out.log_evidence is not None else nan),
             posterior_kappa=as_np(out.posterior_kappa[0] if out.posterior_kappa is not None else nan),
             point_index=pick[out.index[0].cpu().numpy()],
+            object_ids=np.full(out.index.shape[1], -1, dtype=np.int64),
         )
 
 

@@ -24,6 +24,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from vmfcontact.io import atomic_write_text
+
 __all__ = [
     "PAPER_TABLE_I",
     "COLUMNS",
@@ -290,16 +292,6 @@ def to_csv(t: dict[str, Any]) -> str:
     return buf.getvalue()
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
 def write_table(runs_dir: str | Path, out: str | Path | None = None) -> tuple[str, dict[str, Any]]:
     """Build the table of ``runs_dir``; write ``table.md`` and ``table.csv`` into ``out`` (default runs_dir).
 
@@ -308,8 +300,8 @@ def write_table(runs_dir: str | Path, out: str | Path | None = None) -> tuple[st
     t = build_table(runs_dir)
     out_dir = Path(out) if out is not None else Path(runs_dir)
     md = to_markdown(t)
-    _atomic_write(out_dir / "table.md", md)
-    _atomic_write(out_dir / "table.csv", to_csv(t))
+    atomic_write_text(out_dir / "table.md", md)
+    atomic_write_text(out_dir / "table.csv", to_csv(t))
     return md, t
 
 

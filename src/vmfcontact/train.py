@@ -32,12 +32,12 @@ from vmfcontact.checkpoint import (
     remove_stale_temporaries,
 )
 from vmfcontact.cli import check_writable_dir
+from vmfcontact.io import atomic_write_json, atomic_write_text
 from vmfcontact.lit import VmfContactModule
 from vmfcontact.nn.model import VmfContact
 
 __all__ = [
     "run",
-    "build_model",
     "compose_config",
     "wandb_offline_default",
     "check_run_config",
@@ -90,19 +90,6 @@ def _logger(cfg: DictConfig):
     if lcfg.get("offline", None) == "auto":
         lcfg["offline"] = wandb_offline_default()
     return hydra.utils.instantiate(lcfg)
-
-
-def _atomic_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
-    try:
-        tmp.write_text(text)
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def _atomic_json(path: Path, obj: Any) -> None:
-    _atomic_text(path, json.dumps(obj, indent=2, sort_keys=True, default=float))
 
 
 def _positive_int(cfg: DictConfig, key: str, minimum: int = 1) -> int:
@@ -311,14 +298,14 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     }
     if not trainer.is_global_zero:  # DDP: the metrics are pooled over ranks; rank zero writes the run's files
         return result
-    _atomic_json(out_dir / "metrics.json", result)
-    _atomic_text(out_dir / "config.yaml", OmegaConf.to_yaml(cfg))
+    atomic_write_json(out_dir / "metrics.json", result, indent=2, sort_keys=True, default=float)
+    atomic_write_text(out_dir / "config.yaml", OmegaConf.to_yaml(cfg))
     print(summary(result, out_dir))
     if cfg.get("run_test", True):
         evaluation_pictures(ckpt_dir / "last.ckpt", out_dir, trainer.logger)
     if int(cfg.clearing.rounds) > 0:
         result["clearing"] = clearing_check(ckpt_dir / "last.ckpt", cfg.clearing, out_dir)
-        _atomic_json(out_dir / "metrics.json", result)
+        atomic_write_json(out_dir / "metrics.json", result, indent=2, sort_keys=True, default=float)
     return result
 
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from vmfcontact.grasp import FRANKA, Grasps
+from vmfcontact.io import atomic_path
 
 __all__ = ["gripper_outline", "render_grasps"]
 
@@ -97,8 +98,6 @@ def render_grasps(
     if gt_poses is not None:
         caption += "; green: ground truth"
     fig.suptitle(f"{title}: {caption}" if title else caption, fontsize=10)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    tmp.replace(path)
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=110)
     return path

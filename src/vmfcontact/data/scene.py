@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from vmfcontact.gripper import FRANKA
+from vmfcontact.io import atomic_open
 
 FORMAT_VERSION = 1
 MAX_WIDTH = FRANKA.max_width  # the widest stored grasp: the gripper's opening
@@ -177,19 +178,8 @@ def save_scene(path: str | os.PathLike, data: SceneData, compress: bool = False)
     path = Path(path)
     meta = {"format_version": FORMAT_VERSION, **data.meta}
     validate_scene(replace(data, meta=meta), str(path))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with open(tmp, "wb") as f:
-            (np.savez_compressed if compress else np.savez)(
-                f, **data.arrays(), meta=np.array(json.dumps(meta))
-            )
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    with atomic_open(path, hidden=True) as f:  # .<name>.tmp-<pid>: not a scene_*.npz while written
+        (np.savez_compressed if compress else np.savez)(f, **data.arrays(), meta=np.array(json.dumps(meta)))
     return path
 
 

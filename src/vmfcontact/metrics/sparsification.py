@@ -29,6 +29,8 @@ from torch import Tensor
 from torchmetrics import Metric
 from torchmetrics.utilities import dim_zero_cat
 
+from vmfcontact.io import atomic_path
+
 __all__ = [
     "Sparsification",
     "sparsification",
@@ -225,9 +227,6 @@ def finish_figure(fig, ax, xlabel: str, ylabel: str, title: str, path: str | Pat
     ax.legend(fontsize=7)
     fig.tight_layout()
     if path is not None:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp.png")
-        fig.savefig(tmp)
-        tmp.replace(path)
+        with atomic_path(path, suffix=".png") as tmp:
+            fig.savefig(tmp)
     return fig

@@ -26,6 +26,7 @@ import numpy as np
 import pybullet as p
 
 from ..grasp import FRANKA, Grasps
+from ..io import atomic_path
 from .camera import gl_matrices, intrinsics, look_at
 from .gripper import FrankaHand, grasp_and_lift, hand_pose_from_grasp_pose
 from .objects import ObjectSet
@@ -230,17 +231,15 @@ def save_frames(frames: list[np.ndarray], path: str, duration_ms: int = 700) -> 
         raise ValueError(f"frames are saved as .gif or .png, got {out}")
     if not frames:
         raise ValueError("no frames to save (the recorded round made no attempt)")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp" + out.suffix)
     images = [Image.fromarray(f) for f in frames]
-    if out.suffix.lower() == ".gif":
-        images[0].save(tmp, save_all=True, append_images=images[1:], duration=duration_ms, loop=0)
-    else:
-        strip = Image.new("RGB", (sum(i.width for i in images), max(i.height for i in images)), "white")
-        x = 0
-        for im in images:
-            strip.paste(im, (x, 0))
-            x += im.width
-        strip.save(tmp)
-    tmp.replace(out)
+    with atomic_path(out, suffix=out.suffix) as tmp:
+        if out.suffix.lower() == ".gif":
+            images[0].save(tmp, save_all=True, append_images=images[1:], duration=duration_ms, loop=0)
+        else:
+            strip = Image.new("RGB", (sum(i.width for i in images), max(i.height for i in images)), "white")
+            x = 0
+            for im in images:
+                strip.paste(im, (x, 0))
+                x += im.width
+            strip.save(tmp)
     return str(out)

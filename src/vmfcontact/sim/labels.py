@@ -22,12 +22,12 @@ in [0, 1] (1: both normals along the baseline, 0: on the cone's edge).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
-from ..grasp import FRANKA, approach_frame, hand_pose
+from ..grasp import FRANKA, Grasps, approach_frame, hand_pose
 from .gripper import FrankaHand
 from .mesh import ray_cast, sample_surface
 from .scene import SimScene
@@ -54,32 +54,6 @@ class LabelConfig:
         0.05  # the way in is checked too: the hand from this far back along the approach
     )
     gt_points: int = 20000  # ground-truth surface samples per scene (area-weighted over objects)
-
-
-@dataclass
-class Grasps:
-    """Grasp arrays in the world frame: ``contacts, baselines, approaches (G,3)``, ``widths, scores (G,)``,
-    ``object_ids (G,)`` (index into the scene's objects)."""
-
-    contacts: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    baselines: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    approaches: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    widths: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    scores: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    object_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-
-    def __len__(self) -> int:
-        return len(self.widths)
-
-    @staticmethod
-    def stack(rows: list[tuple]) -> Grasps:
-        """Build from rows ``(contact, baseline, approach, width, score, object_id)``."""
-        if not rows:
-            return Grasps()
-        c, b, a, w, s, o = zip(*rows)
-        return Grasps(
-            np.array(c), np.array(b), np.array(a), np.array(w), np.array(s), np.array(o, dtype=np.int64)
-        )
 
 
 def antipodal_pairs(

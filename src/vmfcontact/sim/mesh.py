@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+from ..io import atomic_write_text
+
 MIN_EXTENT = 0.005  # m: smaller objects are rejected as absurd
 MAX_EXTENT = 0.5  # m: larger objects do not fit the 0.3 m workspace
 
@@ -204,10 +206,7 @@ def write_obj(mesh: Mesh, directory: str | os.PathLike | None = None) -> str:
         lines += [f"v {x:.7f} {y:.7f} {z:.7f}" for x, y, z in p.vertices]
         lines += [f"f {a + offset} {b + offset} {c + offset}" for a, b, c in p.faces]
         offset += len(p.vertices)
-    fd, tmp = tempfile.mkstemp(dir=directory, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        f.write("\n".join(lines) + "\n")
-    os.replace(tmp, out)
+    atomic_write_text(out, "\n".join(lines) + "\n")
     return str(out)
 
 
