@@ -82,7 +82,7 @@ def memory(tmp: Path) -> None:
 
             def step():
                 opt.zero_grad(set_to_none=True)
-                loss, _, _, _ = module._step(batch)
+                loss, _, _, _ = module.step_loss(batch)
                 loss.backward()
                 opt.step()
 

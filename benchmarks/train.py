@@ -100,7 +100,7 @@ def main() -> None:
 
         def train_step():
             module.train()
-            loss = module._step(batch)[0]
+            loss = module.step_loss(batch)[0]
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

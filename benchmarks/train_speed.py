@@ -42,6 +42,7 @@ def _stepper(pkg, module, files, cfg, cache: bool, seed: int):
     opt = module.configure_optimizers()
     opt = opt["optimizer"] if isinstance(opt, dict) else opt
     params = [p for p in module.parameters() if p.requires_grad]
+    step = getattr(module, "step_loss", None) or module._step  # the --before package may predate step_loss
 
     def run(steps: int) -> None:
         nonlocal it
@@ -52,7 +53,7 @@ def _stepper(pkg, module, files, cfg, cache: bool, seed: int):
             except StopIteration:
                 it = iter(loader)
                 batch = next(it)
-            loss = module._step(batch)[0]
+            loss = step(batch)[0]
             opt.zero_grad(set_to_none=True)
             loss.backward()
             module.on_before_optimizer_step(opt)
@@ -117,7 +118,7 @@ def main() -> None:
         batch = new_dm.collate_scenes([ds[i] for i in range(len(ds))])
         mod_old.train(), mod_new.train()
         l_old, p_old = mod_old._step(batch)[:2]
-        l_new, p_new = mod_new._step(batch)[:2]
+        l_new, p_new = mod_new.step_loss(batch)[:2]
         po, pn = (
             {k: float(v.detach()) for k, v in p_old.items()},
             {k: float(v.detach()) for k, v in p_new.items()},

@@ -21,6 +21,7 @@ LOW = {
     "vmfcontact.data.scene",  # the scene file format
     "vmfcontact.distributions",
     "vmfcontact.distributions.natpn",
+    "vmfcontact.distributions.posterior",
     "vmfcontact.distributions.vmf",
     "vmfcontact.geometry",
     "vmfcontact.geometry.collision",

@@ -89,7 +89,7 @@ def test_a_paper_scale_train_step_syncs_a_handful(tmp_path):
              "grasp_widths": torch.empty(b, g, device=m)}  # fmt: skip
     step = SyncCounter()
     with step:
-        loss, parts, _, _ = module._step(batch)  # forward with flow and folding, every loss term
+        loss, parts, _, _ = module.step_loss(batch)  # forward with flow and folding, every loss term
         loss.backward()
     assert {"flow", "reconstruction", "baseline", "score"} <= set(parts)
     assert step.total == 1, dict(step.syncs)  # the input check; the losses run on the model's own tensors

@@ -125,7 +125,7 @@ def _fit(overrides, batch, steps, tmp_path):
     module = VmfContactModule(model, objective, lr=cfg.optim.lr, flow_lr=cfg.optim.flow_lr, scheduler="none")
     opt = module.configure_optimizers()
     for step in range(steps):
-        loss = _train_step(module, batch, step)[0]
+        loss = module.step_loss(batch, step)[0]
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -136,7 +136,7 @@ def _fit(overrides, batch, steps, tmp_path):
 
 def _evaluate(module, batch):
     with torch.no_grad():
-        _, _, out, t = module._step(batch)
+        _, _, out, t = module.step_loss(batch)
     err = float((1 - (out.direction * t.baseline).sum(-1))[t.matched].mean())
     return err, out
 
@@ -161,7 +161,7 @@ def test_nll_and_bayesian_means_learn_as_fast_as_the_cosine_one(smoke_data, tmp_
     def mean_error(overrides):
         module = _fit(overrides, batch, STEPS, tmp_path)
         with torch.no_grad():
-            _, _, out, t = module._step(batch)
+            _, _, out, t = module.step_loss(batch)
         return float((1 - (out.baseline * t.baseline).sum(-1))[t.matched].mean()), float(
             out.kappa[t.matched].median()
         )
@@ -192,15 +192,6 @@ def test_bayesian_evidence_is_higher_on_training_scenes_than_ood(smoke_data, tmp
     ev_id, ev_ood = object_evidence(batch), object_evidence(ood)
     print(f"log-evidence on objects: training scenes {ev_id:.2f}, OOD scenes {ev_ood:.2f}")
     assert ev_id > ev_ood + 1.0, (ev_id, ev_ood)
-
-
-def _train_step(module, batch, step):
-    """One training step at an explicit global step (outside a Trainer)."""
-    model, objective = module.model, module.objective
-    use_flow = objective.flow_active(step)
-    out = model(batch["points"], batch["normals"], use_flow=use_flow, use_folding=False)
-    flow_loss = -out.log_density.mean() if use_flow else None
-    return (*objective(out, batch, step, flow_loss),) + (out,)
 
 
 def test_finite_gradient_check_is_exact(tmp_path):

@@ -1,4 +1,5 @@
-"""``key=value`` argument parsing shared by the small CLIs (``vmfcontact.evaluate``, ``vmfcontact.predict``)."""
+"""``key=value`` argument parsing shared by the small CLIs (``vmfcontact.evaluate``, ``vmfcontact.predict``,
+``vmfcontact.table``): the one parser, :func:`parse_key_values`, and checks of the values."""
 
 from __future__ import annotations
 
@@ -98,13 +99,15 @@ def check_device(device: str, key: str = "device") -> str:
 def parse_key_values(
     argv: list[str], allowed: Iterable[str], required: Iterable[str] = (), usage: str = ""
 ) -> dict[str, str]:
-    """``["a=1", "b=x"] -> {"a": "1", "b": "x"}``; ``SystemExit`` naming an unknown or missing key."""
+    """``["a=1", "b=x"] -> {"a": "1", "b": "x"}``; ``SystemExit`` naming an unknown or missing key (and the
+    ``usage`` line when given)."""
     allowed = set(allowed)
     args: dict[str, str] = {}
     for a in argv:
         key, sep, value = a.partition("=")
         if not sep or key not in allowed:
-            raise SystemExit(f"unknown argument {a!r}; use key=value with keys {sorted(allowed)}")
+            raise SystemExit(f"unknown argument {a!r}; use key=value with keys {sorted(allowed)}"
+                             f"{'; usage: ' + usage if usage else ''}")  # fmt: skip
         args[key] = value
     for need in required:
         if need not in args:

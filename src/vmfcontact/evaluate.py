@@ -39,9 +39,10 @@ from torch.utils.data import DataLoader
 
 from vmfcontact.checkpoint import load_checkpoint
 from vmfcontact.cli import parse_key_values
-from vmfcontact.data.datamodule import SceneDataModule, SceneDataset, collate_scenes
+from vmfcontact.data.datamodule import SceneDataModule, scene_loader
+from vmfcontact.distributions.posterior import UNCERTAINTIES
 from vmfcontact.io import atomic_write_json
-from vmfcontact.lit.module import UNCERTAINTIES, EvalMetrics
+from vmfcontact.lit.module import EvalMetrics
 from vmfcontact.metrics import plot_sparsification
 from vmfcontact.metrics.ood import GROUPINGS, ContactScores, detect, ood_detection, plot_score_histogram
 from vmfcontact.nn.model import VmfContact
@@ -63,12 +64,8 @@ ENCODER_NAMES = {"PointNet2Encoder": "pointnet2", "PointNeXtEncoder": "pointnext
 METRIC_KEYS = ("one_minus_cos", "angle_deg", "ausc_al", "ause_al", "gap_al", "ausc_ep", "ause_ep", "gap_ep",
                "ausc_total", "ause_total", "gap_total", "score_ap", "width_mae", "log_evidence")  # fmt: skip
 # OOD scores per contact (higher = more likely OOD): the sparsification rankings' uncertainties (AUROC only
-# depends on their order), by the names eval.json uses
-OOD_SCORES = {
-    "epistemic": UNCERTAINTIES["ep"],
-    "aleatoric": UNCERTAINTIES["al"],
-    "total": UNCERTAINTIES["total"],
-}
+# depends on their order), by the names eval.json uses (the one definition: distributions.posterior)
+OOD_SCORES = UNCERTAINTIES
 
 
 def _finite_or_none(v: Any) -> Any:
@@ -132,15 +129,10 @@ def _set_names(dirs: list[Path]) -> list[str]:
 
 
 def _loader(files: list[Path], data_cfg: dict[str, Any], batch_size: int) -> DataLoader:
-    ds = SceneDataset(
-        files,
-        data_cfg.get("num_points", 20000),
-        data_cfg.get("num_gt_points", 8192),
-        rotate=False,
-        jitter=0.0,
-        min_height=data_cfg.get("min_height"),
-    )
-    return DataLoader(ds, batch_size=batch_size, shuffle=False, num_workers=0, collate_fn=collate_scenes)
+    """The evaluation loader of ``files`` with the checkpoint's point counts (:func:`scene_loader`, as the
+    DataModule's test loaders; torch's global RNG draws the point subsets)."""
+    return scene_loader(files, data_cfg.get("num_points", 20000), data_cfg.get("num_gt_points", 8192), batch_size,
+                        min_height=data_cfg.get("min_height"))  # fmt: skip
 
 
 def _run_info(run_dir: Path, cfg: dict[str, Any], objective: GraspObjective) -> dict[str, Any]:

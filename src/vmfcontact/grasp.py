@@ -26,7 +26,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from vmfcontact.distributions import vmf
+from vmfcontact.distributions.posterior import Posterior
 from vmfcontact.gripper import FRANKA, Gripper
 from vmfcontact.io import atomic_open
 from vmfcontact.ops import knn
@@ -129,7 +129,7 @@ EXPECTED_TOLERANCE_DEG = 15.0  # sort=expected: the baseline error a grasp is ta
 
 
 @dataclass
-class Grasps:
+class Grasps(Posterior):
     """G contact grasps (numpy, world frame, metres), one per contact candidate unless filtered.
 
     poses ``(G, 4, 4)`` gripper to world (rotation columns ``[b, a x b, a]``, origin ``FRANKA.depth`` behind
@@ -205,29 +205,6 @@ class Grasps:
         if isinstance(idx, (int, np.integer)):
             idx = [int(idx)]
         return Grasps(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
-
-    @property
-    def total_uncertainty(self) -> np.ndarray:
-        """Total uncertainty of the baseline ``(G,)`` in [0, 1]: ``1 - A3(kappa) A3(k')``, the circular variance
-        of the predictive (likelihood kappa and posterior k' combined, ``vmf.predictive_circular_variance``).
-        A missing (NaN) kappa or k' is left out of the product; NaN when both are."""
-        k, kp = np.asarray(self.kappa, np.float64), np.asarray(self.posterior_kappa, np.float64)
-        known = lambda x: torch.from_numpy(np.where(np.isfinite(x), x, 1e300))  # noqa: E731  (A3 -> 1: no term)
-        out = vmf.predictive_circular_variance(known(k), known(kp)).numpy()
-        out[~np.isfinite(k) & ~np.isfinite(kp)] = np.nan
-        return out
-
-    @property
-    def certainty(self) -> np.ndarray:
-        """Total certainty ``(G,)``: ``1 / total_uncertainty``, a concentration (``~ 1 / (1/kappa + 1/k')`` for
-        large values: the likelihood's and the posterior's concentrations combined like resistors in parallel)."""
-        with np.errstate(divide="ignore"):
-            return 1.0 / self.total_uncertainty
-
-    @property
-    def evidence(self) -> np.ndarray:
-        """Evidence m ``(G,)`` (NaN without a flow)."""
-        return np.exp(self.log_evidence)
 
     def order(self, by: str = "score") -> np.ndarray:
         """Indices best first: by ``score`` (descending), by ``uncertainty`` (lowest total uncertainty, i.e.

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from vmfcontact.cli import check_output_path, parse_key_values
 from vmfcontact.io import atomic_write_text
 
 __all__ = [
@@ -307,23 +308,13 @@ def write_table(runs_dir: str | Path, out: str | Path | None = None) -> tuple[st
 
 def main(argv: list[str] | None = None) -> str:
     """CLI: ``python -m vmfcontact.table runs_dir=DIR [out=DIR]``; prints the Markdown."""
-    args: dict[str, str] = {}
-    for a in sys.argv[1:] if argv is None else argv:
-        key, sep, value = a.partition("=")
-        if not sep or key not in ("runs_dir", "out"):
-            raise SystemExit(
-                f"unknown argument {a!r}; usage: python -m vmfcontact.table runs_dir=DIR [out=DIR]"
-            )
-        args[key] = value
-    if "runs_dir" not in args:
-        raise SystemExit("usage: python -m vmfcontact.table runs_dir=DIR [out=DIR]")
+    args = parse_key_values(sys.argv[1:] if argv is None else argv, ("runs_dir", "out"), ("runs_dir",),
+                            "python -m vmfcontact.table runs_dir=DIR [out=DIR]")  # fmt: skip
     try:
         if "out" in args:
             out = Path(args["out"])
             if out.exists() and not out.is_dir():
                 raise ValueError(f"out={out} is a file; give a directory for table.md and table.csv")
-            from vmfcontact.cli import check_output_path
-
             check_output_path(out / "table.md", "out")
         md, _ = write_table(args["runs_dir"], args.get("out"))
     except (OSError, ValueError) as e:

@@ -27,6 +27,7 @@ import subprocess
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import lightning as L
 import numpy as np
@@ -285,6 +286,20 @@ class SceneDataset(Dataset):
         }
 
 
+def scene_loader(
+    files: Sequence[str | Path], num_points: int, num_gt_points: int, batch_size: int, *, rotate: bool = False,
+    jitter: float = 0.0, min_height: float | None = None, seed: int | None = None, cache: bool = False,
+    num_workers: int = 0, shuffle: bool = False, sampler: Any = None,
+) -> DataLoader:  # fmt: skip
+    """A DataLoader of scene files (:class:`SceneDataset` batched by :func:`collate_scenes`): the one used for
+    training, validation, testing (:class:`SceneDataModule`) and ``vmfcontact.evaluate``. The defaults are
+    evaluation's: no rotation or jitter, in file order, in this process."""
+    ds = SceneDataset(files, num_points, num_gt_points, rotate=rotate, jitter=jitter, min_height=min_height,
+                      seed=seed, cache=cache)  # fmt: skip
+    return DataLoader(ds, batch_size=batch_size, shuffle=shuffle, sampler=sampler, num_workers=num_workers,
+                      collate_fn=collate_scenes, drop_last=False, persistent_workers=num_workers > 0)  # fmt: skip
+
+
 def collate_scenes(items: list[dict[str, Tensor]]) -> dict[str, Tensor]:
     """Stack fixed-size fields; pad the ragged grasp arrays to the batch's largest G with ``grasp_mask``."""
     out = {
@@ -419,18 +434,17 @@ class SceneDataModule(L.LightningDataModule):
         return int(trainer.global_step) if trainer is not None else 0
 
     def _loader(self, split: str, train: bool) -> DataLoader:
-        ds = SceneDataset(self.splits[split], self.num_points, self.num_gt_points, rotate=self.rotate and train,
-                          jitter=self.jitter if train else 0.0, min_height=self.min_height, seed=self.sample_seed,
-                          cache=self.cache_scenes)  # fmt: skip
+        files = self.splits[split]
         sampler = None
         if train and self.sample_seed is not None:
             world, rank = _world()
             sampler = ResumableSampler(
-                len(ds), self.batch_size, self.sample_seed, self._start_step, world, rank
+                len(files), self.batch_size, self.sample_seed, self._start_step, world, rank
             )
-        return DataLoader(ds, batch_size=self.batch_size, shuffle=train and sampler is None, sampler=sampler,
-                          num_workers=self.num_workers, collate_fn=collate_scenes, drop_last=False,
-                          persistent_workers=self.num_workers > 0)  # fmt: skip
+        return scene_loader(files, self.num_points, self.num_gt_points, self.batch_size, rotate=self.rotate and train,
+                            jitter=self.jitter if train else 0.0, min_height=self.min_height, seed=self.sample_seed,
+                            cache=self.cache_scenes, num_workers=self.num_workers, shuffle=train and sampler is None,
+                            sampler=sampler)  # fmt: skip
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", True)

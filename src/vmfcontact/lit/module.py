@@ -14,6 +14,8 @@ from torchmetrics import MeanMetric
 from torchmetrics.classification import BinaryAveragePrecision
 
 from vmfcontact.checkpoint import rng_state, set_rng_state
+from vmfcontact.distributions.posterior import SHORT_NAMES
+from vmfcontact.distributions.posterior import UNCERTAINTIES as POSTERIOR_UNCERTAINTIES
 from vmfcontact.metrics import Sparsification, angular_error_deg, plot_sparsification
 from vmfcontact.nn.model import GraspOutput, VmfContact
 from vmfcontact.nn.precision import float32_region
@@ -40,12 +42,8 @@ def all_ranks_any(flag: Tensor) -> bool:
     return bool(flag)
 
 
-# uncertainty scores for sparsification (higher = less trustworthy), by name
-UNCERTAINTIES = {
-    "al": lambda o: -o.kappa,  # aleatoric: likelihood concentration
-    "ep": lambda o: -o.log_evidence,  # epistemic: evidence
-    "total": lambda o: o.total_uncertainty,  # total: the predictive's circular variance (both combined)
-}
+# uncertainty scores for sparsification (higher = less trustworthy), by the metric keys' short names
+UNCERTAINTIES = {SHORT_NAMES[name]: score for name, score in POSTERIOR_UNCERTAINTIES.items()}
 
 
 class EvalMetrics(torch.nn.Module):
@@ -174,8 +172,17 @@ class VmfContactModule(L.LightningModule):
     def forward(self, batch: dict[str, Tensor]) -> GraspOutput:
         return self.model(batch["points"], batch["normals"])
 
-    def _step(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, Tensor], GraspOutput, Any]:
-        step = self.global_step
+    def step_loss(
+        self, batch: dict[str, Tensor], step: int | None = None
+    ) -> tuple[Tensor, dict[str, Tensor], GraspOutput, Any]:
+        """The one step of training and evaluation: the forward pass and the objective on ``batch``.
+
+        step: the global step that decides which parts are active (the flow and the reconstruction after
+        pre-training); default the trainer's ``global_step`` (a loop outside a Trainer passes its own).
+        Returns ``(loss, parts, out, targets)``: the total loss, its unweighted parts, the model's
+        ``GraspOutput`` (float32) and the matched ``GraspTargets``.
+        """
+        step = self.global_step if step is None else int(step)
         use_flow = self.model.flow is not None and (not self.training or self.objective.flow_active(step))
         use_rec = self.model.folding is not None and self.objective.reconstruction_active(step)
         out = self.model(batch["points"], batch["normals"], use_flow=use_flow, use_folding=use_rec)
@@ -224,7 +231,7 @@ class VmfContactModule(L.LightningModule):
 
     # ----------------------------------------------------------------------------------- training
     def training_step(self, batch: dict[str, Tensor], batch_idx: int) -> Tensor:
-        loss, parts, _, _ = self._step(batch)
+        loss, parts, _, _ = self.step_loss(batch)
         if all_ranks_any(
             ~torch.isfinite(loss)
         ):  # every rank raises together (none waits in backward's all-reduce)
@@ -313,7 +320,7 @@ class VmfContactModule(L.LightningModule):
 
     # --------------------------------------------------------------------------------- evaluation
     def _eval_step(self, split: str, batch: dict[str, Tensor]) -> GraspOutput:
-        loss, _, out, targets = self._step(batch)
+        loss, _, out, targets = self.step_loss(batch)
         # synchronised: the plateau scheduler monitors val/loss, and every rank must step its learning rate alike
         self.log(
             f"{split}/loss",

@@ -10,6 +10,7 @@ import torch
 from torch import Tensor, nn
 
 from vmfcontact.distributions import vmf
+from vmfcontact.distributions.posterior import Posterior
 from vmfcontact.grasp import approach_bins
 from vmfcontact.nn.flow import DensityFlow
 from vmfcontact.nn.folding import FoldingHead
@@ -21,7 +22,7 @@ __all__ = ["VmfContact", "GraspOutput"]
 
 
 @dataclass
-class GraspOutput:
+class GraspOutput(Posterior):
     """Everything the model predicts for a batch of B clouds with N' contact candidates each.
 
     Geometry (metres, world/camera frame of the input):
@@ -37,6 +38,8 @@ class GraspOutput:
       log_density ``(B, N')`` the flow's log-density of each contact's latent (its KL loss is ``-mean``).
     Scores: approach_scores ``(B, N', T)``; score_logit ``(B, N')`` (grasp success, pre-sigmoid).
     features ``(B, N', C)`` the contact features the heads saw.
+    Certainty (``total_uncertainty``, ``certainty``, ``evidence``): the
+    :class:`~vmfcontact.distributions.posterior.Posterior` properties.
     """
 
     contacts: Tensor
@@ -83,23 +86,9 @@ class GraspOutput:
         )
 
     @property
-    def total_uncertainty(self) -> Tensor:
-        """Total uncertainty of the baseline ``(B, N')`` in [0, 1]: ``1 - A3(kappa) A3(k')``, the circular
-        variance of the predictive (:func:`vmf.predictive_circular_variance`); without a posterior, the
-        likelihood's alone (``1 - A3(kappa)``)."""
-        if self.posterior_kappa is None:
-            return 1.0 - vmf.mean_resultant_length(self.kappa)
-        return vmf.predictive_circular_variance(self.kappa, self.posterior_kappa)
-
-    @property
     def score(self) -> Tensor:
         """Grasp score in [0, 1], ``(B, N')``."""
         return torch.sigmoid(self.score_logit)
-
-    @property
-    def evidence(self) -> Tensor | None:
-        """Evidence m_c ``(B, N')`` (epistemic certainty), or None without a flow."""
-        return None if self.log_evidence is None else self.log_evidence.exp()
 
 
 class VmfContact(nn.Module):
