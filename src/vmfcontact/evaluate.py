@@ -131,8 +131,13 @@ def _set_names(dirs: list[Path]) -> list[str]:
 def _loader(files: list[Path], data_cfg: dict[str, Any], batch_size: int) -> DataLoader:
     """The evaluation loader of ``files`` with the checkpoint's point counts (:func:`scene_loader`, as the
     DataModule's test loaders; torch's global RNG draws the point subsets)."""
-    return scene_loader(files, data_cfg.get("num_points", 20000), data_cfg.get("num_gt_points", 8192), batch_size,
-                        min_height=data_cfg.get("min_height"))  # fmt: skip
+    return scene_loader(
+        files,
+        data_cfg.get("num_points", 20000),
+        data_cfg.get("num_gt_points", 8192),
+        batch_size,
+        min_height=data_cfg.get("min_height"),
+    )
 
 
 def _run_info(run_dir: Path, cfg: dict[str, Any], objective: GraspObjective) -> dict[str, Any]:

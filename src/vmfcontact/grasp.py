@@ -136,8 +136,8 @@ class Grasps(Posterior):
     the baseline); contacts, baselines, approaches ``(G, 3)``; widths ``(G,)`` m; scores ``(G,)`` in [0, 1];
     kappa ``(G,)`` likelihood concentration (aleatoric: low = uncertain); log_evidence ``(G,)`` log m
     (epistemic: low = unfamiliar) and posterior_kappa ``(G,)`` k' (total) — NaN for models without a flow;
-    point_index ``(G,)`` the index of each contact in the input cloud (-1: none); object_ids ``(G,)`` the object
-    each grasp is on (an index into the scene's objects; -1: unknown, e.g. a model's grasps).
+    point_index ``(G,)`` the index of each contact in the input cloud (-1: none); object_ids ``(G,)`` the
+    object each grasp is on (an index into the scene's objects; -1: unknown, e.g. a model's grasps).
 
     Ground-truth labels (:func:`vmfcontact.sim.labels.label_grasps`, :meth:`stack`), scripted policies
     (:meth:`from_arrays`) and the model (:class:`vmfcontact.predict.GraspPredictor`) all give this type.
@@ -185,9 +185,9 @@ class Grasps(Posterior):
 
     @staticmethod
     def stack(rows: list[tuple]) -> Grasps:
-        """Grasps from rows ``(contact (3,), baseline (3,), approach (3,), width, score, object_id)`` (the label
-        sampler's), the arrays kept as given (float64) and the poses built from them; the uncertainty fields
-        are NaN, point_index is -1."""
+        """Grasps from rows ``(contact (3,), baseline (3,), approach (3,), width, score, object_id)`` (the
+        label sampler's), the arrays kept as given (float64) and the poses built from them; the uncertainty
+        fields are NaN, point_index is -1."""
         c, b, a, w, s, o = zip(*rows) if rows else ((), (), (), (), (), ())
         as3 = lambda x: np.array(x, dtype=np.float64).reshape(-1, 3)  # noqa: E731
         c, b, a = as3(c), as3(b), as3(a)
@@ -195,10 +195,19 @@ class Grasps(Posterior):
         t = lambda x: torch.from_numpy(x)  # noqa: E731
         g = len(w)
         nan = np.full(g, np.nan)
-        return Grasps(poses=contact_grasp_to_pose(t(c), t(b), t(a), t(w)).numpy(), contacts=c, baselines=b,
-                      approaches=a, widths=w, scores=np.array(s, dtype=np.float64).reshape(g), kappa=nan.copy(),
-                      log_evidence=nan.copy(), posterior_kappa=nan.copy(), point_index=np.full(g, -1, dtype=np.int64),
-                      object_ids=np.array(o, dtype=np.int64).reshape(g))  # fmt: skip
+        return Grasps(
+            poses=contact_grasp_to_pose(t(c), t(b), t(a), t(w)).numpy(),
+            contacts=c,
+            baselines=b,
+            approaches=a,
+            widths=w,
+            scores=np.array(s, dtype=np.float64).reshape(g),
+            kappa=nan.copy(),
+            log_evidence=nan.copy(),
+            posterior_kappa=nan.copy(),
+            point_index=np.full(g, -1, dtype=np.int64),
+            object_ids=np.array(o, dtype=np.int64).reshape(g),
+        )
 
     def __getitem__(self, idx: Any) -> Grasps:
         """The grasps at ``idx`` (an index array, a boolean mask or a slice), as a new ``Grasps``."""
@@ -370,8 +379,12 @@ def match_to_ground_truth(
     gt_c = np.asarray(gt_contacts, dtype=np.float64)
     t = lambda x: torch.as_tensor(np.asarray(x, dtype=np.float64))[None]  # noqa: E731
     q = len(gt_c)
-    nearest = match_grasps(t(grasps.contacts), t(gt_c), t(gt_baselines), t(gt_baselines), t(np.zeros(q)),
-                           torch.ones(1, q, dtype=torch.bool), radius=math.inf).gt_index[0].numpy()  # fmt: skip
+    mask = torch.ones(1, q, dtype=torch.bool)
+    gb = t(gt_baselines)
+    nearest = match_grasps(
+        t(grasps.contacts), t(gt_c), gb, gb, t(np.zeros(q)), mask, radius=math.inf
+    ).gt_index
+    nearest = nearest[0].numpy()
     dist = np.linalg.norm(grasps.contacts - gt_c[nearest], axis=1)
     b = gt_baselines[nearest] / np.linalg.norm(gt_baselines[nearest], axis=1, keepdims=True)
     cos = np.clip(np.einsum("ij,ij->i", b, grasps.baselines), -1.0, 1.0)

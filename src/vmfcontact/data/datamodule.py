@@ -287,17 +287,43 @@ class SceneDataset(Dataset):
 
 
 def scene_loader(
-    files: Sequence[str | Path], num_points: int, num_gt_points: int, batch_size: int, *, rotate: bool = False,
-    jitter: float = 0.0, min_height: float | None = None, seed: int | None = None, cache: bool = False,
-    num_workers: int = 0, shuffle: bool = False, sampler: Any = None,
-) -> DataLoader:  # fmt: skip
+    files: Sequence[str | Path],
+    num_points: int,
+    num_gt_points: int,
+    batch_size: int,
+    *,
+    rotate: bool = False,
+    jitter: float = 0.0,
+    min_height: float | None = None,
+    seed: int | None = None,
+    cache: bool = False,
+    num_workers: int = 0,
+    shuffle: bool = False,
+    sampler: Any = None,
+) -> DataLoader:
     """A DataLoader of scene files (:class:`SceneDataset` batched by :func:`collate_scenes`): the one used for
     training, validation, testing (:class:`SceneDataModule`) and ``vmfcontact.evaluate``. The defaults are
     evaluation's: no rotation or jitter, in file order, in this process."""
-    ds = SceneDataset(files, num_points, num_gt_points, rotate=rotate, jitter=jitter, min_height=min_height,
-                      seed=seed, cache=cache)  # fmt: skip
-    return DataLoader(ds, batch_size=batch_size, shuffle=shuffle, sampler=sampler, num_workers=num_workers,
-                      collate_fn=collate_scenes, drop_last=False, persistent_workers=num_workers > 0)  # fmt: skip
+    ds = SceneDataset(
+        files,
+        num_points,
+        num_gt_points,
+        rotate=rotate,
+        jitter=jitter,
+        min_height=min_height,
+        seed=seed,
+        cache=cache,
+    )
+    return DataLoader(
+        ds,
+        batch_size=batch_size,
+        shuffle=shuffle,
+        sampler=sampler,
+        num_workers=num_workers,
+        collate_fn=collate_scenes,
+        drop_last=False,
+        persistent_workers=num_workers > 0,
+    )
 
 
 def collate_scenes(items: list[dict[str, Tensor]]) -> dict[str, Tensor]:
@@ -441,10 +467,20 @@ class SceneDataModule(L.LightningDataModule):
             sampler = ResumableSampler(
                 len(files), self.batch_size, self.sample_seed, self._start_step, world, rank
             )
-        return scene_loader(files, self.num_points, self.num_gt_points, self.batch_size, rotate=self.rotate and train,
-                            jitter=self.jitter if train else 0.0, min_height=self.min_height, seed=self.sample_seed,
-                            cache=self.cache_scenes, num_workers=self.num_workers, shuffle=train and sampler is None,
-                            sampler=sampler)  # fmt: skip
+        return scene_loader(
+            files,
+            self.num_points,
+            self.num_gt_points,
+            self.batch_size,
+            rotate=self.rotate and train,
+            jitter=self.jitter if train else 0.0,
+            min_height=self.min_height,
+            seed=self.sample_seed,
+            cache=self.cache_scenes,
+            num_workers=self.num_workers,
+            shuffle=train and sampler is None,
+            sampler=sampler,
+        )
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", True)

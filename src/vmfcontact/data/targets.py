@@ -1,5 +1,5 @@
-"""Training targets: match predicted contacts to ground-truth grasps (:func:`vmfcontact.grasp.match_grasps`, the
-one matcher), and cut ground-truth surface patches."""
+"""Training targets: match predicted contacts to ground-truth grasps (:func:`vmfcontact.grasp.match_grasps`,
+the one matcher), and cut ground-truth surface patches."""
 
 from __future__ import annotations
 

@@ -50,7 +50,8 @@ class Posterior:
                 return 1.0 - vmf.mean_resultant_length(k)
             return vmf.predictive_circular_variance(k, kp)
         k, kp = np.asarray(k, np.float64), np.asarray(kp, np.float64)
-        known = lambda x: torch.from_numpy(np.where(np.isfinite(x), x, 1e300))  # noqa: E731  (A3 -> 1: no term)
+        # a missing concentration counts as infinite: A3 -> 1, no term in the product
+        known = lambda x: torch.from_numpy(np.where(np.isfinite(x), x, 1e300))  # noqa: E731
         out = vmf.predictive_circular_variance(known(k), known(kp)).numpy()
         out[~np.isfinite(k) & ~np.isfinite(kp)] = np.nan
         return out
