@@ -35,8 +35,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ops import round_robin, table
 
 from vmfcontact import CONF_DIR
-from vmfcontact.geometry import contact_grasp_to_pose
 from vmfcontact.geometry.collision import swept_hand_collisions, swept_hand_collisions_reference
+from vmfcontact.grasp import contact_grasp_to_pose
 from vmfcontact.predict import GraspPredictor
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,7 +63,8 @@ def load_scene_cloud(path: str | None) -> tuple[object, str]:
 
 def tiny_predictor(num_contacts: int) -> GraspPredictor:
     """A randomly initialised tiny model (the smoke preset's widths) behind ``GraspPredictor``."""
-    from vmfcontact.train import build_model, compose_config
+    from vmfcontact.checkpoint import build_model
+    from vmfcontact.train import compose_config
 
     overrides = [
         "experiment=smoke",

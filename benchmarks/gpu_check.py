@@ -20,7 +20,8 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from vmfcontact.train import build_model, compose_config
+from vmfcontact.checkpoint import build_model
+from vmfcontact.train import compose_config
 
 
 def _time(fn, repeats: int = 10, warmup: int = 3) -> float:
@@ -96,7 +97,7 @@ def memory(tmp: Path) -> None:
 
             def step():
                 opt.zero_grad(set_to_none=True)
-                loss, _, _, _ = module._step(batch)
+                loss, _, _, _ = module.step_loss(batch)
                 loss.backward()
                 opt.step()
 

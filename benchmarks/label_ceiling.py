@@ -28,9 +28,9 @@ from omegaconf import OmegaConf
 
 from vmfcontact import CONF_DIR
 from vmfcontact.data.targets import match_grasps
+from vmfcontact.grasp import Grasps
 from vmfcontact.metrics import wilson_interval
 from vmfcontact.ops import farthest_point_sample
-from vmfcontact.predict import Grasps
 from vmfcontact.sim.clearing import ClearingConfig, attempt_grasp
 from vmfcontact.sim.objects import load_object_set
 from vmfcontact.sim.pipeline import GenConfig, generate_scene, restore_scene

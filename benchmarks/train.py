@@ -102,8 +102,8 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
 
+    from vmfcontact.checkpoint import build_model
     from vmfcontact.lit import VmfContactModule
-    from vmfcontact.train import build_model
 
     rows = []
     for enc in args.encoders:
@@ -116,7 +116,7 @@ def main() -> None:
 
         def train_step():
             module.train()
-            loss = module._step(batch)[0]
+            loss = module.step_loss(batch)[0]
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

@@ -49,6 +49,7 @@ def _stepper(pkg, module, files, cfg, cache: bool, seed: int):
     opt = module.configure_optimizers()
     opt = opt["optimizer"] if isinstance(opt, dict) else opt
     params = [p for p in module.parameters() if p.requires_grad]
+    step = getattr(module, "step_loss", None) or module._step  # the --before package may predate step_loss
 
     def run(steps: int) -> None:
         nonlocal it
@@ -59,7 +60,7 @@ def _stepper(pkg, module, files, cfg, cache: bool, seed: int):
             except StopIteration:
                 it = iter(loader)
                 batch = next(it)
-            loss = module._step(batch)[0]
+            loss = step(batch)[0]
             opt.zero_grad(set_to_none=True)
             loss.backward()
             module.on_before_optimizer_step(opt)
@@ -94,8 +95,8 @@ def main() -> None:
     files = sorted(glob.glob(str(Path(data) / "scene_*.npz")))[: args.files]
     base = _baseline.load(args.before)
     import vmfcontact.data.datamodule as new_dm
+    from vmfcontact.checkpoint import build_model
     from vmfcontact.lit import VmfContactModule
-    from vmfcontact.train import build_model
 
     over = [] if args.batch is None else [f"data.batch_size={args.batch}"]
     cfg = _baseline.compose(
@@ -124,7 +125,7 @@ def main() -> None:
         batch = new_dm.collate_scenes([ds[i] for i in range(len(ds))])
         mod_old.train(), mod_new.train()
         l_old, p_old = mod_old._step(batch)[:2]
-        l_new, p_new = mod_new._step(batch)[:2]
+        l_new, p_new = mod_new.step_loss(batch)[:2]
         po, pn = (
             {k: float(v.detach()) for k, v in p_old.items()},
             {k: float(v.detach()) for k, v in p_new.items()},

@@ -323,7 +323,7 @@ def test_every_flow_option_instantiates_at_paper_scale(option):
 def test_every_flow_option_gives_the_same_evidence_twice_in_the_whole_model(option):
     """model.eval(): two forwards of one batch give identical evidence, and a contact's evidence does not
     depend on the other contacts it is evaluated with."""
-    from vmfcontact.train import build_model
+    from vmfcontact.checkpoint import build_model
 
     torch.manual_seed(0)
     np.random.seed(0)
@@ -357,7 +357,9 @@ def test_centered_budget_gives_a_typical_training_contact_the_target_evidence():
     """budget=centered: after training-mode passes, a training contact's mean log m is the target (the running
     mean of log f converges on fixed data), OOD inputs get less, and only that budget stores the buffer."""
     torch.manual_seed(0)
-    flow = DensityFlow(in_dim=6, latent_dim=4, budget="centered", target_log_evidence=2.0, family="autoregressive")
+    flow = DensityFlow(
+        in_dim=6, latent_dim=4, budget="centered", target_log_evidence=2.0, family="autoregressive"
+    )
     x = torch.randn(400, 6)
     with torch.no_grad():
         for _ in range(600):  # the running mean forgets its start as 0.99^600 ~ 2e-3
@@ -375,7 +377,9 @@ def test_centered_budget_gives_a_typical_training_contact_the_target_evidence():
 
 
 def test_centered_budget_before_any_training_step_is_the_target_plus_log_f():
-    flow = DensityFlow(in_dim=6, latent_dim=4, budget="centered", target_log_evidence=1.5, family="coupling").eval()
+    flow = DensityFlow(
+        in_dim=6, latent_dim=4, budget="centered", target_log_evidence=1.5, family="coupling"
+    ).eval()
     x = torch.randn(8, 6)
     with torch.no_grad():
         torch.testing.assert_close(flow.log_evidence(x), (1.5 + flow.log_prob(x)).clamp(-30, 30))

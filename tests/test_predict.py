@@ -10,9 +10,9 @@ import torch
 from test_train import ROOT
 
 from vmfcontact.data.scene import load_scene
-from vmfcontact.geometry import pose_to_contact_grasp
 from vmfcontact.geometry.normals import estimate_normals
-from vmfcontact.predict import GraspPredictor, Grasps, load_cloud, main, match_to_ground_truth
+from vmfcontact.grasp import Grasps, match_to_ground_truth, pose_to_contact_grasp
+from vmfcontact.predict import GraspPredictor, load_cloud, main
 from vmfcontact.viz import FINGER_BASE, FINGER_TIP, gripper_outline
 
 
@@ -164,6 +164,34 @@ def test_save_load_round_trip(tmp_path):
         Grasps.load(tmp_path / "other.npz")
 
 
+def test_label_rows_stack_into_the_same_grasps():
+    """The label sampler's rows (Grasps.stack) keep their arrays and get the poses from_arrays builds."""
+    rng = np.random.default_rng(2)
+    c, b, a, w, sc = (
+        rng.normal(size=(5, 3)),
+        rng.normal(size=(5, 3)),
+        rng.normal(size=(5, 3)),
+        np.full(5, 0.04),
+        rng.random(5),
+    )
+    g = Grasps.from_arrays(c, b, a, w, sc)
+    s = Grasps.stack([(c[i], b[i], a[i], w[i], sc[i], i % 2) for i in range(5)])
+    np.testing.assert_array_equal(s.poses, g.poses)
+    np.testing.assert_array_equal(s.baselines, b)
+    np.testing.assert_array_equal(s.scores, g.scores)
+    np.testing.assert_array_equal(s.object_ids, [0, 1, 0, 1, 0])
+    np.testing.assert_array_equal(g.object_ids, -1)
+    assert len(Grasps.stack([])) == 0
+
+
+def test_grasps_files_without_object_ids_load(tmp_path):
+    g = _toy([0.3, 0.6])
+    old = {name: getattr(g, name) for name in g.__dataclass_fields__ if name != "object_ids"}
+    np.savez(tmp_path / "old.npz", **old)
+    back = Grasps.load(tmp_path / "old.npz")
+    np.testing.assert_array_equal(back.object_ids, [-1, -1])
+
+
 def test_match_to_ground_truth_against_brute_force():
     g = _toy(np.linspace(0, 1, 20))
     rng = np.random.default_rng(2)
@@ -184,7 +212,7 @@ def test_gripper_outline_puts_the_contacts_on_the_fingers():
     g = _toy([1.0])
     pts = gripper_outline(g.poses[0], float(g.widths[0]))
     tip_l, base_l = pts[3], pts[4]
-    # the contact lies on the first finger segment, at FRANKA_DEPTH between its base and its tip
+    # the contact lies on the first finger segment, at FRANKA.depth between its base and its tip
     s = (0.1034 - FINGER_BASE) / (FINGER_TIP - FINGER_BASE)
     np.testing.assert_allclose(base_l + s * (tip_l - base_l), g.contacts[0], atol=1e-9)
 

@@ -15,9 +15,9 @@ import torch
 from test_train import compose_cfg
 from torch.utils._python_dispatch import TorchDispatchMode
 
+from vmfcontact.checkpoint import build_model
 from vmfcontact.ops import ball_query
 from vmfcontact.ops._checks import trusted_inputs
-from vmfcontact.train import build_model
 
 SYNC_OPS = (
     "aten::_local_scalar_dense",
@@ -102,7 +102,7 @@ def test_a_paper_scale_train_step_syncs_a_handful(tmp_path):
     }
     step = SyncCounter()
     with step:
-        loss, parts, _, _ = module._step(batch)  # forward with flow and folding, every loss term
+        loss, parts, _, _ = module.step_loss(batch)  # forward with flow and folding, every loss term
         loss.backward()
     assert {"flow", "reconstruction", "baseline", "score"} <= set(parts)
     assert step.total == 1, dict(step.syncs)  # the input check; the losses run on the model's own tensors

@@ -29,27 +29,26 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
 from pathlib import Path
 from typing import Any
 
 import torch
-from omegaconf import OmegaConf
 from torch import Tensor
 from torch.utils.data import DataLoader
 
+from vmfcontact.checkpoint import load_checkpoint
 from vmfcontact.cli import parse_key_values
-from vmfcontact.data.datamodule import SceneDataModule, SceneDataset, collate_scenes
-from vmfcontact.lit.module import UNCERTAINTIES, EvalMetrics
+from vmfcontact.data.datamodule import SceneDataModule, scene_loader
+from vmfcontact.distributions.posterior import UNCERTAINTIES
+from vmfcontact.io import atomic_write_json
+from vmfcontact.lit.module import EvalMetrics
 from vmfcontact.metrics import plot_sparsification
 from vmfcontact.metrics.ood import GROUPINGS, ContactScores, detect, ood_detection, plot_score_histogram
 from vmfcontact.nn.model import VmfContact
 from vmfcontact.objective import GraspObjective
-from vmfcontact.train import build_model
 
 __all__ = [
-    "load_checkpoint",
     "evaluate_split",
     "ood_detection",
     "ood_summary",
@@ -65,55 +64,12 @@ ENCODER_NAMES = {"PointNet2Encoder": "pointnet2", "PointNeXtEncoder": "pointnext
 METRIC_KEYS = ("one_minus_cos", "angle_deg", "ausc_al", "ause_al", "gap_al", "ausc_ep", "ause_ep", "gap_ep",
                "ausc_total", "ause_total", "gap_total", "score_ap", "width_mae", "log_evidence")  # fmt: skip
 # OOD scores per contact (higher = more likely OOD): the sparsification rankings' uncertainties (AUROC only
-# depends on their order), by the names eval.json uses
-OOD_SCORES = {
-    "epistemic": UNCERTAINTIES["ep"],
-    "aleatoric": UNCERTAINTIES["al"],
-    "total": UNCERTAINTIES["total"],
-}
+# depends on their order), by the names eval.json uses (the one definition: distributions.posterior)
+OOD_SCORES = UNCERTAINTIES
 
 
 def _finite_or_none(v: Any) -> Any:
     return None if isinstance(v, float) and not math.isfinite(v) else v
-
-
-def load_checkpoint(path: str | Path) -> tuple[VmfContact, GraspObjective, dict[str, Any], int]:
-    """The model (eval mode, CPU), objective, composed config and global step stored in a Lightning checkpoint.
-
-    Raises FileNotFoundError / ValueError naming ``path`` when it is missing, unreadable, unsafe (a pickled
-    object, a ``_target_`` outside :data:`vmfcontact.checkpoint.MODEL_TARGETS`) or not a vmfcontact checkpoint.
-    """
-    from vmfcontact.checkpoint import check_model_config, read_checkpoint
-
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"checkpoint {path} does not exist")
-    ckpt = read_checkpoint(path)  # weights_only: a pickled object is refused, never constructed
-    if "vmfcontact_config" not in ckpt or "state_dict" not in ckpt:
-        raise ValueError(
-            f"checkpoint {path} has no 'vmfcontact_config'/'state_dict' (not written by vmfcontact.train)"
-        )
-    cfg = ckpt["vmfcontact_config"]
-    check_model_config(cfg, path)  # only this package's model classes are instantiated
-    try:
-        model, objective = build_model(OmegaConf.create(cfg))
-    except Exception as e:  # a stored config of another version: wrong or missing arguments
-        raise ValueError(
-            f"checkpoint {path}: its stored config does not build a model: {type(e).__name__}: {str(e)[:200]}"
-        ) from e
-    state = {k[len("model.") :]: v for k, v in ckpt["state_dict"].items() if k.startswith("model.")}
-    try:
-        model.load_state_dict(state, strict=True)
-    except RuntimeError as e:
-        lines = [ln.strip() for ln in str(e).splitlines()[1:] if ln.strip()] or [str(e)]
-        more = f" ... ({len(lines) - 3} more)" if len(lines) > 3 else ""
-        raise ValueError(
-            f"checkpoint {path}: weights do not match its config (a checkpoint of another config?): "
-            + "; ".join(lines[:3])
-            + more
-        ) from e
-    model.eval()
-    return model, objective, cfg, int(ckpt.get("global_step", -1))
 
 
 @torch.no_grad()
@@ -157,13 +113,6 @@ def _detection(id_scores: ContactScores, ood_scores: ContactScores) -> dict[str,
     return res
 
 
-def _atomic_json(path: Path, obj: Any) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True))
-    os.replace(tmp, path)
-
-
 def _as_list(dirs: str | Path | list[str | Path]) -> list[Path]:
     """Directories from a list, a path or a comma-separated string (``"[a,b]"`` too)."""
     if isinstance(dirs, (str, Path)):
@@ -180,15 +129,15 @@ def _set_names(dirs: list[Path]) -> list[str]:
 
 
 def _loader(files: list[Path], data_cfg: dict[str, Any], batch_size: int) -> DataLoader:
-    ds = SceneDataset(
+    """The evaluation loader of ``files`` with the checkpoint's point counts (:func:`scene_loader`, as the
+    DataModule's test loaders; torch's global RNG draws the point subsets)."""
+    return scene_loader(
         files,
         data_cfg.get("num_points", 20000),
         data_cfg.get("num_gt_points", 8192),
-        rotate=False,
-        jitter=0.0,
+        batch_size,
         min_height=data_cfg.get("min_height"),
     )
-    return DataLoader(ds, batch_size=batch_size, shuffle=False, num_workers=0, collate_fn=collate_scenes)
 
 
 def _run_info(run_dir: Path, cfg: dict[str, Any], objective: GraspObjective) -> dict[str, Any]:
@@ -289,7 +238,7 @@ def evaluate(
                                    title="log evidence of object contacts")  # fmt: skip
         plt.close(fig)
         result["plots"]["log_evidence"] = png.name
-    _atomic_json(out_path, result)
+    atomic_write_json(out_path, result, indent=2, sort_keys=True)
     return result
 
 

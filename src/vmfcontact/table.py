@@ -24,6 +24,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from vmfcontact.cli import check_output_path, parse_key_values
+from vmfcontact.io import atomic_write_text
+
 __all__ = [
     "PAPER_TABLE_I",
     "COLUMNS",
@@ -290,16 +293,6 @@ def to_csv(t: dict[str, Any]) -> str:
     return buf.getvalue()
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
 def write_table(runs_dir: str | Path, out: str | Path | None = None) -> tuple[str, dict[str, Any]]:
     """Build the table of ``runs_dir``; write ``table.md`` and ``table.csv`` into ``out`` (default runs_dir).
 
@@ -308,30 +301,20 @@ def write_table(runs_dir: str | Path, out: str | Path | None = None) -> tuple[st
     t = build_table(runs_dir)
     out_dir = Path(out) if out is not None else Path(runs_dir)
     md = to_markdown(t)
-    _atomic_write(out_dir / "table.md", md)
-    _atomic_write(out_dir / "table.csv", to_csv(t))
+    atomic_write_text(out_dir / "table.md", md)
+    atomic_write_text(out_dir / "table.csv", to_csv(t))
     return md, t
 
 
 def main(argv: list[str] | None = None) -> str:
     """CLI: ``python -m vmfcontact.table runs_dir=DIR [out=DIR]``; prints the Markdown."""
-    args: dict[str, str] = {}
-    for a in sys.argv[1:] if argv is None else argv:
-        key, sep, value = a.partition("=")
-        if not sep or key not in ("runs_dir", "out"):
-            raise SystemExit(
-                f"unknown argument {a!r}; usage: python -m vmfcontact.table runs_dir=DIR [out=DIR]"
-            )
-        args[key] = value
-    if "runs_dir" not in args:
-        raise SystemExit("usage: python -m vmfcontact.table runs_dir=DIR [out=DIR]")
+    args = parse_key_values(sys.argv[1:] if argv is None else argv, ("runs_dir", "out"), ("runs_dir",),
+                            "python -m vmfcontact.table runs_dir=DIR [out=DIR]")  # fmt: skip
     try:
         if "out" in args:
             out = Path(args["out"])
             if out.exists() and not out.is_dir():
                 raise ValueError(f"out={out} is a file; give a directory for table.md and table.csv")
-            from vmfcontact.cli import check_output_path
-
             check_output_path(out / "table.md", "out")
         md, _ = write_table(args["runs_dir"], args.get("out"))
     except (OSError, ValueError) as e:

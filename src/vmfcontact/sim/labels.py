@@ -6,7 +6,7 @@ fingers would touch it), found by exact ray casts against the object's convex pi
 pybullet collides with). A pair is kept when its width is in (``min_width``, ``max_width``] and both
 surface normals lie within the friction cone (half-angle ``friction_angle``) of the baseline. Each pair
 gets ``num_approaches`` approach directions at rotations about the baseline spanning 0-180 degrees in
-the project's one approach convention (``vmfcontact.geometry.approach_frame``: from horizontal through
+the project's one approach convention (``vmfcontact.grasp.approach_frame``: from horizontal through
 straight down, the half-turn the model's approach bins cover), and every one is checked for collisions
 of the hand, opened to the pre-grasp width, against the whole scene (pybullet ``getClosestPoints`` after
 an AABB broad phase), with a safety margin and along the way in (``collision_margin``,
@@ -22,13 +22,13 @@ in [0, 1] (1: both normals along the baseline, 0: on the cone's edge).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
-from ..geometry.grasp import approach_frame
-from .gripper import MAX_WIDTH, FrankaHand, hand_pose
+from ..grasp import FRANKA, Grasps, approach_frame, hand_pose
+from .gripper import FrankaHand
 from .mesh import ray_cast, sample_surface
 from .scene import SimScene
 
@@ -45,7 +45,7 @@ class LabelConfig:
     max_tilt: float = float(np.pi / 16)
     friction_angle: float = float(np.pi / 8)  # friction cone half-angle (mu ~ 0.4)
     min_width: float = 0.002
-    max_width: float = MAX_WIDTH
+    max_width: float = FRANKA.max_width
     pregrasp_clearance: float = 0.02  # pre-grasp opening = min(width + clearance, max_width)
     collision_margin: float = (
         0.004  # the open hand keeps this far from everything (robust to a few mm of error)
@@ -54,32 +54,6 @@ class LabelConfig:
         0.05  # the way in is checked too: the hand from this far back along the approach
     )
     gt_points: int = 20000  # ground-truth surface samples per scene (area-weighted over objects)
-
-
-@dataclass
-class Grasps:
-    """Grasp arrays in the world frame: ``contacts, baselines, approaches (G,3)``, ``widths, scores (G,)``,
-    ``object_ids (G,)`` (index into the scene's objects)."""
-
-    contacts: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    baselines: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    approaches: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    widths: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    scores: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    object_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-
-    def __len__(self) -> int:
-        return len(self.widths)
-
-    @staticmethod
-    def stack(rows: list[tuple]) -> Grasps:
-        """Build from rows ``(contact, baseline, approach, width, score, object_id)``."""
-        if not rows:
-            return Grasps()
-        c, b, a, w, s, o = zip(*rows)
-        return Grasps(
-            np.array(c), np.array(b), np.array(a), np.array(w), np.array(s), np.array(o, dtype=np.int64)
-        )
 
 
 def antipodal_pairs(
@@ -149,7 +123,7 @@ def label_grasps(
                     acc.append((c1, b, a, w, s, k))
                     acc.append((c2, -b, a, w, s, k))
             kept += free
-    hand.set_pose(np.eye(3), np.array([0.0, 0.0, 10.0]), MAX_WIDTH)  # park it out of the way
+    hand.set_pose(np.eye(3), np.array([0.0, 0.0, 10.0]), FRANKA.max_width)  # park it out of the way
     return Grasps.stack(acc), Grasps.stack(rej)
 
 
