@@ -137,6 +137,23 @@ def test_several_ood_sets(runs, smoke_data, tmp_path):
         )
 
 
+def test_log_evidence_range_reclamps_the_evidence(runs, tmp_path):
+    """log_evidence_range evaluates with another clamp: the mean log m of the test contacts is at most the new
+    upper end (and moves from the stored clamp's), the range is recorded; a range the exact posterior update
+    cannot take, or a model without a flow, is refused."""
+    base = evaluate(run_dir=runs["bayes"], out=tmp_path / "a.json")
+    lo = base["test"]["log_evidence"] - 1.0
+    low = evaluate(run_dir=runs["bayes"], out=tmp_path / "b.json", log_evidence_range=(lo - 1.0, lo))
+    assert low["test"]["log_evidence"] <= lo + 1e-5
+    assert low["test"]["log_evidence"] < base["test"]["log_evidence"]
+    assert low["config"]["log_evidence_range"] == [lo - 1.0, lo]
+    assert base["config"]["log_evidence_range"] == [-30.0, 30.0]
+    with pytest.raises(ValueError, match="44"):
+        evaluate(run_dir=runs["bayes"], out=tmp_path / "c.json", log_evidence_range=(-30.0, 60.0))
+    with pytest.raises(ValueError, match="flow"):
+        evaluate(run_dir=runs["cosine"], out=tmp_path / "d.json", log_evidence_range=(-30.0, 40.0))
+
+
 def test_bad_inputs_name_the_path(runs, tmp_path):
     missing = tmp_path / "nope" / "last.ckpt"
     with pytest.raises(FileNotFoundError, match=str(missing)):

@@ -1,7 +1,8 @@
 """Evaluate a trained checkpoint on the in-distribution test split and the OOD set -> ``eval.json``.
 
     python -m vmfcontact.evaluate run_dir=outputs/pointnext_bayes_recontrue/2026-01-01_00-00-00
-    python -m vmfcontact.evaluate ckpt=PATH/checkpoints/last.ckpt [data_dir=...] [ood_dir=...] [batch_size=8] [out=...]
+    python -m vmfcontact.evaluate ckpt=PATH/checkpoints/last.ckpt [data_dir=...] [ood_dir=...] [batch_size=8]
+        [out=...] [seed=0] [log_evidence_range=LO,HI]
 
 What it reports (per split ``test`` and ``ood``; the same keys as ``metrics.json``, computed by the training
 module's own metric code, :class:`vmfcontact.lit.module.EvalMetrics`): ``one_minus_cos`` and
@@ -20,6 +21,10 @@ uncertainty) the same for the other two. Without a flow (cosine, NLL) the episte
 saw, generated with ``python -m vmfcontact.generate objects=dir objects.path=...``): ``ood`` and
 ``ood_detection`` are the first set's, ``ood_sets`` holds every set's (by folder name). Pictures beside
 ``eval.json``: ``sparsification_<split>.png`` and ``log_evidence.png`` (ID vs each OOD set, per contact).
+
+``log_evidence_range=LO,HI`` evaluates with another clamp of ``log m`` than the checkpoint's (nats; the
+upper end at most 44, where the exact posterior update would overflow float32): contacts tied at a clamp
+rank nothing, so a clamp the evidence reaches hides part of its separation.
 
 The test split is the one :class:`SceneDataModule` makes from ``data_dir`` with the checkpoint's stored
 ``split_seed`` and fractions; evaluation uses no rotation or jitter and a fixed seed for point sampling.
@@ -61,8 +66,12 @@ __all__ = [
 # encoder class -> the config option name used in run directories and Table I
 ENCODER_NAMES = {"PointNet2Encoder": "pointnet2", "PointNeXtEncoder": "pointnext", "SPoTrEncoder": "spotr"}
 # every per-split key eval.json carries (null where it does not apply)
-METRIC_KEYS = ("one_minus_cos", "angle_deg", "ausc_al", "ause_al", "gap_al", "ausc_ep", "ause_ep", "gap_ep",
-               "ausc_total", "ause_total", "gap_total", "score_ap", "width_mae", "log_evidence")  # fmt: skip
+METRIC_KEYS = (
+    "one_minus_cos", "angle_deg", "ausc_al", "ause_al", "gap_al", "ausc_ep", "ause_ep", "gap_ep",
+    "ausc_total", "ause_total", "gap_total", "score_ap", "width_mae", "log_evidence",
+)  # fmt: skip
+# upper end of a log-evidence clamp: the exact posterior update squares m in float32 (e^88 overflows)
+MAX_LOG_EVIDENCE = 44.0
 # OOD scores per contact (higher = more likely OOD): the sparsification rankings' uncertainties (AUROC only
 # depends on their order), by the names eval.json uses (the one definition: distributions.posterior)
 OOD_SCORES = UNCERTAINTIES
@@ -78,9 +87,10 @@ def evaluate_split(
 ) -> tuple[dict[str, float | None], dict[str, dict[str, Tensor]], ContactScores]:
     """Metrics of one set of scenes.
 
-    Returns (metrics by :data:`METRIC_KEYS` plus ``num_scenes`` and ``num_matched``; None where undefined, e.g.
-    errors and ``score_ap`` without matched contacts; sparsification curves by kind; the :data:`OOD_SCORES` of
-    every contact on an object point, with its scene and object; ``epistemic`` only with a flow).
+    Returns (metrics by :data:`METRIC_KEYS` plus ``num_scenes`` and ``num_matched``; None where undefined,
+    e.g. errors and ``score_ap`` without matched contacts; sparsification curves by kind; the
+    :data:`OOD_SCORES` of every contact on an object point, with its scene and object; ``epistemic`` only with
+    a flow).
     """
     with_flow = model.flow is not None
     metrics = EvalMetrics(
@@ -163,12 +173,16 @@ def evaluate(
     batch_size: int | None = None,
     out: str | Path | None = None,
     seed: int = 0,
+    log_evidence_range: tuple[float, float] | None = None,
 ) -> dict[str, Any]:
-    """Evaluate ``ckpt`` (default ``<run_dir>/checkpoints/last.ckpt``); write and return ``eval.json``'s content.
+    """Evaluate ``ckpt`` (default ``<run_dir>/checkpoints/last.ckpt``); write and return ``eval.json``'s
+    content.
 
     data_dir / ood_dir default to the checkpoint's ``data`` config (no OOD set: OOD fields null); ood_dir may
     be a list of directories (or one string of comma-separated ones);
-    out defaults to ``<run_dir>/eval.json`` (run_dir: the checkpoint's run directory).
+    out defaults to ``<run_dir>/eval.json`` (run_dir: the checkpoint's run directory);
+    log_evidence_range: ``(lo, hi)`` clamp of ``log m`` in nats instead of the checkpoint's (see the module
+    docstring; needs a flow).
     """
     if ckpt is None and run_dir is None:
         raise ValueError("give ckpt=PATH or run_dir=DIR")
@@ -179,6 +193,15 @@ def evaluate(
         run_dir = ckpt.parent.parent if ckpt.parent.name == "checkpoints" else ckpt.parent
     run_dir = Path(run_dir)
     model, objective, cfg, step = load_checkpoint(ckpt)
+    if log_evidence_range is not None:
+        lo, hi = (float(v) for v in log_evidence_range)
+        if model.flow is None:
+            raise ValueError("log_evidence_range needs a model with a flow (loss=bayes)")
+        if not (lo < hi <= MAX_LOG_EVIDENCE):
+            raise ValueError(
+                f"log_evidence_range must satisfy lo < hi <= {MAX_LOG_EVIDENCE} nats, got ({lo}, {hi})"
+            )
+        model.flow.log_evidence_range = (lo, hi)
     data_cfg = dict(cfg.get("data", {}))
     data_dir = data_dir if data_dir is not None else data_cfg.get("data_dir")
     ood_dir = ood_dir if ood_dir is not None else data_cfg.get("ood_dir")
@@ -189,20 +212,32 @@ def evaluate(
         if not Path(d).is_dir():
             raise FileNotFoundError(f"OOD directory {d} does not exist (pass ood_dir=DIR)")
     names = _set_names(ood_dirs)
-    dm = SceneDataModule(str(data_dir), str(ood_dirs[0]) if ood_dirs else None,
-                         val_fraction=data_cfg.get("val_fraction", 0.1), test_fraction=data_cfg.get("test_fraction", 0.1),
-                         split_seed=data_cfg.get("split_seed", 0))  # fmt: skip
+    dm = SceneDataModule(
+        str(data_dir),
+        str(ood_dirs[0]) if ood_dirs else None,
+        val_fraction=data_cfg.get("val_fraction", 0.1),
+        test_fraction=data_cfg.get("test_fraction", 0.1),
+        split_seed=data_cfg.get("split_seed", 0),
+    )
     dm.setup("test")
     bs = int(batch_size or data_cfg.get("batch_size", 8))
     out_path = Path(out) if out is not None else run_dir / "eval.json"
 
     result: dict[str, Any] = {
-        "config": {**_run_info(run_dir, cfg, objective), "checkpoint": str(ckpt), "global_step": step,
-                   "data_dir": str(data_dir), "ood_dir": str(ood_dirs[0]) if ood_dirs else None,
-                   "ood_dirs": [str(d) for d in ood_dirs],
-                   "num_points": int(data_cfg.get("num_points", 20000)), "batch_size": bs, "seed": seed},
+        "config": {
+            **_run_info(run_dir, cfg, objective),
+            "checkpoint": str(ckpt),
+            "global_step": step,
+            "data_dir": str(data_dir),
+            "ood_dir": str(ood_dirs[0]) if ood_dirs else None,
+            "ood_dirs": [str(d) for d in ood_dirs],
+            "num_points": int(data_cfg.get("num_points", 20000)),
+            "batch_size": bs,
+            "seed": seed,
+            "log_evidence_range": list(model.flow.log_evidence_range) if model.flow is not None else None,
+        },
         "plots": {},
-    }  # fmt: skip
+    }
     sets = {"test": dm.splits["test"]}
     for name, d in zip(names, ood_dirs):
         sets[name] = dm.splits["ood"] if d == ood_dirs[0] else sorted(Path(d).glob("scene_*.npz"))
@@ -225,8 +260,10 @@ def evaluate(
             result["plots"][tag] = png.name
     first = names[0] if names else None
     result["test"], result["ood"] = vals_by["test"], (vals_by[first] if first else None)
-    result["ood_sets"] = {n: {"dir": str(d), "metrics": vals_by[n], "ood_detection": _detection(scores["test"], scores[n])}
-                          for n, d in zip(names, ood_dirs)}  # fmt: skip
+    result["ood_sets"] = {
+        n: {"dir": str(d), "metrics": vals_by[n], "ood_detection": _detection(scores["test"], scores[n])}
+        for n, d in zip(names, ood_dirs)
+    }
     null = {g: {"auroc": None, "aupr": None} for g in GROUPINGS}
     result["ood_detection"] = (
         result["ood_sets"][first]["ood_detection"] if first else {"score": "-log_evidence", **null}
@@ -234,8 +271,8 @@ def evaluate(
     if model.flow is not None and names:
         png = out_path.parent / "log_evidence.png"
         ood_ev = {n: -scores[n].grouped("epistemic")["per_contact"] for n in names}
-        fig = plot_score_histogram(-scores["test"].grouped("epistemic")["per_contact"], ood_ev, png,
-                                   title="log evidence of object contacts")  # fmt: skip
+        test_ev = -scores["test"].grouped("epistemic")["per_contact"]
+        fig = plot_score_histogram(test_ev, ood_ev, png, title="log evidence of object contacts")
         plt.close(fig)
         result["plots"]["log_evidence"] = png.name
     atomic_write_json(out_path, result, indent=2, sort_keys=True)
@@ -243,14 +280,29 @@ def evaluate(
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
-    """CLI: ``python -m vmfcontact.evaluate ckpt=PATH|run_dir=DIR [data_dir= ood_dir=DIR[,DIR...] batch_size= out= seed=]``."""
+    """CLI: ``python -m vmfcontact.evaluate ckpt=PATH|run_dir=DIR [data_dir= ood_dir=DIR[,DIR...] batch_size=
+    out= seed= log_evidence_range=LO,HI]``."""
     a = parse_key_values(
         sys.argv[1:] if argv is None else argv,
-        ("ckpt", "run_dir", "data_dir", "ood_dir", "batch_size", "out", "seed"),
+        ("ckpt", "run_dir", "data_dir", "ood_dir", "batch_size", "out", "seed", "log_evidence_range"),
     )
     try:
-        res = evaluate(a.get("ckpt"), a.get("run_dir"), a.get("data_dir"), a.get("ood_dir"),
-                       int(a["batch_size"]) if "batch_size" in a else None, a.get("out"), int(a.get("seed", 0)))  # fmt: skip
+        clamp = None
+        if "log_evidence_range" in a:
+            parts = a["log_evidence_range"].strip("[]()").split(",")
+            if len(parts) != 2:
+                raise ValueError(f"log_evidence_range must be LO,HI, got {a['log_evidence_range']!r}")
+            clamp = (float(parts[0]), float(parts[1]))
+        res = evaluate(
+            a.get("ckpt"),
+            a.get("run_dir"),
+            a.get("data_dir"),
+            a.get("ood_dir"),
+            int(a["batch_size"]) if "batch_size" in a else None,
+            a.get("out"),
+            int(a.get("seed", 0)),
+            clamp,
+        )
     except (OSError, ValueError) as e:  # FileNotFoundError, PermissionError, CheckpointError, SceneFileError
         raise SystemExit(f"[vmfcontact.evaluate] error: {e}") from e
     c = res["config"]
@@ -271,7 +323,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 def ood_summary(
     result: dict[str, Any], scores: tuple[str, ...] = ("epistemic", "aleatoric", "total")
 ) -> list[str]:
-    """One line per OOD set and score of an :func:`evaluate` result: its AUROC per contact, object and scene."""
+    """One line per OOD set and score of an :func:`evaluate` result: its AUROC per contact, object and
+    scene."""
     lines = []
     for name, st in result["ood_sets"].items():
         det = st["ood_detection"]
