@@ -199,7 +199,8 @@ def _obj_vertices(name: str) -> np.ndarray:
 
 def test_boxes_are_the_meshes_bounding_boxes():
     """In the gripper frame (x = the sim hand's y, y = -its x): palm = hand.obj's box made symmetric,
-    finger = finger.obj's box at z + the finger joints' z with its inner face at the opening (0.13 mm overhang)."""
+    finger = finger.obj's box at z + the finger joints' z with its inner face at the opening (0.13 mm
+    overhang)."""
     hand, finger = _obj_vertices("hand.obj"), _obj_vertices("finger.obj")
     palm_x, palm_y = np.abs(hand[:, 1]).max(), np.abs(hand[:, 0]).max()
     assert 0 <= FRANKA.palm_half_x - palm_x < 2e-4

@@ -29,21 +29,34 @@ from lightning.pytorch.plugins.io import TorchCheckpointIO
 from vmfcontact.io import atomic_open
 from vmfcontact.nn.model import VmfContact
 
-__all__ = ["CheckpointError", "MODEL_TARGETS", "read_checkpoint", "check_model_config", "AtomicCheckpointIO",
-           "rng_state", "set_rng_state", "remove_stale_temporaries", "build_model", "load_checkpoint"]  # fmt: skip
+__all__ = [
+    "CheckpointError",
+    "MODEL_TARGETS",
+    "read_checkpoint",
+    "check_model_config",
+    "AtomicCheckpointIO",
+    "rng_state",
+    "set_rng_state",
+    "remove_stale_temporaries",
+    "build_model",
+    "load_checkpoint",
+]
 
 # the only classes a stored config may name (those the conf/ groups encoder, loss, flow and model use)
-MODEL_TARGETS = frozenset({
-    "vmfcontact.nn.encoders.PointNet2Encoder",
-    "vmfcontact.nn.encoders.PointNeXtEncoder",
-    "vmfcontact.nn.encoders.SPoTrEncoder",
-    "vmfcontact.nn.flow.DensityFlow",
-    "vmfcontact.nn.heads.ContactHeads",
-    "vmfcontact.nn.folding.FoldingHead",
-    "vmfcontact.objective.GraspObjective",
-})  # fmt: skip
+MODEL_TARGETS = frozenset(
+    {
+        "vmfcontact.nn.encoders.PointNet2Encoder",
+        "vmfcontact.nn.encoders.PointNeXtEncoder",
+        "vmfcontact.nn.encoders.SPoTrEncoder",
+        "vmfcontact.nn.flow.DensityFlow",
+        "vmfcontact.nn.heads.ContactHeads",
+        "vmfcontact.nn.folding.FoldingHead",
+        "vmfcontact.objective.GraspObjective",
+    }
+)
 MODEL_SECTIONS = ("encoder", "loss", "flow", "model")
-# Hydra keys other than _target_: _args_ (positional arguments) is refused; the flags are allowed with plain values
+# Hydra keys other than _target_: _args_ (positional arguments) is refused; the flags are allowed with plain
+# values
 _FLAGS = {
     "_convert_": ("none", "partial", "object", "all"),
     "_recursive_": (True, False),
@@ -52,7 +65,8 @@ _FLAGS = {
 
 
 class CheckpointError(ValueError):
-    """A checkpoint that is missing, unreadable, unsafe or not one of vmfcontact's; the message names the file."""
+    """A checkpoint that is missing, unreadable, unsafe or not one of vmfcontact's; the message names the
+    file."""
 
 
 def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
@@ -71,8 +85,10 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
         detail = next(
             (ln.strip() for ln in first if "GLOBAL" in ln or "Unsupported" in ln), first[0] if first else ""
         )
-        raise CheckpointError(f"checkpoint {path} refused: it holds pickled objects that are not plain data "
-                              f"(weights_only load: {detail[:200]})") from e  # fmt: skip
+        raise CheckpointError(
+            f"checkpoint {path} refused: it holds pickled objects that are not plain data "
+            f"(weights_only load: {detail[:200]})"
+        ) from e
     except Exception as e:  # truncated or foreign files raise many different errors
         raise CheckpointError(
             f"cannot read checkpoint {path}: {type(e).__name__}: {str(e).strip()[:200]}"
@@ -105,7 +121,8 @@ def check_model_config(cfg: Any, source: str | os.PathLike = "config") -> None:
         key = key.lstrip(".")
         if isinstance(value, str) and "${" in value:
             raise CheckpointError(
-                f"{source}: refused config key {key}: interpolation {value[:80]!r} (stored configs are resolved)"
+                f"{source}: refused config key {key}: interpolation {value[:80]!r} "
+                "(stored configs are resolved)"
             )
     for section in MODEL_SECTIONS:
         for key, node in _walk(cfg.get(section), section):
@@ -121,8 +138,10 @@ def check_model_config(cfg: Any, source: str | os.PathLike = "config") -> None:
                         f"{source}: refused config key {key}.{flag} = {node[flag]!r} (allowed: {allowed})"
                     )
             if "_target_" in node and node["_target_"] not in MODEL_TARGETS:
-                raise CheckpointError(f"{source}: refused config key {key}._target_ = {str(node['_target_'])[:120]!r}: "
-                                      "not one of vmfcontact's model classes")  # fmt: skip
+                raise CheckpointError(
+                    f"{source}: refused config key {key}._target_ = {str(node['_target_'])[:120]!r}: "
+                    "not one of vmfcontact's model classes"
+                )
         # keys outside the model sections are never instantiated by load_checkpoint
 
 
@@ -136,7 +155,8 @@ def remove_stale_temporaries(directory: str | os.PathLike) -> list[Path]:
 
 
 class AtomicCheckpointIO(TorchCheckpointIO):
-    """Lightning checkpoint IO that never leaves a partial checkpoint: temporary file beside it, fsync, rename."""
+    """Lightning checkpoint IO that never leaves a partial checkpoint: temporary file beside it, fsync,
+    rename."""
 
     def save_checkpoint(
         self, checkpoint: dict[str, Any], path: str | os.PathLike, storage_options: Any = None
@@ -151,7 +171,8 @@ class AtomicCheckpointIO(TorchCheckpointIO):
 
 
 def rng_state() -> dict[str, Any]:
-    """Python, NumPy and torch (CPU, and CUDA when initialised) global RNG states, as tensors and plain data."""
+    """Python, NumPy and torch (CPU, and CUDA when initialised) global RNG states, as tensors and plain
+    data."""
     kind, keys, pos, has_gauss, gauss = np.random.get_state()
     state: dict[str, Any] = {
         "python": random.getstate(),
@@ -161,7 +182,7 @@ def rng_state() -> dict[str, Any]:
             "pos": int(pos),
             "has_gauss": int(has_gauss),
             "gauss": float(gauss),
-        },  # fmt: skip
+        },
         "torch": torch.get_rng_state(),
     }
     if torch.cuda.is_available() and torch.cuda.is_initialized():
@@ -201,7 +222,8 @@ def build_model(cfg: Any) -> tuple[VmfContact, Any]:
 
 
 def load_checkpoint(path: str | Path) -> tuple[VmfContact, Any, dict[str, Any], int]:
-    """The model (eval mode, CPU), objective, composed config and global step stored in a Lightning checkpoint.
+    """The model (eval mode, CPU), objective, composed config and global step stored in a Lightning
+    checkpoint.
 
     Raises FileNotFoundError / ValueError naming ``path`` when it is missing, unreadable, unsafe (a pickled
     object, a ``_target_`` outside :data:`MODEL_TARGETS`) or not a vmfcontact checkpoint.

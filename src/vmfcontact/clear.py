@@ -45,9 +45,14 @@ class ModelPolicy:
     """
 
     def __init__(
-        self, predictor: GraspPredictor, sort: str = "score", top_k: int = 10, min_score: float = 0.0,
-        pool: int | None = 50, collision_check: bool = True,
-    ) -> None:  # fmt: skip
+        self,
+        predictor: GraspPredictor,
+        sort: str = "score",
+        top_k: int = 10,
+        min_score: float = 0.0,
+        pool: int | None = 50,
+        collision_check: bool = True,
+    ) -> None:
         if sort not in RANKINGS:
             raise ValueError(f"sort must be one of {RANKINGS}, got {sort!r}")
         if pool is not None and pool < top_k:
@@ -64,9 +69,14 @@ class ModelPolicy:
     def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None:
         if len(obs.points) < self.predictor.min_points:
             return None
-        grasps = self.predictor.predict(obs.points, obs.normals, viewpoint=obs.camera_pose[:3, 3],
-                                        seed=int(rng.integers(2**31)), table_height=0.0,
-                                        collision_check=self.collision_check)  # fmt: skip
+        grasps = self.predictor.predict(
+            obs.points,
+            obs.normals,
+            viewpoint=obs.camera_pose[:3, 3],
+            seed=int(rng.integers(2**31)),
+            table_height=0.0,
+            collision_check=self.collision_check,
+        )
         grasps = grasps.threshold(min_score=self.min_score)
         if self.sort == "uncertainty" and self.pool is not None:
             grasps = grasps.ranked("score")[: self.pool]
@@ -81,8 +91,8 @@ class OraclePolicy:
     name = "oracle"
 
     def __init__(self, top_k: int = 10, labels: LabelConfig | None = None) -> None:
-        """labels: the sampler's options; default: the training labels' (collision margin and the way in checked),
-        16 collision-free pairs per object (it only needs the best few)."""
+        """labels: the sampler's options; default: the training labels' (collision margin and the way in
+        checked), 16 collision-free pairs per object (it only needs the best few)."""
         self.top_k = int(top_k)
         self.labels = labels or LabelConfig(pairs_per_object=16)
 
@@ -169,8 +179,11 @@ def run(cfg: dict[str, Any]) -> dict[str, Any]:
     policy = make_policy(cfg)
     objects = load_object_set(cfg["objects"])
     record = int(cfg["frames_round"]) if cfg.get("frames") else None
-    print(f"[vmfcontact.clear] {policy.name} on {objects.name} ({cfg['scene']}): {cfg['rounds']} rounds x "
-          f"{cfg['objects_per_round']} objects, seed {cfg['seed']}", flush=True)  # fmt: skip
+    print(
+        f"[vmfcontact.clear] {policy.name} on {objects.name} ({cfg['scene']}): {cfg['rounds']} rounds x "
+        f"{cfg['objects_per_round']} objects, seed {cfg['seed']}",
+        flush=True,
+    )
     res = run_clearing(
         policy,
         objects,
@@ -201,12 +214,18 @@ def _pct(k: int, n: int) -> str:
 
 def table(results: list[dict[str, Any]]) -> str:
     """A markdown table of clearing results (one row each)."""
-    lines = ["| policy | objects | layout | rounds | attempts | success rate % (95% CI) | clearing rate % (95% CI) | held / dropped / collision |",
-             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "| policy | objects | layout | rounds | attempts | success rate % (95% CI) | clearing rate % "
+        "(95% CI) | held / dropped / collision |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for r in results:
         o = r["outcomes"]
-        lines.append(f"| {r['policy']} | {r['objects']} | {r['layout']} | {r['rounds']} | {r['attempts']} | "
-                     f"{_pct(r['successes'], r['attempts'])} | {_pct(r['cleared'], r['placed'])} | {o['held']} / {o['dropped']} / {o['collision']} |")  # fmt: skip
+        lines.append(
+            f"| {r['policy']} | {r['objects']} | {r['layout']} | {r['rounds']} | {r['attempts']} | "
+            f"{_pct(r['successes'], r['attempts'])} | {_pct(r['cleared'], r['placed'])} | "
+            f"{o['held']} / {o['dropped']} / {o['collision']} |"
+        )
     return "\n".join(lines)
 
 

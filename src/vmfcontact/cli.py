@@ -39,7 +39,8 @@ def check_output_path(path: str | os.PathLike, key: str, suffixes: Iterable[str]
 
 
 def check_writable_dir(d: str | os.PathLike, key: str, error: type[Exception] = ValueError) -> Path:
-    """Make folder ``d`` (parents too) and prove it writable with a probe file; ``error`` naming ``key`` otherwise."""
+    """Make folder ``d`` (parents too) and prove it writable with a probe file; ``error`` naming ``key``
+    otherwise."""
     d = Path(d)
     try:
         d.mkdir(parents=True, exist_ok=True)
@@ -106,8 +107,10 @@ def parse_key_values(
     for a in argv:
         key, sep, value = a.partition("=")
         if not sep or key not in allowed:
-            raise SystemExit(f"unknown argument {a!r}; use key=value with keys {sorted(allowed)}"
-                             f"{'; usage: ' + usage if usage else ''}")  # fmt: skip
+            raise SystemExit(
+                f"unknown argument {a!r}; use key=value with keys {sorted(allowed)}"
+                f"{'; usage: ' + usage if usage else ''}"
+            )
         args[key] = value
     for need in required:
         if need not in args:

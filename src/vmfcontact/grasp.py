@@ -32,10 +32,20 @@ from vmfcontact.io import atomic_open
 from vmfcontact.ops import knn
 
 __all__ = [
-    "Gripper", "FRANKA", "approach_frame", "approach_bins", "contact_grasp_to_pose", "pose_to_contact_grasp",
-    "hand_pose", "hand_pose_from_grasp_pose", "Grasps", "RANKINGS", "GraspTargets", "match_grasps",
+    "Gripper",
+    "FRANKA",
+    "approach_frame",
+    "approach_bins",
+    "contact_grasp_to_pose",
+    "pose_to_contact_grasp",
+    "hand_pose",
+    "hand_pose_from_grasp_pose",
+    "Grasps",
+    "RANKINGS",
+    "GraspTargets",
+    "match_grasps",
     "match_to_ground_truth",
-]  # fmt: skip
+]
 
 
 # --- the pose convention --------------------------------------------------------------------------
@@ -160,12 +170,16 @@ class Grasps(Posterior):
 
     @staticmethod
     def from_arrays(
-        contacts: np.ndarray, baselines: np.ndarray, approaches: np.ndarray, widths: np.ndarray,
-        scores: np.ndarray | None = None, object_ids: np.ndarray | None = None,
-    ) -> Grasps:  # fmt: skip
-        """Grasps from contact-grasp arrays ``(G, 3)`` x 3 and widths ``(G,)`` (e.g. ground truth or a scripted
-        policy): baselines normalised, approaches re-orthogonalised (the poses' z axes); scores default to 1,
-        the uncertainty fields are NaN, point_index and (by default) object_ids are -1."""
+        contacts: np.ndarray,
+        baselines: np.ndarray,
+        approaches: np.ndarray,
+        widths: np.ndarray,
+        scores: np.ndarray | None = None,
+        object_ids: np.ndarray | None = None,
+    ) -> Grasps:
+        """Grasps from contact-grasp arrays ``(G, 3)`` x 3 and widths ``(G,)`` (e.g. ground truth or a
+        scripted policy): baselines normalised, approaches re-orthogonalised (the poses' z axes); scores
+        default to 1, the uncertainty fields are NaN, point_index and (by default) object_ids are -1."""
         t = lambda x: torch.as_tensor(np.asarray(x, dtype=np.float64).copy())  # noqa: E731
         c, b, a, w = (
             t(contacts).reshape(-1, 3),
@@ -176,12 +190,19 @@ class Grasps(Posterior):
         poses = contact_grasp_to_pose(c, b, a, w)
         g = len(w)
         nan = np.full(g, np.nan)
-        return Grasps(poses=poses.numpy(), contacts=c.numpy(), baselines=torch.nn.functional.normalize(b, dim=-1).numpy(),
-                      approaches=poses[:, :3, 2].numpy(), widths=w.numpy(),
-                      scores=np.ones(g) if scores is None else np.asarray(scores, dtype=np.float64).reshape(g),
-                      kappa=nan.copy(), log_evidence=nan.copy(), posterior_kappa=nan.copy(),
-                      point_index=np.full(g, -1, dtype=np.int64),
-                      object_ids=_ids(object_ids, g))  # fmt: skip
+        return Grasps(
+            poses=poses.numpy(),
+            contacts=c.numpy(),
+            baselines=torch.nn.functional.normalize(b, dim=-1).numpy(),
+            approaches=poses[:, :3, 2].numpy(),
+            widths=w.numpy(),
+            scores=np.ones(g) if scores is None else np.asarray(scores, dtype=np.float64).reshape(g),
+            kappa=nan.copy(),
+            log_evidence=nan.copy(),
+            posterior_kappa=nan.copy(),
+            point_index=np.full(g, -1, dtype=np.int64),
+            object_ids=_ids(object_ids, g),
+        )
 
     @staticmethod
     def stack(rows: list[tuple]) -> Grasps:
@@ -217,7 +238,8 @@ class Grasps(Posterior):
 
     def order(self, by: str = "score") -> np.ndarray:
         """Indices best first: by ``score`` (descending), by ``uncertainty`` (lowest total uncertainty, i.e.
-        highest :attr:`certainty`, first) or by ``expected`` (:attr:`expected_success`). Ties keep the input order."""
+        highest :attr:`certainty`, first) or by ``expected`` (:attr:`expected_success`). Ties keep the input
+        order."""
         if by not in RANKINGS:
             raise ValueError(f"unknown ranking {by!r}; use one of {RANKINGS}")
         key = {"score": self.scores, "uncertainty": self.certainty, "expected": self.expected_success}[by]
@@ -225,10 +247,10 @@ class Grasps(Posterior):
 
     @property
     def expected_success(self) -> np.ndarray:
-        """``score x P(baseline error < 15 deg)`` ``(G,)``: the score discounted by the chance that the direction
-        is off by more than a grasp tolerates, under a vMF with the total :attr:`certainty` as concentration
-        (``P(angle < t) = (1 - exp(-k (1 - cos t))) / (1 - exp(-2 k))`` on S²). Without any concentration
-        (NaN) the score alone."""
+        """``score x P(baseline error < 15 deg)`` ``(G,)``: the score discounted by the chance that the
+        direction is off by more than a grasp tolerates, under a vMF with the total :attr:`certainty` as
+        concentration (``P(angle < t) = (1 - exp(-k (1 - cos t))) / (1 - exp(-2 k))`` on S²). Without any
+        concentration (NaN) the score alone."""
         k = np.asarray(self.certainty, np.float64)
         c = 1.0 - np.cos(np.deg2rad(EXPECTED_TOLERANCE_DEG))
         with np.errstate(over="ignore", invalid="ignore"):
@@ -245,8 +267,8 @@ class Grasps(Posterior):
         min_certainty: float | None = None,
         min_log_evidence: float | None = None,
     ) -> Grasps:
-        """The grasps with score >= ``min_score``, certainty >= ``min_certainty`` and log m >= ``min_log_evidence``
-        (each test skipped when None; a NaN evidence fails its test)."""
+        """The grasps with score >= ``min_score``, certainty >= ``min_certainty`` and log m >=
+        ``min_log_evidence`` (each test skipped when None; a NaN evidence fails its test)."""
         keep = np.ones(len(self), dtype=bool)
         if min_score is not None:
             keep &= self.scores >= min_score
@@ -261,7 +283,8 @@ class Grasps(Posterior):
     ) -> Grasps:
         """One grasp drawn uniformly among the ``k`` best by ``by`` (the paper's rule against stagnation).
 
-        Returns a ``Grasps`` of length 1 (length 0 when there is none). ``generator``: a NumPy generator or seed.
+        Returns a ``Grasps`` of length 1 (length 0 when there is none). ``generator``: a NumPy generator or
+        seed.
         """
         if k < 1:
             raise ValueError(f"k must be >= 1, got {k}")
@@ -300,7 +323,8 @@ _FAR = 1e6  # metres: where padded ground-truth entries are parked so that no qu
 @dataclass
 class GraspTargets:
     """Per predicted contact: matched ``(B, M)`` bool; gt_index ``(B, M)`` into the padded ground truth
-    (0 where unmatched); baseline/approach ``(B, M, 3)`` unit; width ``(B, M)`` metres; distance ``(B, M)`` m."""
+    (0 where unmatched); baseline/approach ``(B, M, 3)`` unit; width ``(B, M)`` metres; distance ``(B, M)``
+    m."""
 
     matched: Tensor
     gt_index: Tensor
@@ -374,8 +398,14 @@ def match_to_ground_truth(
     nearest ground-truth contact is closer than ``radius``, "median_distance", "median_angle_deg"}``.
     """
     if len(gt_contacts) == 0 or len(grasps) == 0:
-        return {"distance": np.zeros(0), "angle_deg": np.zeros(0), "nearest": np.zeros(0, dtype=np.int64),
-                "within_radius": None, "median_distance": None, "median_angle_deg": None}  # fmt: skip
+        return {
+            "distance": np.zeros(0),
+            "angle_deg": np.zeros(0),
+            "nearest": np.zeros(0, dtype=np.int64),
+            "within_radius": None,
+            "median_distance": None,
+            "median_angle_deg": None,
+        }
     gt_c = np.asarray(gt_contacts, dtype=np.float64)
     t = lambda x: torch.as_tensor(np.asarray(x, dtype=np.float64))[None]  # noqa: E731
     q = len(gt_c)
@@ -389,8 +419,14 @@ def match_to_ground_truth(
     b = gt_baselines[nearest] / np.linalg.norm(gt_baselines[nearest], axis=1, keepdims=True)
     cos = np.clip(np.einsum("ij,ij->i", b, grasps.baselines), -1.0, 1.0)
     angle = np.degrees(np.arccos(cos))
-    return {"distance": dist, "angle_deg": angle, "nearest": nearest, "within_radius": float((dist < radius).mean()),
-            "median_distance": float(np.median(dist)), "median_angle_deg": float(np.median(angle))}  # fmt: skip
+    return {
+        "distance": dist,
+        "angle_deg": angle,
+        "nearest": nearest,
+        "within_radius": float((dist < radius).mean()),
+        "median_distance": float(np.median(dist)),
+        "median_angle_deg": float(np.median(angle)),
+    }
 
 
 def _ids(object_ids: np.ndarray | None, g: int) -> np.ndarray:

@@ -21,9 +21,10 @@ class Gripper:
     (the fingers' base; each finger's inner face sits at +-opening/2). The rest is the hand as boxes for the
     swept collision test (:mod:`vmfcontact.geometry.collision`).
 
-    Franka values (:data:`FRANKA`), measured from pybullet_data's ``franka_panda/meshes/collision/{hand,finger}.obj``
-    (the meshes that :class:`vmfcontact.sim.gripper.FrankaHand` collides with), axes mapped from that hand
-    frame (x', y' = opening, z; same origin) by x = y', y = -x'; bounds rounded outwards to 0.1 mm:
+    Franka values (:data:`FRANKA`), measured from pybullet_data's
+    ``franka_panda/meshes/collision/{hand,finger}.obj`` (the meshes that
+    :class:`vmfcontact.sim.gripper.FrankaHand` collides with), axes mapped from that hand frame
+    (x', y' = opening, z; same origin) by x = y', y = -x'; bounds rounded outwards to 0.1 mm:
 
     - finger.obj spans x' [-0.01048, 0.01049], y' [-0.00013, 0.02640], z [0.00013, 0.05385] in its link
       frame, which sits at z = ``finger_joint_z`` = 0.0584 with its inner face (y' = 0) at q = opening/2. So

@@ -49,10 +49,11 @@ class GraspObjective:
     contact is a positive for the grasp score only when its match is this close (None: every match);
     patch_radius / patch_points: the ground-truth patch for the
     reconstruction target; pretrain_steps: steps before the flow and reconstruction join.
-    mean_loss (``nll`` and ``bayes`` only): ``cosine`` (default) trains the likelihood mean mu_c with the cosine
-    loss and the concentration with the NLL / Bayesian loss of the detached mean (``checkpoint.build_model`` also
-    gives the concentration head detached features, so the encoder learns exactly what the cosine model's
-    does); ``joint`` is the paper: one loss for both. Jointly, the mean's gradient scales with kappa (which
+    mean_loss (``nll`` and ``bayes`` only): ``cosine`` (default) trains the likelihood mean mu_c with the
+    cosine loss and the concentration with the NLL / Bayesian loss of the detached mean
+    (``checkpoint.build_model`` also gives the concentration head detached features, so the encoder learns
+    exactly what the cosine model's does); ``joint`` is the paper: one loss for both. Jointly, the mean's
+    gradient scales with kappa (which
     collapses on noisy targets) and the kappa gradient reshapes the mean's features: after 60 steps on 2 fixed
     scenes the joint NLL mean is at 1 - cos = 0.67, the decoupled one at 0.14, as the cosine model's.
     """
@@ -101,7 +102,8 @@ class GraspObjective:
         )
 
     def score_target(self, t: GraspTargets) -> Tensor:
-        """Positives of the grasp score ``(B, M)`` bool: matched within ``score_radius`` (or matched at all)."""
+        """Positives of the grasp score ``(B, M)`` bool: matched within ``score_radius`` (or matched at
+        all)."""
         return t.matched if self.score_radius is None else t.matched & (t.distance <= self.score_radius)
 
     def __call__(

@@ -66,8 +66,11 @@ def _as_cloud(x: Any, name: str) -> np.ndarray:
         raise ValueError(f"{name} must be numeric, got dtype {a.dtype}")
     bad = ~np.isfinite(a).all(1)
     if bad.any():
-        raise ValueError(f"{name} has {int(bad.sum())} non-finite (NaN/inf) row(s), e.g. row {int(np.flatnonzero(bad)[0])}; "
-                         "drop them first (invalid depth pixels)")  # fmt: skip
+        raise ValueError(
+            f"{name} has {int(bad.sum())} non-finite (NaN/inf) row(s), e.g. row "
+            f"{int(np.flatnonzero(bad)[0])}; "
+            "drop them first (invalid depth pixels)"
+        )
     return a.astype(np.float64)
 
 
@@ -76,22 +79,31 @@ class GraspPredictor:
 
     Args:
         model: a ``VmfContact`` (put in eval mode here). num_points: the N the model was trained with.
-        device: torch device. normal_knn: neighbours for normal estimation. min_points: smallest cloud accepted.
+        device: torch device. normal_knn: neighbours for normal estimation. min_points: smallest cloud
+            accepted.
         min_height: metres; the model sees only points higher than this above the support plane (the table),
             as in training (``data.min_height``); None: every point.
         clearance: metres the hand travels along the approach before the grasp (the swept collision test).
         approach_candidates: with the collision test, each contact tries its best-scoring approach bins in
             turn (this many) and keeps the first whose swept hand is free.
-        collision_margin: metres the hand's boxes are grown by in the collision test (default 4 mm, the labels'
-            margin): what the camera does not see, e.g. an object's far side behind the second finger, is not
-            in the cloud. In clearing, 3 mm / 6 mm gave 86% / 94% success at 84% / 68% clearing (everyday piles).
+        collision_margin: metres the hand's boxes are grown by in the collision test (default 4 mm, the
+            labels' margin): what the camera does not see, e.g. an object's far side behind the second finger,
+            is not in the cloud. In clearing, 3 mm / 6 mm gave 86% / 94% success at 84% / 68% clearing
+            (everyday piles).
     """
 
     def __init__(
-        self, model: torch.nn.Module, num_points: int, device: str | torch.device = "cpu", normal_knn: int = 30,
-        min_points: int = 64, min_height: float | None = None, clearance: float = 0.05, approach_candidates: int = 3,
+        self,
+        model: torch.nn.Module,
+        num_points: int,
+        device: str | torch.device = "cpu",
+        normal_knn: int = 30,
+        min_points: int = 64,
+        min_height: float | None = None,
+        clearance: float = 0.05,
+        approach_candidates: int = 3,
         collision_margin: float = 0.004,
-    ) -> None:  # fmt: skip
+    ) -> None:
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
         self.num_points, self.normal_knn, self.min_points = int(num_points), int(normal_knn), int(min_points)
@@ -128,9 +140,10 @@ class GraspPredictor:
     ) -> Grasps:
         """Grasps for one cloud.
 
-        points ``(P, 3)`` m; normals ``(P, 3)`` towards the camera, or None (estimated); camera_pose ``(4, 4)``
-        camera to world when the points are in camera coordinates (normals rotate with them); viewpoint
-        ``(3,)`` the camera centre for orienting estimated normals; seed: the resampling to N points.
+        points ``(P, 3)`` m; normals ``(P, 3)`` towards the camera, or None (estimated); camera_pose
+        ``(4, 4)`` camera to world when the points are in camera coordinates (normals rotate with them);
+        viewpoint ``(3,)`` the camera centre for orienting estimated normals; seed: the resampling to N
+        points.
         table_height: the support plane's z (m) when known; None: fitted (RANSAC, ``geometry.support``).
         collision_check: drop grasps whose hand, opened to the pre-grasp width and swept in along the
         approach by ``clearance``, hits an observed point (``geometry.collision``); each contact first tries
@@ -139,8 +152,10 @@ class GraspPredictor:
         """
         pts = _as_cloud(points, "points")
         if len(pts) < self.min_points:
-            raise ValueError(f"the cloud has {len(pts)} points; at least {self.min_points} are needed "
-                             f"(the model samples {self.num_points})")  # fmt: skip
+            raise ValueError(
+                f"the cloud has {len(pts)} points; at least {self.min_points} are needed "
+                f"(the model samples {self.num_points})"
+            )
         if normals is not None:
             nrm = _as_cloud(normals, "normals")
             if nrm.shape != pts.shape:
@@ -204,8 +219,13 @@ class GraspPredictor:
         w = torch.as_tensor(grasps.widths, dtype=torch.float64)[:, None].expand(g, k)
         poses = contact_grasp_to_pose(c, b, bins.double().cpu(), w)  # (G, k, 4, 4)
         opening = grasps.widths + PREGRASP_CLEARANCE  # clipped to the hand's 8 cm by the collision test
-        hit = swept_hand_collisions(cloud, poses.reshape(-1, 4, 4).numpy(), np.repeat(opening, k),
-                                    clearance=self.clearance, margin=self.collision_margin).reshape(g, k)  # fmt: skip
+        hit = swept_hand_collisions(
+            cloud,
+            poses.reshape(-1, 4, 4).numpy(),
+            np.repeat(opening, k),
+            clearance=self.clearance,
+            margin=self.collision_margin,
+        ).reshape(g, k)
         free = ~hit
         first = np.where(free.any(1), free.argmax(1), -1)
         keep = np.flatnonzero(first >= 0)
@@ -291,8 +311,21 @@ def load_cloud(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | None, 
         raise ValueError(f"{path}: cannot read: {type(e).__name__}: {e}") from e
 
 
-_ARGS = {"ckpt", "input", "out", "render", "top", "min_score", "sort", "device", "seed", "viewpoint", "camera_pose",
-         "collision_check", "table_height"}  # fmt: skip
+_ARGS = {
+    "ckpt",
+    "input",
+    "out",
+    "render",
+    "top",
+    "min_score",
+    "sort",
+    "device",
+    "seed",
+    "viewpoint",
+    "camera_pose",
+    "collision_check",
+    "table_height",
+}
 
 
 def _read_pose(path: str) -> np.ndarray:
@@ -348,18 +381,30 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         predictor = GraspPredictor.from_checkpoint(a["ckpt"], device=device)
         if scene is not None and "table_height" not in a:
             table_height = 0.0  # a scene file's world frame has its table at z = 0
-        grasps = predictor.predict(points, normals, camera_pose=camera_pose, viewpoint=viewpoint, seed=seed,
-                                   table_height=table_height, collision_check=check == "true")  # fmt: skip
+        grasps = predictor.predict(
+            points,
+            normals,
+            camera_pose=camera_pose,
+            viewpoint=viewpoint,
+            seed=seed,
+            table_height=table_height,
+            collision_check=check == "true",
+        )
     except (OSError, ValueError) as e:
         raise SystemExit(f"[vmfcontact.predict] error: {e}") from e
     shown = grasps.threshold(min_score=min_score).ranked(sort)[:top]
-    print(f"[vmfcontact.predict] {len(points)} points -> {len(grasps)} grasps; {len(shown)} best by {sort} "
-          f"(score >= {min_score}):")  # fmt: skip
+    print(
+        f"[vmfcontact.predict] {len(points)} points -> {len(grasps)} grasps; {len(shown)} best by {sort} "
+        f"(score >= {min_score}):"
+    )
     print("  rank  score  width_mm  kappa  log_m  kappa_post  contact_m")
     for i in range(min(len(shown), 10)):
         c = shown.contacts[i]
-        print(f"  {i:4d}  {shown.scores[i]:.3f}  {1000 * shown.widths[i]:8.1f}  {shown.kappa[i]:5.1f}  "
-              f"{shown.log_evidence[i]:5.1f}  {shown.posterior_kappa[i]:10.1f}  ({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f})")  # fmt: skip
+        print(
+            f"  {i:4d}  {shown.scores[i]:.3f}  {1000 * shown.widths[i]:8.1f}  {shown.kappa[i]:5.1f}  "
+            f"{shown.log_evidence[i]:5.1f}  {shown.posterior_kappa[i]:10.1f}  "
+            f"({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f})"
+        )
     summary: dict[str, Any] = {"num_points": len(points), "num_grasps": len(grasps), "shown": len(shown)}
     if scene is not None:
         m = match_to_ground_truth(shown, scene.grasp_contacts, scene.grasp_baselines)
@@ -367,9 +412,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         if m["median_distance"] is None:
             print("  ground truth: the scene has no grasps to compare with")
         else:
-            print(f"  nearest ground-truth grasp of the {len(shown)} shown: median distance "
-                  f"{1000 * m['median_distance']:.1f} mm, median baseline error {m['median_angle_deg']:.1f} deg, "
-                  f"{100 * m['within_radius']:.0f}% within 2 cm")  # fmt: skip
+            print(
+                f"  nearest ground-truth grasp of the {len(shown)} shown: median distance "
+                f"{1000 * m['median_distance']:.1f} mm, median baseline error "
+                f"{m['median_angle_deg']:.1f} deg, "
+                f"{100 * m['within_radius']:.0f}% within 2 cm"
+            )
     try:  # the picture first: the grasps file is written only when everything else worked
         if "render" in a:
             from vmfcontact.viz import render_grasps

@@ -160,7 +160,8 @@ def _num(v: Any) -> float | None:
 
 
 def read_run(d: str | Path) -> RunRow:
-    """Read one run directory: eval.json if there, else metrics.json; failed (``error`` set) when neither is readable."""
+    """Read one run directory: eval.json if there, else metrics.json; failed (``error`` set) when neither is
+    readable."""
     d = Path(d)
     row = RunRow(d)
     row.encoder, row.loss, row.recon = _cell_from_config(d)
@@ -189,9 +190,9 @@ def read_run(d: str | Path) -> RunRow:
 
 
 def _sort_key(cell: tuple[str | None, bool | None, str | None]) -> tuple:
-    e, r, l = cell
+    e, r, loss = cell
     rank = lambda x, xs: (xs.index(x), "") if x in xs else (len(xs), str(x))  # noqa: E731
-    return (rank(e, ENCODERS), rank(r, RECONS), rank(l, LOSSES))
+    return (rank(e, ENCODERS), rank(r, RECONS), rank(loss, LOSSES))
 
 
 def _fmt(v: float | None, digits: int) -> str:
@@ -211,7 +212,9 @@ def build_table(runs_dir: str | Path) -> dict[str, Any]:
             superseded.append(by_cell[r.cell])
         by_cell[r.cell] = r  # the newest run of a cell wins
     cells = sorted(by_cell, key=_sort_key)
-    missing = [(e, rc, l) for e in ENCODERS for rc in RECONS for l in LOSSES if (e, rc, l) not in by_cell]
+    missing = [
+        (e, rc, loss) for e in ENCODERS for rc in RECONS for loss in LOSSES if (e, rc, loss) not in by_cell
+    ]
 
     def value(r: RunRow, c: Column) -> float | None:
         return r.values.get(c.key) if r.loss in c.applies_to else None
@@ -233,17 +236,29 @@ def build_table(runs_dir: str | Path) -> dict[str, Any]:
         "run",
     ]
     out_rows = []
-    for i, cell in enumerate(cells):
+    for _, cell in enumerate(cells):
         r = by_cell[cell]
         ours = [NA if r.loss not in c.applies_to else _fmt(r.values.get(c.key), c.digits) for c in COLUMNS]
         paper = PAPER_TABLE_I.get(cell)
-        theirs = [NA if paper is not None and paper[k] is None else ("" if paper is None else _fmt(paper[k], c.digits))
-                  for k, c in enumerate(COLUMNS[:5])]  # fmt: skip
+        theirs = [
+            NA
+            if paper is not None and paper[k] is None
+            else ("" if paper is None else _fmt(paper[k], c.digits))
+            for k, c in enumerate(COLUMNS[:5])
+        ]
         out_rows.append(
             [str(r.encoder), str(r.loss), str(r.recon).lower(), *ours, *theirs, str(r.source), str(r.path)]
         )
-    return {"header": header, "rows": out_rows, "best": best, "failed": failed, "superseded": superseded,
-            "missing": missing, "num_runs": len(rows), "runs_dir": str(runs_dir)}  # fmt: skip
+    return {
+        "header": header,
+        "rows": out_rows,
+        "best": best,
+        "failed": failed,
+        "superseded": superseded,
+        "missing": missing,
+        "num_runs": len(rows),
+        "runs_dir": str(runs_dir),
+    }
 
 
 def _marked(t: dict[str, Any], mark) -> list[list[str]]:
@@ -256,18 +271,25 @@ def _marked(t: dict[str, Any], mark) -> list[list[str]]:
 
 def to_markdown(t: dict[str, Any]) -> str:
     """The table (best per column in bold) and the lists of failed, missing and superseded runs."""
-    lines = [f"# Table I from {t['runs_dir']} ({t['num_runs']} run directories)", "",
-             "| " + " | ".join(t["header"]) + " |", "|" + "---|" * len(t["header"])]  # fmt: skip
+    lines = [
+        f"# Table I from {t['runs_dir']} ({t['num_runs']} run directories)",
+        "",
+        "| " + " | ".join(t["header"]) + " |",
+        "|" + "---|" * len(t["header"]),
+    ]
     lines += ["| " + " | ".join(r) + " |" for r in _marked(t, lambda v: f"**{v}**")]
-    lines += ["", f"`/` = not applicable to the loss, `{MISSING}` = missing in the run's files; best of ours in bold. "
-              "AUSC/AUSE in degrees (angular error of the predicted baseline), test split; OOD columns by the "
-              "epistemic score -log evidence (eval.json only). `paper` = the paper's Table I."]  # fmt: skip
+    lines += [
+        "",
+        f"`/` = not applicable to the loss, `{MISSING}` = missing in the run's files; best of ours in bold. "
+        "AUSC/AUSE in degrees (angular error of the predicted baseline), test split; OOD columns by the "
+        "epistemic score -log evidence (eval.json only). `paper` = the paper's Table I.",
+    ]
     lines += ["", f"## Failed runs ({len(t['failed'])})"] + [f"- {r.path}: {r.error}" for r in t["failed"]]
     lines += [
         "",
         f"## Missing grid cells ({len(t['missing'])} of {len(ENCODERS) * len(LOSSES) * len(RECONS)})",
     ]
-    lines += [f"- {e} loss={l} recon={str(rc).lower()}" for e, rc, l in t["missing"]]
+    lines += [f"- {e} loss={loss} recon={str(rc).lower()}" for e, rc, loss in t["missing"]]
     if t["superseded"]:
         lines += [
             "",
@@ -278,7 +300,8 @@ def to_markdown(t: dict[str, Any]) -> str:
 
 
 def to_csv(t: dict[str, Any]) -> str:
-    """One line per run (best values with a ``*`` suffix), then failed and missing rows; a ``status`` column."""
+    """One line per run (best values with a ``*`` suffix), then failed and missing rows; a ``status``
+    column."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["status", *t["header"]])
@@ -288,8 +311,8 @@ def to_csv(t: dict[str, Any]) -> str:
     for r in t["failed"]:
         recon = "" if r.recon is None else str(r.recon).lower()
         w.writerow(["failed", str(r.encoder or ""), str(r.loss or ""), recon, *empty, r.error, str(r.path)])
-    for e, rc, l in t["missing"]:
-        w.writerow(["missing", e, l, str(rc).lower(), *empty, "", ""])
+    for e, rc, loss in t["missing"]:
+        w.writerow(["missing", e, loss, str(rc).lower(), *empty, "", ""])
     return buf.getvalue()
 
 
@@ -308,8 +331,12 @@ def write_table(runs_dir: str | Path, out: str | Path | None = None) -> tuple[st
 
 def main(argv: list[str] | None = None) -> str:
     """CLI: ``python -m vmfcontact.table runs_dir=DIR [out=DIR]``; prints the Markdown."""
-    args = parse_key_values(sys.argv[1:] if argv is None else argv, ("runs_dir", "out"), ("runs_dir",),
-                            "python -m vmfcontact.table runs_dir=DIR [out=DIR]")  # fmt: skip
+    args = parse_key_values(
+        sys.argv[1:] if argv is None else argv,
+        ("runs_dir", "out"),
+        ("runs_dir",),
+        "python -m vmfcontact.table runs_dir=DIR [out=DIR]",
+    )
     try:
         if "out" in args:
             out = Path(args["out"])

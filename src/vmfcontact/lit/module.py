@@ -64,7 +64,8 @@ class EvalMetrics(torch.nn.Module):
         self.log_evidence = MeanMetric(**kw) if with_flow else None
 
     def update(self, out: GraspOutput, targets: Any, positives: Tensor | None = None) -> None:
-        """positives ``(B, N')``: the grasp score's targets (``GraspObjective.score_target``; default: matched)."""
+        """positives ``(B, N')``: the grasp score's targets (``GraspObjective.score_target``; default:
+        matched)."""
         m = targets.matched
         pos = m if positives is None else positives
         self.score_ap.update(out.score.flatten(), pos.flatten().long())
@@ -96,7 +97,8 @@ class EvalMetrics(torch.nn.Module):
                 ("width_mae", self.width_mae),
             ):
                 vals[name] = float(metric.compute())  # NaN (0 / 0) when no rank had a matched contact
-            # AP is undefined without a positive (matched) contact; one_minus_cos is updated exactly when there is one
+            # AP is undefined without a positive (matched) contact; one_minus_cos is updated exactly when
+            # there is one
             ap = float(self.score_ap.compute())
             vals["score_ap"] = math.nan if math.isnan(vals["one_minus_cos"]) else ap
             if self.log_evidence is not None:
@@ -203,8 +205,9 @@ class VmfContactModule(L.LightningModule):
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         self._resume_rng = checkpoint.get("vmfcontact_rng")
 
-    # evaluation (validation, test, the sanity check) draws from a fixed seed and leaves training's RNG untouched,
-    # so evaluating does not change the training that follows and a resumed run matches an uninterrupted one
+    # evaluation (validation, test, the sanity check) draws from a fixed seed and leaves training's RNG
+    # untouched, so evaluating does not change the training that follows and a resumed run matches an
+    # uninterrupted one
     EVAL_SEED = 12345
 
     def _fork_rng(self) -> None:
@@ -239,7 +242,8 @@ class VmfContactModule(L.LightningModule):
             where = f" on this rank ({bad})" if bad else " on another DDP rank"
             raise FloatingPointError(
                 f"non-finite training loss at step {self.global_step} (batch {batch_idx}){where}. "
-                "Check the input clouds for NaN/inf and lower the learning rate; nothing was applied from this batch."
+                "Check the input clouds for NaN/inf and lower the learning rate; nothing was applied from "
+                "this batch."
             )
         bs = batch["points"].shape[0]
         self.log("train/loss", loss, prog_bar=True, batch_size=bs)
@@ -247,8 +251,9 @@ class VmfContactModule(L.LightningModule):
             self.log(f"train/{k}", v, batch_size=bs)
         return loss
 
-    # consecutive steps GradScaler (16-mixed) may skip for non-finite gradients before the run is declared diverged:
-    # each skip halves the loss scale, so 30 skips take the default 2**16 to 2**-14 (an overflow is then not the cause)
+    # consecutive steps GradScaler (16-mixed) may skip for non-finite gradients before the run is declared
+    # diverged: each skip halves the loss scale, so 30 skips take the default 2**16 to 2**-14 (an overflow is
+    # then not the cause)
     MAX_SCALER_SKIPS = 30
 
     def _grad_scaler(self) -> Any:
@@ -270,7 +275,8 @@ class VmfContactModule(L.LightningModule):
         grads = [p.grad for p in self.parameters() if p.grad is not None]
         if not grads or bool(torch.isfinite(torch.stack(torch._foreach_norm(grads, 1.0))).all()):
             self._scaler_skips = 0
-            return  # one fused test; an L1 norm overflowing on finite entries falls through to the exact test below
+            # one fused test; an L1 norm overflowing on finite entries falls through to the exact test below
+            return
         bad = [
             n for n, p in self.named_parameters() if p.grad is not None and not torch.isfinite(p.grad).all()
         ]
@@ -283,13 +289,14 @@ class VmfContactModule(L.LightningModule):
             if self._scaler_skips <= self.MAX_SCALER_SKIPS:
                 return  # GradScaler.step skips this update (its found-inf check) and lowers the scale
             raise FloatingPointError(
-                f"non-finite gradients in {self._scaler_skips} consecutive steps up to step {self.global_step} under "
-                f"16-mixed (loss scale now {scaler.get_scale():.3g}), e.g. in {bad[:3]}; lower the learning rate or use "
-                "trainer.precision=bf16-mixed or 32-true."
+                f"non-finite gradients in {self._scaler_skips} consecutive steps up to step "
+                f"{self.global_step} under 16-mixed (loss scale now {scaler.get_scale():.3g}), e.g. in "
+                f"{bad[:3]}; lower the learning rate or use trainer.precision=bf16-mixed or 32-true."
             )
         raise FloatingPointError(
             f"non-finite gradients at step {self.global_step} in {len(bad)} parameter(s), e.g. {bad[:3]}; "
-            "the update was not applied. Lower the learning rate (optim.lr / optim.flow_lr) or check the inputs."
+            "the update was not applied. Lower the learning rate (optim.lr / optim.flow_lr) or check the "
+            "inputs."
         )
 
     def on_train_start(self) -> None:
@@ -299,7 +306,8 @@ class VmfContactModule(L.LightningModule):
             self._resume_rng = None
 
     def optimizer_step(self, *args: Any, **kwargs: Any) -> None:
-        """The optimiser step, then the flow's Lipschitz power iterations (before any checkpoint of this step)."""
+        """The optimiser step, then the flow's Lipschitz power iterations (before any checkpoint of this
+        step)."""
         super().optimizer_step(*args, **kwargs)
         if self.model.flow is not None:
             self.model.flow.update_lipschitz(self.lipschitz_iterations)
@@ -321,7 +329,8 @@ class VmfContactModule(L.LightningModule):
     # --------------------------------------------------------------------------------- evaluation
     def _eval_step(self, split: str, batch: dict[str, Tensor]) -> GraspOutput:
         loss, _, out, targets = self.step_loss(batch)
-        # synchronised: the plateau scheduler monitors val/loss, and every rank must step its learning rate alike
+        # synchronised: the plateau scheduler monitors val/loss, and every rank must step its learning rate
+        # alike
         self.log(
             f"{split}/loss",
             loss,

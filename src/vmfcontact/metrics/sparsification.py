@@ -41,7 +41,8 @@ __all__ = [
 
 
 def default_fractions(num: int = 20, stop: float = 1.0) -> Tensor:
-    """``num`` fractions ``0, stop/num, ..., stop (num-1)/num`` (the authors' 0, 0.05, ..., 0.95 by default)."""
+    """``num`` fractions ``0, stop/num, ..., stop (num-1)/num`` (the authors' 0, 0.05, ..., 0.95 by
+    default)."""
     return torch.arange(num, dtype=torch.float64) * (stop / num)
 
 
@@ -89,8 +90,15 @@ def sparsification(
     n = e.numel()
     if n == 0:
         nan = torch.full_like(f, math.nan)
-        return {"ausc": nan[0], "ause": nan[0], "ausc_random": nan[0], "gap_closed": nan[0], "fractions": f,
-                "curve": nan, "oracle": nan.clone()}  # fmt: skip
+        return {
+            "ausc": nan[0],
+            "ause": nan[0],
+            "ausc_random": nan[0],
+            "gap_closed": nan[0],
+            "fractions": f,
+            "curve": nan,
+            "oracle": nan.clone(),
+        }
     f = f.to(e.device)
     n_keep = n - torch.floor(f * n + 1e-9).long()
     order = torch.argsort(u, stable=True)
@@ -151,7 +159,8 @@ class Sparsification(Metric):
         """Add samples: error and uncertainty, 1-D tensors of equal length."""
         if error.ndim != 1 or uncertainty.ndim != 1 or error.shape != uncertainty.shape:
             raise ValueError(
-                f"error and uncertainty must be 1-D of equal length, got {tuple(error.shape)} and {tuple(uncertainty.shape)}"
+                f"error and uncertainty must be 1-D of equal length, got {tuple(error.shape)} and "
+                f"{tuple(uncertainty.shape)}"
             )
         error, uncertainty = error.detach(), uncertainty.detach()
         ok = torch.isfinite(error) & torch.isfinite(uncertainty)

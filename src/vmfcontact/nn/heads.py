@@ -45,10 +45,12 @@ class ContactHeads(nn.Module):
     Args:
         in_dim: feature size C. hidden_dim: width of each head's hidden layer.
         num_bins: approach bins T. max_width: metres (default: the Franka hand's opening).
-        kappa_range: bounds of the concentration; parametrised in log space, starting near their geometric mean.
+        kappa_range: bounds of the concentration; parametrised in log space, starting near their geometric
+            mean.
         max_offset: metres; ``0`` disables the contact-offset head.
         detach_concentration: the concentration head sees detached features, so its loss (NLL / Bayesian)
-            shapes neither the mean nor the encoder (set by ``checkpoint.build_model`` from ``loss.mean_loss``).
+            shapes neither the mean nor the encoder (set by ``checkpoint.build_model`` from
+            ``loss.mean_loss``).
     """
 
     def __init__(

@@ -15,8 +15,8 @@ Pipeline (``pipeline.generate_scene``; CLI ``python -m vmfcontact.generate``):
 5. ``vmfcontact.data.scene`` -- the versioned, atomically written ``.npz`` scene file.
 
 Benchmark: ``clearing`` -- VGN's bin-clearing protocol with the free-floating hand (``gripper``): rounds of
-piles, one noisy view per attempt, any ``GraspPolicy`` (the model, oracle and random ones live with the clearing
-application, ``vmfcontact.clear``; CLI ``python -m vmfcontact.clear``).
+piles, one noisy view per attempt, any ``GraspPolicy`` (the model, oracle and random ones live with the
+clearing application, ``vmfcontact.clear``; CLI ``python -m vmfcontact.clear``).
 
 Frames and units: world z up, metres; workspace ``[0, 0.3]^3`` with the floor at z = 0; camera poses
 camera-to-world with OpenCV axes. Scene i depends only on ``SeedSequence([seed, i])``.

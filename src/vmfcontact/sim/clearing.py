@@ -80,8 +80,8 @@ class Observation:
 
 
 class GraspPolicy(Protocol):
-    """``propose(observation, rng) -> Grasps`` (:class:`vmfcontact.grasp.Grasps`) of length 1, or None when it has
-    no grasp to offer."""
+    """``propose(observation, rng) -> Grasps`` (:class:`vmfcontact.grasp.Grasps`) of length 1, or None when it
+    has no grasp to offer."""
 
     name: str
 

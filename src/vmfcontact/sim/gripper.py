@@ -48,9 +48,16 @@ class FrankaHand:
         vis = [-1, -1, -1]
         if visual:
             grey = [0.55, 0.55, 0.6, 1.0]
-            vis = [p.createVisualShape(p.GEOM_MESH, fileName=str(d / name), rgbaColor=grey, physicsClientId=cid,
-                                       visualFrameOrientation=p.getQuaternionFromEuler([0, 0, yaw]))
-                   for name, yaw in (("hand.obj", 0), ("finger.obj", 0), ("finger.obj", np.pi))]  # fmt: skip
+            vis = [
+                p.createVisualShape(
+                    p.GEOM_MESH,
+                    fileName=str(d / name),
+                    rgbaColor=grey,
+                    physicsClientId=cid,
+                    visualFrameOrientation=p.getQuaternionFromEuler([0, 0, yaw]),
+                )
+                for name, yaw in (("hand.obj", 0), ("finger.obj", 0), ("finger.obj", np.pi))
+            ]
         self.body = p.createMultiBody(
             baseMass=0.81 if dynamic else 0.0,
             baseCollisionShapeIndex=hand,
@@ -97,7 +104,8 @@ class FrankaHand:
         )
 
     def overlapping(self, candidates: set[int], margin: float = 0.0) -> list[int]:
-        """The bodies in ``candidates`` whose AABB overlaps the hand's grown by ``margin`` m (a cheap broad phase)."""
+        """The bodies in ``candidates`` whose AABB overlaps the hand's grown by ``margin`` m (a cheap broad
+        phase)."""
         lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
         for j in (-1, 0, 1):
             a, b = p.getAABB(self.body, j, physicsClientId=self.cid)

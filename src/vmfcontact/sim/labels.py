@@ -60,7 +60,8 @@ def antipodal_pairs(
     scene: SimScene, k: int, cfg: LabelConfig, rng: np.random.Generator
 ) -> dict[str, np.ndarray]:
     """Antipodal contact pairs on object k, world frame: ``c1, c2, b (n,3)`` (b from c1 to c2),
-    ``w, score (n,)``: every pair found among ``cfg.candidates_per_object`` surface samples, in random order."""
+    ``w, score (n,)``: every pair found among ``cfg.candidates_per_object`` surface samples, in random
+    order."""
     mesh = scene.mesh(k)
     pts, nrm = sample_surface(mesh, cfg.candidates_per_object, rng)
     m = len(pts)

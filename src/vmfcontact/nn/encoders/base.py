@@ -73,7 +73,8 @@ class LinearBNAct(nn.Module):
         feature part applied at the N points before the gather (not at every one of the ``M * k`` grouped
         copies), its offset part to ``dp``. Same result within float rounding.
 
-        dp ``(B, M, k, 3)`` (normalised offsets), features ``(B, N, C)``, index ``(B, M, k)`` -> ``(B, M, k, C_out)``.
+        dp ``(B, M, k, 3)`` (normalised offsets), features ``(B, N, C)``, index ``(B, M, k)`` ->
+        ``(B, M, k, C_out)``.
         """
         w, b, fold = self._weights()
         y = gather_points(F.linear(features, w[:, 3:]), index) + F.linear(dp, w[:, :3], b)
