@@ -93,9 +93,8 @@ def evaluate_split(
     a flow).
     """
     with_flow = model.flow is not None
-    metrics = EvalMetrics(
-        with_flow, None, sync=False
-    )  # this process's data only, also under a DDP process group
+    # this process's data only, also under a DDP process group
+    metrics = EvalMetrics(with_flow, None, sync=False)
     scores = ContactScores()
     num_matched = 0
     for batch in loader:
@@ -246,9 +245,8 @@ def evaluate(
     scores: dict[str, ContactScores] = {}
     vals_by: dict[str, dict[str, Any]] = {}
     for split, files in sets.items():
-        torch.manual_seed(
-            seed
-        )  # the point subsets of each cloud: a set's numbers do not depend on the others
+        # the point subsets of each cloud: a set's numbers do not depend on the others
+        torch.manual_seed(seed)
         vals_by[split], curves, scores[split] = evaluate_split(model, objective, _loader(files, data_cfg, bs))
         if curves and len(curves["al"]["curve"]) and not torch.isnan(curves["al"]["curve"]).all():
             tag = "ood" if split == (names[0] if names else None) else split

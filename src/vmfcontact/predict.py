@@ -53,9 +53,8 @@ from vmfcontact.grasp import RANKINGS, Grasps, contact_grasp_to_pose, match_to_g
 __all__ = ["Grasps", "GraspPredictor", "load_cloud", "match_to_ground_truth", "main", "CLOUD_EXTENSIONS"]
 
 CLOUD_EXTENSIONS = (".ply", ".pcd", ".npy", ".npz")
-PREGRASP_CLEARANCE = (
-    0.02  # m: the hand opens to width + this (clipped to the hand's opening) before closing, as in clearing
-)
+# m: the hand opens to width + this (clipped to the hand's opening) before closing, as in clearing
+PREGRASP_CLEARANCE = 0.02
 
 
 def _as_cloud(x: Any, name: str) -> np.ndarray:

@@ -360,9 +360,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     )
     # the evaluation metrics are pooled over DDP ranks by torchmetrics before they are logged
     warnings.filterwarnings("ignore", message=r"It is recommended to use `self.log\('(val|test|ood)/")
-    if (
-        getattr(datamodule, "sample_seed", None) is not None
-    ):  # ResumableSampler resumes mid-epoch (Lightning can't tell)
+    # ResumableSampler resumes mid-epoch (Lightning can't tell)
+    if getattr(datamodule, "sample_seed", None) is not None:
         warnings.filterwarnings(
             "ignore", message="You're resuming from a checkpoint that ended before the epoch ended"
         )

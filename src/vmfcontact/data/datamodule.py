@@ -314,9 +314,8 @@ class SceneDataset(Dataset):
             i = int(key)
             words = [i]
         if self.seed is None:
-            return i, np.random.default_rng(
-                int(torch.randint(0, 2**62, ()).item())
-            )  # follows torch/Lightning seeding
+            # follows torch/Lightning seeding
+            return i, np.random.default_rng(int(torch.randint(0, 2**62, ()).item()))
         return i, np.random.default_rng([self.seed, *words])
 
     def __getitem__(self, key: int | tuple[int, int]) -> dict[str, Tensor]:

@@ -106,9 +106,8 @@ class EvalMetrics(torch.nn.Module):
             for k in self.kinds:
                 r = self.sparsification[k].compute()
                 vals[f"ausc_{k}"], vals[f"ause_{k}"] = float(r["ausc"]), float(r["ause"])
-                vals[f"gap_{k}"] = float(
-                    r["gap_closed"]
-                )  # part of the random-to-oracle gap the ranking closes
+                # the part of the random-to-oracle gap the ranking closes
+                vals[f"gap_{k}"] = float(r["gap_closed"])
                 curves[k] = r
         return vals, curves
 
@@ -163,9 +162,8 @@ class VmfContactModule(L.LightningModule):
         self.run_config: dict | None = None  # the composed Hydra config, stored in checkpoints
         self.start_step = 0  # the step training (re)started from
         self._eval_rng: dict[str, Any] | None = None  # training's RNG states while evaluating
-        self._resume_rng: dict[str, Any] | None = (
-            None  # RNG states of a loaded checkpoint, applied at train start
-        )
+        # RNG states of a loaded checkpoint, applied at train start
+        self._resume_rng: dict[str, Any] | None = None
         self._pending_plots: list[tuple[dict, Path, str]] = []  # validation PNGs, written at the end of fit
         self._scaler_skips = 0  # consecutive GradScaler overflow steps (16-mixed)
         self.save_hyperparameters(ignore=["model", "objective"])
@@ -235,9 +233,8 @@ class VmfContactModule(L.LightningModule):
     # ----------------------------------------------------------------------------------- training
     def training_step(self, batch: dict[str, Tensor], batch_idx: int) -> Tensor:
         loss, parts, _, _ = self.step_loss(batch)
-        if all_ranks_any(
-            ~torch.isfinite(loss)
-        ):  # every rank raises together (none waits in backward's all-reduce)
+        # every rank raises together (none waits in backward's all-reduce)
+        if all_ranks_any(~torch.isfinite(loss)):
             bad = [k for k, v in parts.items() if not torch.isfinite(v)]
             where = f" on this rank ({bad})" if bad else " on another DDP rank"
             raise FloatingPointError(
@@ -385,9 +382,7 @@ class VmfContactModule(L.LightningModule):
     def _log_pictures(self, curves: dict[str, dict[str, Tensor]]) -> None:
         if not curves or not len(curves["al"]["curve"]) or torch.isnan(curves["al"]["curve"]).all():
             return
-        if (
-            not self.trainer.is_global_zero
-        ):  # one writer per file; the pooled curves are the same on every rank
+        if not self.trainer.is_global_zero:  # one writer per file; the pooled curves are alike on every rank
             return
         out_dir = Path(self.plot_dir or (self.trainer.log_dir or "."))
         path = out_dir / "plots" / f"sparsification_step{self.global_step:07d}.png"

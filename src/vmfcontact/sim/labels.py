@@ -37,9 +37,8 @@ from .scene import SimScene
 class LabelConfig:
     """Grasp sampler options (lengths in metres, angles in radians)."""
 
-    pairs_per_object: int = (
-        32  # antipodal pairs kept per object with >= 1 collision-free approach (after the check)
-    )
+    # antipodal pairs kept per object with >= 1 collision-free approach (after the check)
+    pairs_per_object: int = 32
     candidates_per_object: int = 256  # surface samples tried per object
     num_approaches: int = 12  # rotations about the baseline over 0-180 deg
     max_tilt: float = float(np.pi / 16)
@@ -47,12 +46,10 @@ class LabelConfig:
     min_width: float = 0.002
     max_width: float = FRANKA.max_width
     pregrasp_clearance: float = 0.02  # pre-grasp opening = min(width + clearance, max_width)
-    collision_margin: float = (
-        0.004  # the open hand keeps this far from everything (robust to a few mm of error)
-    )
-    approach_clearance: float = (
-        0.05  # the way in is checked too: the hand from this far back along the approach
-    )
+    # the open hand keeps this far from everything (robust to a few mm of error)
+    collision_margin: float = 0.004
+    # the way in is checked too: the hand from this far back along the approach
+    approach_clearance: float = 0.05
     gt_points: int = 20000  # ground-truth surface samples per scene (area-weighted over objects)
 
 

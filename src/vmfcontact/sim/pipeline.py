@@ -35,9 +35,8 @@ class GenConfig:
     max_points: int | None = 20000  # random subset of the cropped cloud; None keeps all
     keep_background: bool = True  # keep floor points (point_object_ids = -1)
     normal_knn: int = 30
-    depth_correction: bool = (
-        True  # undo the view's depth scale from the fitted table plane (true height z = 0)
-    )
+    # undo the view's depth scale from the fitted table plane (true height z = 0)
+    depth_correction: bool = True
 
     @staticmethod
     def from_dict(d: Mapping[str, Any]) -> GenConfig:
