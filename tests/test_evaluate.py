@@ -154,6 +154,14 @@ def test_log_evidence_range_reclamps_the_evidence(runs, tmp_path):
         evaluate(run_dir=runs["cosine"], out=tmp_path / "d.json", log_evidence_range=(-30.0, 40.0))
 
 
+def test_evaluation_prints_its_progress(runs, tmp_path, capsys):
+    """A status line per set as it goes; the last one counts every scene of the set."""
+    res = evaluate(run_dir=runs["bayes"], out=tmp_path / "p.json", batch_size=1)
+    lines = [x for x in capsys.readouterr().out.splitlines() if x.startswith("[vmfcontact.evaluate] test:")]
+    assert lines
+    assert f" {res['test']['num_scenes']}/{res['test']['num_scenes']} scenes" in lines[-1]
+
+
 def test_bad_inputs_name_the_path(runs, tmp_path):
     missing = tmp_path / "nope" / "last.ckpt"
     with pytest.raises(FileNotFoundError, match=str(missing)):

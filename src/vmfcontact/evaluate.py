@@ -35,6 +35,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -83,9 +84,10 @@ def _finite_or_none(v: Any) -> Any:
 
 @torch.no_grad()
 def evaluate_split(
-    model: VmfContact, objective: GraspObjective, loader: DataLoader
+    model: VmfContact, objective: GraspObjective, loader: DataLoader, progress: str | None = None
 ) -> tuple[dict[str, float | None], dict[str, dict[str, Tensor]], ContactScores]:
-    """Metrics of one set of scenes.
+    """Metrics of one set of scenes; with ``progress`` (the set's name) a status line every ~10% of the
+    batches (``[vmfcontact.evaluate] test: 12/24 scenes, 3.1 s``).
 
     Returns (metrics by :data:`METRIC_KEYS` plus ``num_scenes`` and ``num_matched``; None where undefined,
     e.g. errors and ``score_ap`` without matched contacts; sparsification curves by kind; the
@@ -97,7 +99,9 @@ def evaluate_split(
     metrics = EvalMetrics(with_flow, None, sync=False)
     scores = ContactScores()
     num_matched = 0
-    for batch in loader:
+    start, num_batches = time.monotonic(), len(loader)
+    every = max(1, num_batches // 10)
+    for i, batch in enumerate(loader, 1):
         out = model(batch["points"], batch["normals"], use_folding=False)
         t = objective.targets(out, batch)
         metrics.update(out, t, objective.score_target(t))
@@ -106,6 +110,12 @@ def evaluate_split(
         scores.add(
             {n: OOD_SCORES[n](out) for n in names}, torch.gather(batch["point_object_ids"], 1, out.index)
         )
+        if progress is not None and (i % every == 0 or i == num_batches):
+            print(
+                f"[vmfcontact.evaluate] {progress}: {scores.num_scenes}/{len(loader.dataset)} scenes, "
+                f"{time.monotonic() - start:.1f} s",
+                flush=True,
+            )
     vals, curves = metrics.compute()
     res: dict[str, float | None] = {k: _finite_or_none(vals.get(k)) for k in METRIC_KEYS}
     res["num_scenes"], res["num_matched"] = scores.num_scenes, num_matched
@@ -247,7 +257,9 @@ def evaluate(
     for split, files in sets.items():
         # the point subsets of each cloud: a set's numbers do not depend on the others
         torch.manual_seed(seed)
-        vals_by[split], curves, scores[split] = evaluate_split(model, objective, _loader(files, data_cfg, bs))
+        vals_by[split], curves, scores[split] = evaluate_split(
+            model, objective, _loader(files, data_cfg, bs), progress=split
+        )
         if curves and len(curves["al"]["curve"]) and not torch.isnan(curves["al"]["curve"]).all():
             tag = "ood" if split == (names[0] if names else None) else split
             png = out_path.parent / f"sparsification_{tag}.png"
