@@ -41,8 +41,9 @@ def atomic_path(path: str | os.PathLike, suffix: str = "", hidden: bool = False)
 
 
 @contextmanager
-def atomic_open(path: str | os.PathLike, mode: str = "wb", hidden: bool = False, fsync: bool = True,
-                **kwargs: Any) -> Iterator[IO]:  # fmt: skip
+def atomic_open(
+    path: str | os.PathLike, mode: str = "wb", hidden: bool = False, fsync: bool = True, **kwargs: Any
+) -> Iterator[IO]:
     """``open(tmp, mode)`` for :func:`atomic_path`'s temporary file; flushed (and fsynced, so that a crash
     after the rename cannot leave an empty file) before the rename. kwargs: ``open``'s (e.g. encoding)."""
     with atomic_path(path, hidden=hidden) as tmp:

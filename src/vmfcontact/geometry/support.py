@@ -28,9 +28,14 @@ class Plane:
 
 
 def fit_support_plane(
-    points: np.ndarray, up: np.ndarray | None = None, threshold: float = 0.004, max_points: int = 20000,
-    iterations: int = 256, seed: int = 0, max_tilt_deg: float = 30.0,
-) -> Plane | None:  # fmt: skip
+    points: np.ndarray,
+    up: np.ndarray | None = None,
+    threshold: float = 0.004,
+    max_points: int = 20000,
+    iterations: int = 256,
+    seed: int = 0,
+    max_tilt_deg: float = 30.0,
+) -> Plane | None:
     """The dominant plane of a cloud ``(P, 3)`` m (RANSAC, then a least-squares refit on its inliers) as the
     support plane, or None.
 
