@@ -13,7 +13,7 @@ from vmfcontact.data.scene import load_scene
 from vmfcontact.geometry.normals import estimate_normals
 from vmfcontact.grasp import Grasps, match_to_ground_truth, pose_to_contact_grasp
 from vmfcontact.predict import GraspPredictor, load_cloud, main
-from vmfcontact.viz import FINGER_BASE, FINGER_TIP, gripper_outline
+from vmfcontact.viz import FINGER_BASE, FINGER_TIP, gripper_outline, view_box
 
 
 @pytest.fixture(scope="module")
@@ -215,6 +215,23 @@ def test_gripper_outline_puts_the_contacts_on_the_fingers():
     # the contact lies on the first finger segment, at FRANKA.depth between its base and its tip
     s = (0.1034 - FINGER_BASE) / (FINGER_TIP - FINGER_BASE)
     np.testing.assert_allclose(base_l + s * (tip_l - base_l), g.contacts[0], atol=1e-9)
+
+
+def test_view_box_zooms_on_the_contacts_within_the_cloud():
+    """The drawn region: the contacts' box grown by the margin, clipped to the cloud; the cloud without
+    contacts. A 1 m table with objects in a 10 cm patch is drawn as that patch plus the margin."""
+    rng = np.random.default_rng(0)
+    table = np.c_[rng.uniform(0, 1, (2000, 2)), np.zeros(2000)]
+    contacts = np.array([[0.40, 0.40, 0.02], [0.50, 0.45, 0.08]])
+    lo, hi = view_box(table, contacts, margin=0.05)
+    np.testing.assert_allclose(lo, [0.35, 0.35, 0.0])  # z clipped to the cloud (the table)
+    np.testing.assert_allclose(hi, [0.55, 0.50, 0.0])
+    lo, hi = view_box(np.r_[table, contacts], contacts, margin=0.05)
+    np.testing.assert_allclose(hi, [0.55, 0.50, 0.08])  # the cloud reaches the top contact
+    for empty in (None, np.zeros((0, 3))):
+        lo, hi = view_box(table, empty)
+        np.testing.assert_allclose(lo, table.min(0))
+        np.testing.assert_allclose(hi, table.max(0))
 
 
 def test_cloud_files_round_trip(tmp_path, scene):

@@ -12,7 +12,7 @@ import numpy as np
 from vmfcontact.grasp import FRANKA, Grasps
 from vmfcontact.io import atomic_path
 
-__all__ = ["gripper_outline", "render_grasps"]
+__all__ = ["gripper_outline", "render_grasps", "view_box"]
 
 FINGER_BASE = FRANKA.finger_joint_z  # m along the approach from the hand origin (Franka hand)
 FINGER_TIP = FRANKA.finger_z[1]  # beyond the contacts, which sit at FRANKA.depth = 0.1034
@@ -29,6 +29,20 @@ def gripper_outline(pose: np.ndarray, width: float) -> np.ndarray:
     return local @ pose[:3, :3].T + pose[:3, 3]
 
 
+def view_box(
+    points: np.ndarray, focus: np.ndarray | None = None, margin: float = 0.05
+) -> tuple[np.ndarray, np.ndarray]:
+    """The drawn region ``(lo (3,), hi (3,))`` in metres: the bounding box of ``focus (F, 3)`` (e.g. the grasp
+    contacts: the objects, not the whole table) grown by ``margin`` m on every side and clipped to the cloud's
+    box; the cloud's own box when ``focus`` is None or empty."""
+    pts = np.asarray(points, dtype=np.float64)
+    lo, hi = pts.min(0), pts.max(0)
+    if focus is None or len(focus) == 0:
+        return lo, hi
+    f = np.asarray(focus, dtype=np.float64)
+    return np.maximum(f.min(0) - margin, lo), np.minimum(f.max(0) + margin, hi)
+
+
 def render_grasps(
     points: np.ndarray,
     grasps: Grasps,
@@ -38,21 +52,32 @@ def render_grasps(
     max_points: int = 6000,
     title: str | None = None,
     seed: int = 0,
+    zoom: bool = True,
+    margin: float = 0.05,
 ) -> Path:
     """Draw ``points (P, 3)`` and ``grasps`` (all of them: filter and rank first) to a PNG; returns its path.
 
     gt: ground-truth ``(contacts, baselines, approaches, widths)`` drawn in green beside the predictions
-    (a random ``max_gt`` of them). Two views: oblique and top-down. Written atomically.
+    (a random ``max_gt`` of them). Two views: oblique and top-down. ``zoom``: draw only the region of the
+    grasps' (else the ground truth's) contacts plus ``margin`` m (:func:`view_box`), so the objects fill the
+    picture; False: the whole cloud. Written atomically.
     """
     import matplotlib
     from matplotlib import cm, colors
     from matplotlib.figure import Figure  # no pyplot: headless whatever the session's backend
+    from matplotlib.ticker import MaxNLocator
 
     path = Path(path)
     if path.suffix.lower() != ".png":
         raise ValueError(f"pictures are written as .png, got {path}")
     rng = np.random.default_rng(seed)
     pts = np.asarray(points, dtype=np.float64)
+    focus = None
+    if zoom:
+        focus = grasps.contacts if len(grasps) else (np.asarray(gt[0]) if gt is not None else None)
+    box_lo, box_hi = view_box(pts, focus, margin)
+    inside = np.all((pts >= box_lo) & (pts <= box_hi), axis=1)
+    pts = pts[inside] if inside.any() else pts  # matplotlib's 3-D axes do not clip what lies outside
     if len(pts) > max_points:
         pts = pts[rng.choice(len(pts), max_points, replace=False)]
     cmap, norm = matplotlib.colormaps["RdYlGn"], colors.Normalize(0.0, 1.0)
@@ -60,6 +85,9 @@ def render_grasps(
     span = cert.max() - cert.min() if len(cert) else 0.0
     sizes = 15 + 120 * ((cert - cert.min()) / span if span > 0 else np.ones_like(cert))
     gt_poses = None
+    if gt is not None and zoom:  # the ground truth in the drawn region only
+        keep = np.all((np.asarray(gt[0]) >= box_lo) & (np.asarray(gt[0]) <= box_hi), axis=1)
+        gt = tuple(np.asarray(x)[keep] for x in gt)
     if gt is not None and len(gt[0]):
         pick = rng.choice(len(gt[0]), min(max_gt, len(gt[0])), replace=False)
         g = Grasps.from_arrays(*(np.asarray(x)[pick] for x in gt))
@@ -68,25 +96,27 @@ def render_grasps(
     fig = Figure(figsize=(12, 6))
     for v, (elev, azim) in enumerate(((35, -60), (89, -90))):
         ax = fig.add_subplot(1, 2, v + 1, projection="3d")
-        ax.scatter(*pts.T, s=1.2, c=pts[:, 2], cmap="viridis", alpha=0.6, linewidths=0)
+        ax.scatter(*pts.T, s=1.2, c=pts[:, 2], cmap="viridis", alpha=0.6, linewidths=0, axlim_clip=True)
         if gt_poses is not None:
             for pose, w in zip(*gt_poses):
-                ax.plot(*gripper_outline(pose, w).T, color="tab:green", lw=0.8, alpha=0.7)
+                ax.plot(*gripper_outline(pose, w).T, color="tab:green", lw=0.8, alpha=0.7, axlim_clip=True)
         for i in range(len(grasps))[::-1]:  # best drawn last (on top)
             ax.plot(
                 *gripper_outline(grasps.poses[i], grasps.widths[i]).T,
                 color=cmap(norm(grasps.scores[i])),
                 lw=1.6,
+                axlim_clip=True,  # the outlines' stems reach beyond the zoomed region
             )
         if len(grasps):
             ax.scatter(*grasps.contacts.T, s=sizes, c="tab:red", alpha=0.6, depthshade=False)
-        lo, hi = pts.min(0), pts.max(0)
-        mid, half = (lo + hi) / 2, max((hi - lo).max() / 2, 0.05)
+        mid, half = (box_lo + box_hi) / 2, max((box_hi - box_lo).max() / 2, 0.05)
         ax.set_xlim(mid[0] - half, mid[0] + half)
         ax.set_ylim(mid[1] - half, mid[1] + half)
         ax.set_zlim(mid[2] - half / 2, mid[2] + 1.5 * half)
         ax.set_box_aspect((1, 1, 1))
         ax.view_init(elev=elev, azim=azim)
+        for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+            axis.set_major_locator(MaxNLocator(4))
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
         if v == 0:
