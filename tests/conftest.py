@@ -1,6 +1,9 @@
 """Shared test settings: pinned threads (2-core CI machines), headless plotting, offline wandb."""
 
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("WANDB_MODE", "offline")
@@ -67,3 +70,28 @@ def smoke_ckpt(smoke_data, tmp_path_factory):
     )
     run(cfg)
     return out / "checkpoints" / "last.ckpt"
+
+
+# ------------------------------------------------------------------------------ CLIs run as a user would
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def cli(module_or_script, *args, cwd=ROOT, timeout=300):
+    """Run ``python -m module`` (or a script path) with ``args`` in ``cwd``; the completed process."""
+    cmd = [
+        sys.executable,
+        *(["-m", module_or_script] if not module_or_script.endswith(".py") else [module_or_script]),
+        *args,
+    ]
+    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+
+
+def assert_one_line_error(proc, *needles):
+    """Non-zero exit, no traceback, and one error line naming each needle."""
+    assert proc.returncode != 0, proc.stdout[-2000:]
+    assert "Traceback" not in proc.stderr, proc.stderr[-3000:]
+    assert "Error executing job" not in proc.stderr, proc.stderr[-3000:]
+    err = [ln for ln in proc.stderr.splitlines() if "error:" in ln]
+    assert len(err) == 1, proc.stderr[-3000:]
+    for n in needles:
+        assert n in err[0], err[0]

@@ -2,11 +2,10 @@
 
 import json
 import math
-import subprocess
-import sys
 
 import pytest
-from test_train import FAST, ROOT, compose_cfg, data_overrides
+from conftest import assert_one_line_error, cli
+from test_train import FAST, compose_cfg, data_overrides
 
 from vmfcontact.checkpoint import load_checkpoint
 from vmfcontact.evaluate import METRIC_KEYS, evaluate
@@ -172,13 +171,4 @@ def test_bad_inputs_name_the_path(runs, tmp_path):
         load_checkpoint(corrupt)
     with pytest.raises(FileNotFoundError, match="no_such_scenes"):
         evaluate(run_dir=runs["cosine"], data_dir=tmp_path / "no_such_scenes", out=tmp_path / "e.json")
-    proc = subprocess.run(
-        [sys.executable, "-m", "vmfcontact.evaluate", f"ckpt={missing}"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert proc.returncode != 0
-    assert str(missing) in proc.stderr
-    assert "Traceback" not in proc.stderr
+    assert_one_line_error(cli("vmfcontact.evaluate", f"ckpt={missing}"), str(missing))

@@ -14,9 +14,11 @@ import torch
 from hydra import compose, initialize_config_dir
 
 from vmfcontact import CONF_DIR
+from vmfcontact.distributions.vmf import posterior_update
 from vmfcontact.nn.flow import (
     BUDGETS,
     FAMILIES,
+    MAX_LOG_EVIDENCE,
     DensityFlow,
     _logabsdet,
     probe_vectors,
@@ -384,3 +386,14 @@ def test_centered_budget_before_any_training_step_is_the_target_plus_log_f():
     with torch.no_grad():
         torch.testing.assert_close(flow.log_evidence(x), (1.5 + flow.log_prob(x)).clamp(-30, 30))
     assert torch.isnan(flow.log_prob_center)
+
+
+def test_evidence_clamp_must_stay_where_the_posterior_update_is_finite():
+    """The clamp's upper end is bounded by what the exact posterior update can square in float32."""
+    for bad in ((-30.0, 60.0), (10.0, -10.0)):
+        with pytest.raises(ValueError, match="log_evidence_range"):
+            DensityFlow(in_dim=6, latent_dim=4, family="coupling", log_evidence_range=bad)
+    m = torch.tensor(math.exp(MAX_LOG_EVIDENCE))
+    prior, mean = torch.tensor([0.0, 0.0, 1.0]), torch.tensor([1.0, 0.0, 0.0])
+    assert torch.isfinite(posterior_update(prior, 1.0, mean, m)[1])
+    assert not torch.isfinite(posterior_update(prior, 1.0, mean, m * math.e)[1])  # one nat more overflows

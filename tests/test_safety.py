@@ -4,38 +4,17 @@ outputs."""
 import copy
 import os
 import pickle
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from conftest import assert_one_line_error, cli
 
 from vmfcontact.checkpoint import CheckpointError, check_model_config, load_checkpoint, read_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMITTED = ROOT / "results" / "cpu_runs" / "cpu" / "checkpoints" / "last.ckpt"
-
-
-def cli(module_or_script, *args, cwd=ROOT, timeout=300):
-    cmd = [
-        sys.executable,
-        *(["-m", module_or_script] if not module_or_script.endswith(".py") else [module_or_script]),
-        *args,
-    ]
-    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout)
-
-
-def assert_one_line_error(proc, *needles):
-    """Non-zero exit, no traceback, and one error line naming each needle."""
-    assert proc.returncode != 0, proc.stdout[-2000:]
-    assert "Traceback" not in proc.stderr, proc.stderr[-3000:]
-    assert "Error executing job" not in proc.stderr, proc.stderr[-3000:]
-    err = [ln for ln in proc.stderr.splitlines() if "error:" in ln]
-    assert len(err) == 1, proc.stderr[-3000:]
-    for n in needles:
-        assert n in err[0], err[0]
 
 
 # --------------------------------------------------------------------------------------------- checkpoints

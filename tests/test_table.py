@@ -4,11 +4,10 @@ import csv
 import io
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from conftest import assert_one_line_error, cli
 
 from vmfcontact.table import PAPER_TABLE_I, build_table, main, write_table
 
@@ -215,16 +214,7 @@ def test_markdown_and_csv_written(sweep, tmp_path, capsys):
 
 def test_bad_runs_dir_is_named(tmp_path):
     missing = tmp_path / "no_runs_here"
-    proc = subprocess.run(
-        [sys.executable, "-m", "vmfcontact.table", f"runs_dir={missing}"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert proc.returncode != 0
-    assert str(missing) in proc.stderr
-    assert "Traceback" not in proc.stderr
+    assert_one_line_error(cli("vmfcontact.table", f"runs_dir={missing}"), str(missing))
     empty = tmp_path / "empty"
     empty.mkdir()
     t = build_table(empty)

@@ -71,8 +71,6 @@ METRIC_KEYS = (
     "one_minus_cos", "angle_deg", "ausc_al", "ause_al", "gap_al", "ausc_ep", "ause_ep", "gap_ep",
     "ausc_total", "ause_total", "gap_total", "score_ap", "width_mae", "log_evidence",
 )  # fmt: skip
-# upper end of a log-evidence clamp: the exact posterior update squares m in float32 (e^88 overflows)
-MAX_LOG_EVIDENCE = 44.0
 # OOD scores per contact (higher = more likely OOD): the sparsification rankings' uncertainties (AUROC only
 # depends on their order), by the names eval.json uses (the one definition: distributions.posterior)
 OOD_SCORES = UNCERTAINTIES
@@ -203,14 +201,9 @@ def evaluate(
     run_dir = Path(run_dir)
     model, objective, cfg, step = load_checkpoint(ckpt)
     if log_evidence_range is not None:
-        lo, hi = (float(v) for v in log_evidence_range)
         if model.flow is None:
             raise ValueError("log_evidence_range needs a model with a flow (loss=bayes)")
-        if not (lo < hi <= MAX_LOG_EVIDENCE):
-            raise ValueError(
-                f"log_evidence_range must satisfy lo < hi <= {MAX_LOG_EVIDENCE} nats, got ({lo}, {hi})"
-            )
-        model.flow.log_evidence_range = (lo, hi)
+        model.flow.set_log_evidence_range(*log_evidence_range)
     data_cfg = dict(cfg.get("data", {}))
     data_dir = data_dir if data_dir is not None else data_cfg.get("data_dir")
     ood_dir = ood_dir if ood_dir is not None else data_cfg.get("ood_dir")

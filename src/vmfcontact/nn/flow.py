@@ -52,6 +52,7 @@ from torch.nn.utils.parametrizations import orthogonal
 
 __all__ = [
     "BUDGETS",
+    "MAX_LOG_EVIDENCE",
     "ESTIMATORS",
     "FAMILIES",
     "DensityFlow",
@@ -69,6 +70,9 @@ BUDGETS = {
     # plus target_log_evidence minus a running mean of log f (see the module docstring)
     "centered": lambda h: 0.0,
 }
+# upper end of the log-evidence clamp (nats): the exact posterior update squares k0 mu0 + m mu in float32,
+# which overflows for m above ~e^44 (e^88 ~ float32's largest value)
+MAX_LOG_EVIDENCE = 44.0
 CENTER_MOMENTUM = 0.01  # weight of each training batch in the running mean of the ``centered`` budget
 ESTIMATORS = ("exact", "truncated")  # eval-mode log-det of the residual family
 # |log-scale| bound of each coupling layer (tanh): densities stay finite far from the data
@@ -173,17 +177,17 @@ class DensityFlow(nn.Module):
         lipschitz_const: Lipschitz bound of each residual block's MLP (< 1 keeps it invertible).
         budget: certainty budget ``log N_H``, one of :data:`BUDGETS`.
         target_log_evidence: ``budget="centered"`` only: log m of a typical training contact (nats).
-        log_evidence_range: clamp of ``log m`` (straight-through). The upper end must stay below ~44 nats:
-            the exact posterior update squares ``k0 mu0 + m mu`` in float32.
+        log_evidence_range: clamp ``(lo, hi)`` of ``log m`` (straight-through), ``lo < hi <=``
+            :data:`MAX_LOG_EVIDENCE` (the exact posterior update squares ``k0 mu0 + m mu`` in float32).
         detach_input: the flow sees detached features, so neither its density loss nor the evidence reshapes
             the encoder (the encoder is trained by the prediction losses; the flow models what it produces).
         evidence_gradient: let the Bayesian loss's gradient reach the flow through the evidence (NatPN).
             Off by default: the flow is then a pure density estimator trained by its KL term. With it on,
             the Bayesian gradient outweighs the KL term (weight 1e-4) on the flow's parameters. Measured with
             the current labels (``experiment=cpu_paper`` at 2000 steps, with ``detach_input=False``): its
-            evidence flags procedural blobs per scene (AUROC 0.92, against 0.48 for the default), mostly by
-            how many contacts reach the top of ``log_evidence_range``. With the earlier, broken labels it
-            had ranked OOD objects *above* training objects.
+            evidence flags procedural blobs per scene (AUROC 0.90 with the clamp at 40 nats, against 0.48
+            for the default; at 30 most test contacts were clamped and tied). With the earlier, broken labels
+            it had ranked OOD objects *above* training objects.
         family: the flow layers, one of :data:`FAMILIES`.
         estimator: the residual family's eval-mode log-det, one of :data:`ESTIMATORS` (other families:
             ``"exact"``).
@@ -250,7 +254,18 @@ class DensityFlow(nn.Module):
         # running mean of the training log-density (budget="centered"); NaN until the first training batch.
         # Stored in checkpoints only for that budget (checkpoints of the other budgets keep their keys).
         self.register_buffer("log_prob_center", torch.tensor(float("nan")), persistent=budget == "centered")
-        self.log_evidence_range = (float(log_evidence_range[0]), float(log_evidence_range[1]))
+        self.set_log_evidence_range(*log_evidence_range)
+
+    def set_log_evidence_range(self, lo: float, hi: float) -> None:
+        """Clamp ``log m`` to ``[lo, hi]`` nats from now on (e.g. to evaluate a checkpoint with another
+        clamp)."""
+        lo, hi = float(lo), float(hi)
+        if not lo < hi <= MAX_LOG_EVIDENCE:
+            raise ValueError(
+                f"log_evidence_range must satisfy lo < hi <= {MAX_LOG_EVIDENCE} nats (the exact posterior "
+                f"update overflows float32 above), got ({lo}, {hi})"
+            )
+        self.log_evidence_range = (lo, hi)
 
     def latent(self, features: Tensor) -> Tensor:
         """Projected, normalised latent ``(M, H)`` of features ``(M, C)``."""
