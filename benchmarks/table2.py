@@ -35,10 +35,10 @@ CONDITIONS = {  # name: (recon, clear.py overrides)
     "recon": ("true", ["sort=score"]),
     "recon + unc": (
         "true",
-        ["sort=uncertainty"],
+        ["sort=certainty"],
     ),  # k' ranks the 50 best-scoring grasps (conf/clear.yaml pool)
-    "recon + unc, pool 20": ("true", ["sort=uncertainty", "pool=20"]),  # closer to the score ranking
-    "recon + unc, all": ("true", ["sort=uncertainty", "pool=null"]),  # k' ranks every grasp (floor included)
+    "recon + unc, pool 20": ("true", ["sort=certainty", "pool=20"]),  # closer to the score ranking
+    "recon + unc, all": ("true", ["sort=certainty", "pool=null"]),  # k' ranks every grasp (floor included)
 }
 SETS = {"ID": "everyday", "OOD": "blobs"}
 

@@ -155,10 +155,24 @@ def main() -> None:
         "--combine",
         nargs="*",
         default=[],
-        help="layer groups scored together, e.g. features+stage2: the sum of their kNN distances, each over "
-        "its training rows' own typical kNN distance",
+        help="layer groups scored together: features+stage2 sums their kNN distances, max:features+stage2 "
+        "takes the largest, each distance over its layer's typical one (see --scale)",
+    )
+    ap.add_argument(
+        "--scale",
+        choices=("train", "val"),
+        default="train",
+        help="a layer's typical kNN distance: among the training rows (each own nearest left out), or the "
+        "median distance of the validation split's contacts (held-out scenes, like the test split)",
+    )
+    ap.add_argument(
+        "--dump",
+        default=None,
+        help="a .pt file: every score of every object contact and its scene, {set: {score: (M,), 'scene': "
+        "(M,)}}, for combinations offline",
     )
     args = ap.parse_args()
+    dumped: dict[str, dict[str, Tensor]] = {}
     model, objective, cfg, step = load_checkpoint(args.ckpt)
     dc = dict(cfg["data"])
     dm = SceneDataModule(
@@ -177,11 +191,23 @@ def main() -> None:
         f"{len(ref['features'])} object contacts; test: {len(dm.splits['test'])} files"
     )
     sparsification_ceiling(test_scores)
-    used = {n for group in args.combine for n in group.split("+")}
+    groups = {g: g.removeprefix("max:").split("+") for g in args.combine}
+    used = {n for names in groups.values() for n in names}
     unknown = sorted(used - set(ref))
     if unknown:
         ap.error(f"--combine: unknown layer(s) {unknown}; known: {sorted(ref)}")
-    scale = {n: typical_knn_distance(ref[n]) for n in used}
+    if (args.scale == "val" and used) or args.dump:
+        val_layers, val_scores = collect(model, objective, dm.splits["val"], dc)
+    if args.dump:  # the validation split's contacts: held-out scenes to standardise scores on
+        dumped["val"] = {
+            "scene": torch.cat(val_scores.scores["error"]).new_tensor(torch.cat(val_scores.scene)),
+            **{n: torch.cat(v) for n, v in val_scores.scores.items()},
+            **{f"kNN {n} ({ref[n].shape[1]}-d)": knn_distance(ref[n], val_layers[n]) for n in ref},
+        }
+    if args.scale == "val" and used:
+        scale = {n: float(knn_distance(ref[n], val_layers[n]).median()) for n in used}
+    else:
+        scale = {n: typical_knn_distance(ref[n]) for n in used}
     if scale:
         print(
             "typical kNN distances of the training rows: "
@@ -199,10 +225,11 @@ def main() -> None:
             dists = {name: knn_distance(ref[name], layers[name]) for name in ref}
             for name, dist in dists.items():
                 scores.scores.setdefault(f"kNN {name} ({ref[name].shape[1]}-d)", []).append(dist)
-            for group in args.combine:
-                names = group.split("+")
-                dist = sum(dists[n] / scale[n] for n in names)
-                scores.scores.setdefault(f"kNN {group} (sum over typical)", []).append(dist)
+            for group, names in groups.items():
+                ratios = torch.stack([dists[n] / scale[n] for n in names])
+                how = "max" if group.startswith("max:") else "sum"
+                dist = ratios.amax(0) if how == "max" else ratios.sum(0)
+                scores.scores.setdefault(f"kNN {group} ({how} over typical, {args.scale})", []).append(dist)
         # the kNN scores were added as one block each, in the order the contacts were collected
         print(
             f"\n### {Path(d).name} ({len(files)} files) vs test\n\n| score | AUROC per contact | AUROC per "
@@ -211,9 +238,13 @@ def main() -> None:
         for name in ood_scores.scores:
             det = detect(test_scores, ood_scores, name)
             print(f"| {name} | {det['per_contact']['auroc']:.3f} | {det['per_scene']['auroc']:.3f} |")
+            for set_name, s in (("test", test_scores), (Path(d).name, ood_scores)):
+                dumped.setdefault(set_name, {"scene": torch.cat(s.scene)})[name] = torch.cat(s.scores[name])
         for s in (test_scores, ood_scores):  # drop this set's kNN scores before the next OOD folder
             for name in [n for n in s.scores if n.startswith("kNN")]:
                 del s.scores[name]
+    if args.dump:
+        torch.save(dumped, args.dump)
 
 
 if __name__ == "__main__":

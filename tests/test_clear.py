@@ -143,7 +143,7 @@ def test_oracle_beats_random_and_the_model_completes(everyday, smoke_ckpt):
         run_clearing(
             ModelPolicy(
                 GraspPredictor.from_checkpoint(smoke_ckpt),
-                "uncertainty",
+                "certainty",
                 min_score=0.0,
                 collision_check=False,
             ),
@@ -164,7 +164,7 @@ def test_oracle_beats_random_and_the_model_completes(everyday, smoke_ckpt):
     assert oracle["clearing_rate"] > rand["clearing_rate"]
     assert oracle["clearing_rate"] >= 0.5
     assert model["attempts"] >= 2
-    assert model["policy"] == "model[uncertainty|top50][no collision check]"
+    assert model["policy"] == "model[certainty|top50][no collision check]"
     assert all(a["certainty"] is not None for r in model["round_records"] for a in r["attempts"])
 
 
@@ -191,7 +191,7 @@ def test_cli_writes_json_and_frames_and_rejects_bad_options(tmp_path):
         "policy=oracle",
         "rounds=1",
         "objects_per_round=2",
-        "scene=packed",
+        "layout=packed",
         f"out={out}",
         f"frames={gif}",
         "sim=small",
@@ -206,7 +206,8 @@ def test_cli_writes_json_and_frames_and_rejects_bad_options(tmp_path):
     assert gif.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     for bad, msg in (
         ("policy=greedy", "policy must be one of"),
-        ("scene=heap", "scene must be 'pile' or 'packed'"),
+        ("layout=heap", "layout must be 'pile' or 'packed'"),
+        ("scene=heap", "layout must be 'pile' or 'packed'"),  # the option's earlier name, still read
         ("sort=entropy", "sort must be one of"),
         ("colour=red", "colour"),
     ):
@@ -237,7 +238,7 @@ def test_model_policy_ranks_certainty_within_the_score_pool(smoke_ckpt, smoke_da
     pred = GraspPredictor.from_checkpoint(smoke_ckpt)
     scene = load_scene(sorted(smoke_data["id"].glob("scene_*.npz"))[0])
     obs = Observation(scene.points, scene.normals, scene.point_object_ids, scene.camera_pose, scene=None)
-    policy = ModelPolicy(pred, "uncertainty", top_k=5, pool=20, collision_check=False)  # the ranking alone
+    policy = ModelPolicy(pred, "certainty", top_k=5, pool=20, collision_check=False)  # the ranking alone
     g = pred.predict(
         scene.points,
         scene.normals,
@@ -246,14 +247,14 @@ def test_model_policy_ranks_certainty_within_the_score_pool(smoke_ckpt, smoke_da
         seed=int(np.random.default_rng(0).integers(2**31)),
     )  # the policy's first draw
     pool = g.ranked("score")[:20]
-    allowed = {tuple(c) for c in pool.ranked("uncertainty").contacts[:5]}
-    everything_best = {tuple(c) for c in g.ranked("uncertainty").contacts[:5]}
+    allowed = {tuple(c) for c in pool.ranked("certainty").contacts[:5]}
+    everything_best = {tuple(c) for c in g.ranked("certainty").contacts[:5]}
     picks = {tuple(policy.propose(obs, np.random.default_rng(0)).contacts[0]) for _ in range(3)}
     assert len(picks) == 1
     assert picks <= allowed  # same rng, same pick; among the 5 most certain of the 20 best
-    unpooled = ModelPolicy(pred, "uncertainty", top_k=5, pool=None, collision_check=False).propose(
+    unpooled = ModelPolicy(pred, "certainty", top_k=5, pool=None, collision_check=False).propose(
         obs, np.random.default_rng(0)
     )
     assert tuple(unpooled.contacts[0]) in everything_best  # without a pool: among the 5 most certain of all
     with pytest.raises(ValueError, match="pool"):
-        ModelPolicy(pred, "uncertainty", top_k=10, pool=5)
+        ModelPolicy(pred, "certainty", top_k=10, pool=5)

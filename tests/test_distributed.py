@@ -112,13 +112,16 @@ def _without_grasps(src: Path, dst: Path, which: str) -> Path:
 
 def test_ddp_two_gloo_ranks_train_validate_test_and_write_once(smoke_data, tmp_path):
     """trainer=ddp_cpu: 2 CPU ranks across the pre-training switch (flow and folding join at step 2), the
-    plateau
-    scheduler on the synchronised val/loss, an OOD shard without grasps on rank 1; files written once."""
-    ood = sorted(Path(smoke_data["ood"]).glob("scene_*.npz"))
-    assert (
-        len(ood) == 2
-    )  # one scene per rank: rank 1 (the second, DistributedSampler without shuffling) has no grasp
-    ood_dir = _without_grasps(Path(smoke_data["ood"]), tmp_path / "ood", ood[1].name)
+    plateau scheduler on the synchronised val/loss, a validation shard without grasps on rank 1 (validation
+    is the distributed evaluation; the test and OOD sets are evaluated once, by rank zero); files written
+    once."""
+    from vmfcontact.data.datamodule import SceneDataModule
+
+    splits = SceneDataModule(smoke_data["id"], None, val_fraction=0.25, test_fraction=0.25)  # smoke's
+    splits.setup("fit")
+    val = splits.splits["val"]
+    assert len(val) == 2  # one scene per rank: rank 1 (the second, DistributedSampler without shuffling)
+    id_dir = _without_grasps(Path(smoke_data["id"]), tmp_path / "id", val[1].name)
     run_dir = tmp_path / "run"
     cmd = [
         sys.executable,
@@ -133,8 +136,8 @@ def test_ddp_two_gloo_ranks_train_validate_test_and_write_once(smoke_data, tmp_p
         "pretrain_steps=2",
         "optim.scheduler=plateau",
         "trainer.check_val_every_n_epoch=1",
-        f"data.data_dir={smoke_data['id']}",
-        f"data.ood_dir={ood_dir}",
+        f"data.data_dir={id_dir}",
+        f"data.ood_dir={smoke_data['ood']}",
         "data.generate=null",
         f"hydra.run.dir={run_dir}",
     ]
@@ -158,11 +161,14 @@ def test_ddp_two_gloo_ranks_train_validate_test_and_write_once(smoke_data, tmp_p
     assert "GLOBAL_RANK: 1" in (run_dir / "train_ddp_process_1.log").read_text()  # a second rank really ran
     saved = json.loads((run_dir / "metrics.json").read_text())
     assert saved["global_step"] == 4
-    # pooled over both ranks: defined although rank 1's OOD shard held no matched contact
+    # validation pooled over both ranks: defined although rank 1's shard held no matched contact
+    assert saved["val"]["angle_deg"] is not None
+    # the test and OOD sets, evaluated by rank zero alone (eval.json's numbers)
     assert saved["ood"]["angle_deg"] is not None
     assert saved["ood"]["log_evidence"] is not None
-    assert saved["val"]["angle_deg"] is not None
     assert saved["test"]["angle_deg"] is not None
+    evaluated = json.loads((run_dir / "eval.json").read_text())
+    assert saved["test"]["angle_deg"] == evaluated["test"]["angle_deg"]
     # rank zero alone writes and prints: one summary, one OOD line, no temporaries left by racing writers
     assert log.count("metrics:    ") == 1, log[-3000:]
     assert log.count("OOD AUROC") == 1, log[-3000:]

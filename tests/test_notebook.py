@@ -42,10 +42,10 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
         assert len(images) == 2  # the grasp picture and the clearing strip
         assert "nearest ground truth: median" in text
         assert "pose to execute" in text
-        for name in ("model[uncertainty|top50]", "oracle"):
+        for name in ("model[certainty|top50]", "oracle"):
             line = next(ln for ln in text.splitlines() if ln.strip().startswith(name))
             rate = line.split("success rate ")[1].split(",")[0]
-            if name == "model[uncertainty|top50]" and rate.startswith("n/a"):
+            if name == "model[certainty|top50]" and rate.startswith("n/a"):
                 continue  # the notebook's few-step model may propose no collision-free grasp at all
             assert 0.0 <= float(rate) <= 1.0
         assert (tmp_path / "work" / "run" / "checkpoints" / "last.ckpt").is_file()

@@ -113,11 +113,19 @@ def _toy(scores, certainty=None):
     return out
 
 
+def test_the_earlier_ranking_name_uncertainty_warns_and_ranks_by_certainty():
+    g = _toy([0.2, 0.9, 0.5, 0.9, 0.1], certainty=[5.0, 1.0, 9.0, 3.0, 7.0])
+    with pytest.warns(FutureWarning, match="now called 'certainty'"):
+        old = g.order("uncertainty")
+    np.testing.assert_array_equal(old, g.order("certainty"))
+    np.testing.assert_array_equal(old, [2, 4, 0, 3, 1])  # the most certain first
+
+
 def test_ranking_threshold_and_select():
     g = _toy([0.2, 0.9, 0.5, 0.9, 0.1], certainty=[5.0, 1.0, 9.0, 3.0, 7.0])
     np.testing.assert_array_equal(g.order("score"), [1, 3, 2, 0, 4])  # ties keep input order
-    np.testing.assert_array_equal(g.order("uncertainty"), [2, 4, 0, 3, 1])
-    np.testing.assert_array_equal(g.ranked("uncertainty").posterior_kappa, [9, 7, 5, 3, 1])
+    np.testing.assert_array_equal(g.order("certainty"), [2, 4, 0, 3, 1])
+    np.testing.assert_array_equal(g.ranked("certainty").posterior_kappa, [9, 7, 5, 3, 1])
     # without a likelihood kappa the certainty is the posterior's alone: 1 / (1 - A3(k')), A3 = coth - 1/k
     k = np.array([5.0, 1.0, 9.0, 3.0, 7.0])
     np.testing.assert_allclose(g.certainty, 1 / (1 - (1 / np.tanh(k) - 1 / k)), rtol=1e-12)
@@ -131,10 +139,10 @@ def test_ranking_threshold_and_select():
     picks = [int(np.flatnonzero(g.scores == g.select(3, "score", rng).scores[0])[0]) for _ in range(300)]
     counts = np.bincount(picks, minlength=5)
     assert set(np.flatnonzero(counts)) == {1, 2}  # scores 0.9 (two of them, index 1 first) and 0.5
-    sel = [g.select(3, "uncertainty", rng).posterior_kappa[0] for _ in range(300)]
+    sel = [g.select(3, "certainty", rng).posterior_kappa[0] for _ in range(300)]
     assert set(sel) == {9.0, 7.0, 5.0}
     assert min(np.unique(sel, return_counts=True)[1]) > 60
-    assert g.select(1, "uncertainty", 5).posterior_kappa[0] == 9.0
+    assert g.select(1, "certainty", 5).posterior_kappa[0] == 9.0
     np.testing.assert_array_equal(g.select(3, "score", 7).contacts, g.select(3, "score", 7).contacts)
     assert len(g[np.zeros(0, int)].select(10)) == 0
     with pytest.raises(ValueError, match="k must be"):
@@ -326,7 +334,7 @@ def test_cli_writes_ranked_grasps_and_a_picture_with_ground_truth(smoke_ckpt, sm
             f"out={out}",
             f"render={png}",
             "top=12",
-            "sort=uncertainty",
+            "sort=certainty",
             "collision_check=false",
         ],
         capture_output=True,

@@ -324,6 +324,26 @@ def test_orthonormal_basis_everywhere(generator):
     torch.testing.assert_close(torch.linalg.det(frame), torch.ones(len(n), dtype=torch.float64))
 
 
+def test_helper_axis_basis_is_orthonormal_and_keeps_the_labels_convention():
+    import numpy as np
+
+    from vmfcontact.geometry import helper_axis_basis
+
+    rng = np.random.default_rng(0)
+    d = rng.normal(size=(1000, 3))
+    d = np.concatenate([d / np.linalg.norm(d, axis=1, keepdims=True), [[0, 0, 1.0], [0, 0, -1.0]]])
+    e1, e2 = helper_axis_basis(d)
+    frame = np.stack([e1, e2, d], axis=-1)
+    np.testing.assert_allclose(
+        np.swapaxes(frame, 1, 2) @ frame, np.broadcast_to(np.eye(3), frame.shape), atol=1e-12
+    )
+    np.testing.assert_allclose(np.linalg.det(frame), 1.0, atol=1e-12)  # right-handed (e1, e2, d)
+    # the convention the stored labels were drawn with: d x z, or d x x near vertical (hand-computed)
+    e1, e2 = helper_axis_basis(np.array([[1.0, 0, 0], [0, 0, 1.0]]))
+    np.testing.assert_array_equal(e1, [[0, -1.0, 0], [0, 1.0, 0]])
+    np.testing.assert_array_equal(e2, [[0, 0, -1.0], [-1.0, 0, 0]])
+
+
 def test_predictive_circular_variance_matches_monte_carlo_and_limits():
     """1 - A3(k) A3(k') against sampling mu' ~ vMF(mu, k') then x ~ vMF(mu', k)."""
     g = torch.Generator().manual_seed(0)

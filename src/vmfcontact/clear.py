@@ -15,13 +15,14 @@ in :mod:`vmfcontact.sim.clearing`; the policies (model, oracle, random) are here
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from vmfcontact import CONF_DIR
-from vmfcontact.grasp import RANKINGS, Grasps
+from vmfcontact.grasp import RANKING_ALIASES, RANKINGS, Grasps, ranking
 from vmfcontact.gripper import FRANKA, Gripper, gripper_from_config
 from vmfcontact.io import atomic_write_json
 from vmfcontact.metrics import wilson_interval
@@ -38,11 +39,11 @@ POLICIES = ("model", "oracle", "random")
 
 
 class ModelPolicy:
-    """A trained model: grasps with score >= ``min_score``, ranked by ``sort`` (score | uncertainty |
-    expected: ``Grasps.order``), one
-    drawn at random among the ``top_k`` best (the paper's rule).
+    """A trained model: grasps with score >= ``min_score``, ranked by ``sort`` (score | certainty |
+    expected: ``Grasps.order``; "uncertainty", the earlier name of certainty, still accepted), one drawn at
+    random among the ``top_k`` best (the paper's rule).
 
-    ``pool``: with ``sort="uncertainty"``, only the ``pool`` best-scoring grasps are ranked by total certainty
+    ``pool``: with ``sort="certainty"``, only the ``pool`` best-scoring grasps are ranked by total certainty
     (None: all of them). Without it the most certain grasps are floor contacts: the floor is the most
     familiar surface and its normal agrees with the likelihood, so it is the most certain while the score says
     no grasp is possible (measured before the model saw only points above the table: 0% success).
@@ -60,15 +61,16 @@ class ModelPolicy:
         pool: int | None = 50,
         collision_check: bool = True,
     ) -> None:
-        if sort not in RANKINGS:
+        if sort not in RANKINGS and sort not in RANKING_ALIASES:
             raise ValueError(f"sort must be one of {RANKINGS}, got {sort!r}")
+        sort = ranking(sort)
         if pool is not None and pool < top_k:
             raise ValueError(f"pool ({pool}) must be None or >= top_k ({top_k})")
         self.predictor, self.sort, self.top_k, self.min_score = predictor, sort, int(top_k), float(min_score)
         self.pool = None if pool is None else int(pool)
         self.collision_check = bool(collision_check)
         self.name = (
-            f"model[{sort}|top{pool}]" if sort == "uncertainty" and pool is not None else f"model[{sort}]"
+            f"model[{sort}|top{pool}]" if sort == "certainty" and pool is not None else f"model[{sort}]"
         )
         if not self.collision_check:
             self.name += "[no collision check]"
@@ -85,7 +87,7 @@ class ModelPolicy:
             collision_check=self.collision_check,
         )
         grasps = grasps.threshold(min_score=self.min_score)
-        if self.sort == "uncertainty" and self.pool is not None:
+        if self.sort == "certainty" and self.pool is not None:
             grasps = grasps.ranked("score")[: self.pool]
         pick = grasps.select(self.top_k, self.sort, rng)
         return pick if len(pick) else None
@@ -148,7 +150,7 @@ def make_policy(cfg: dict[str, Any]):
         return RandomPolicy(gripper or FRANKA)
     from vmfcontact.predict import GraspPredictor
 
-    if cfg["sort"] not in RANKINGS:  # before the (slow) checkpoint load; ModelPolicy checks it too
+    if cfg["sort"] not in RANKINGS and cfg["sort"] not in RANKING_ALIASES:  # before the checkpoint load
         raise ValueError(f"sort must be one of {RANKINGS}, got {cfg['sort']!r}")
     if not cfg.get("ckpt"):
         raise ValueError("policy=model needs ckpt=PATH (a checkpoint written by train.py)")
@@ -176,8 +178,12 @@ def run(cfg: dict[str, Any]) -> dict[str, Any]:
     from vmfcontact.sim.objects import load_object_set
     from vmfcontact.sim.pipeline import GenConfig
 
-    if cfg["scene"] not in ("pile", "packed"):
-        raise ValueError(f"scene must be 'pile' or 'packed', got {cfg['scene']!r}")
+    layout = cfg.get("layout", "pile")
+    if cfg.get("scene") is not None:  # the option's earlier name
+        warnings.warn("clear's option scene= is now called layout=", FutureWarning, stacklevel=2)
+        layout = cfg["scene"]
+    if layout not in ("pile", "packed"):
+        raise ValueError(f"layout must be 'pile' or 'packed', got {layout!r}")
     from vmfcontact.cli import check_output_path
 
     for key in ("rounds", "objects_per_round"):
@@ -188,7 +194,7 @@ def run(cfg: dict[str, Any]) -> dict[str, Any]:
         check_output_path(cfg["out"], "out", (".json",))
     if cfg.get("frames"):
         check_output_path(cfg["frames"], "frames", (".gif", ".png"))
-    sim = GenConfig.from_dict({**cfg["sim"], "scene": {**cfg["sim"]["scene"], "layout": cfg["scene"]}})
+    sim = GenConfig.from_dict({**cfg["sim"], "scene": {**cfg["sim"]["scene"], "layout": layout}})
     protocol = ClearingConfig(objects_per_round=int(cfg["objects_per_round"]), sim=sim, **cfg["protocol"])
     policy = make_policy(cfg)
     gripper = policy.predictor.gripper if isinstance(policy, ModelPolicy) else policy.gripper
@@ -196,7 +202,7 @@ def run(cfg: dict[str, Any]) -> dict[str, Any]:
     objects = load_object_set(cfg["objects"])
     record = int(cfg["frames_round"]) if cfg.get("frames") else None
     print(
-        f"[vmfcontact.clear] {policy.name} on {objects.name} ({cfg['scene']}): {cfg['rounds']} rounds x "
+        f"[vmfcontact.clear] {policy.name} on {objects.name} ({layout}): {cfg['rounds']} rounds x "
         f"{cfg['objects_per_round']} objects, seed {cfg['seed']}, gripper {gripper.name}",
         flush=True,
     )

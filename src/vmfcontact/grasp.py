@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -134,8 +135,22 @@ def hand_pose_from_grasp_pose(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]
 
 # --- grasps ---------------------------------------------------------------------------------------
 
-RANKINGS = ("score", "uncertainty", "expected")
+RANKINGS = ("score", "certainty", "expected")
+# earlier names of a ranking, still accepted (with a FutureWarning): "uncertainty" ranked by certainty
+RANKING_ALIASES = {"uncertainty": "certainty"}
 EXPECTED_TOLERANCE_DEG = 15.0  # sort=expected: the baseline error a grasp is taken to tolerate
+
+
+def ranking(by: str) -> str:
+    """The ranking named ``by``, one of :data:`RANKINGS`; an earlier name (:data:`RANKING_ALIASES`) gives
+    its current one with a FutureWarning; anything else a ValueError."""
+    if by in RANKING_ALIASES:
+        new = RANKING_ALIASES[by]
+        warnings.warn(f"ranking {by!r} is now called {new!r}", FutureWarning, stacklevel=3)
+        return new
+    if by not in RANKINGS:
+        raise ValueError(f"unknown ranking {by!r}; use one of {RANKINGS}")
+    return by
 
 
 @dataclass
@@ -240,12 +255,11 @@ class Grasps(Posterior):
         return Grasps(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
 
     def order(self, by: str = "score") -> np.ndarray:
-        """Indices best first: by ``score`` (descending), by ``uncertainty`` (lowest total uncertainty, i.e.
-        highest :attr:`certainty`, first) or by ``expected`` (:attr:`expected_success`). Ties keep the input
-        order."""
-        if by not in RANKINGS:
-            raise ValueError(f"unknown ranking {by!r}; use one of {RANKINGS}")
-        key = {"score": self.scores, "uncertainty": self.certainty, "expected": self.expected_success}[by]
+        """Indices best first: by ``score`` (descending), by ``certainty`` (the highest total
+        :attr:`certainty`, i.e. the lowest total uncertainty, first) or by ``expected``
+        (:attr:`expected_success`). Ties keep the input order. See :func:`ranking`."""
+        by = ranking(by)
+        key = {"score": self.scores, "certainty": self.certainty, "expected": self.expected_success}[by]
         return np.argsort(-key, kind="stable")
 
     @property

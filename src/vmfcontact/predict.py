@@ -1,7 +1,7 @@
 """Grasp inference: a trained checkpoint + a point cloud -> ranked 6-DoF grasps with their uncertainty.
 
     python -m vmfcontact.predict ckpt=PATH input=cloud.ply [out=grasps.npz] [render=grasps.png] [top=20]
-        [min_score=0.5] [sort=score|uncertainty] [device=cpu] [seed=0] [viewpoint=x,y,z]
+        [min_score=0.5] [sort=score|certainty|expected] [device=cpu] [seed=0] [viewpoint=x,y,z]
         [collision_check=true|false] [table_height=fit|<z in m>] [gripper=NAME override_gripper=true]
 
 By default grasps whose hand, swept in along the approach, would hit an observed point are dropped
@@ -14,7 +14,7 @@ Python::
 
     predictor = GraspPredictor.from_checkpoint("outputs/.../checkpoints/last.ckpt")
     grasps = predictor.predict(points)                    # (N, 3) metres; normals estimated when not given
-    best = grasps.threshold(min_score=0.5).ranked("uncertainty")
+    best = grasps.threshold(min_score=0.5).ranked("certainty")
     chosen = best.select(k=10, generator=np.random.default_rng(0))   # random among the 10 best (paper)
     chosen.poses[0]                                        # (4, 4) gripper-to-world, Contact-GraspNet frame
 
@@ -50,7 +50,14 @@ from vmfcontact.cli import (
 from vmfcontact.geometry.collision import swept_hand_collisions
 from vmfcontact.geometry.normals import estimate_normals
 from vmfcontact.geometry.support import fit_support_plane, height_above
-from vmfcontact.grasp import RANKINGS, Grasps, contact_grasp_to_pose, match_to_ground_truth
+from vmfcontact.grasp import (
+    RANKING_ALIASES,
+    RANKINGS,
+    Grasps,
+    contact_grasp_to_pose,
+    match_to_ground_truth,
+    ranking,
+)
 from vmfcontact.gripper import FRANKA, Gripper, check_same_gripper, gripper_from_config, load_gripper
 
 __all__ = ["Grasps", "GraspPredictor", "load_cloud", "match_to_ground_truth", "main", "CLOUD_EXTENSIONS"]
@@ -377,8 +384,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     )
     try:
         sort = a.get("sort", "score")
-        if sort not in RANKINGS:
+        if sort not in RANKINGS and sort not in RANKING_ALIASES:
             raise ValueError(f"sort must be one of {RANKINGS}, got {sort!r}")
+        sort = ranking(sort)
         top = parse_int(a.get("top", "20"), "top", 0)
         min_score, seed = (
             parse_float(a.get("min_score", "0"), "min_score"),

@@ -1,4 +1,5 @@
-"""Training entry: compose the model from the Hydra config, fit, test, write ``metrics.json``.
+"""Training entry: compose the model from the Hydra config, fit, evaluate (``vmfcontact.evaluate``), write
+``metrics.json``.
 
 ``python -m vmfcontact.train <overrides>`` (or ``train.py`` at the repository root) runs :func:`main`, which
 calls :func:`run`; ``vmfcontact/conf/train.yaml`` lists every option.
@@ -253,7 +254,7 @@ def _duration(seconds: float) -> str:
 class ProgressLine(L.Callback):
     """Training progress as one printed line every ``every`` optimiser steps (for runs without Lightning's
     progress bar, e.g. logs and the presets): ``step 500/7500  loss 1.23  12.3 steps/s  eta 9m``; validation
-    and test runs say when they start and how long they took. Rank zero only."""
+    runs say when they start and how long they took. Rank zero only."""
 
     def __init__(self, every: int) -> None:
         self.every = max(1, int(every))
@@ -296,12 +297,6 @@ class ProgressLine(L.Callback):
 
     def on_validation_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
         self._eval_end(trainer, "validation")
-
-    def on_test_start(self, trainer: L.Trainer, module: L.LightningModule) -> None:
-        self._eval_start(trainer, "test (in-distribution and OOD)")
-
-    def on_test_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
-        self._eval_end(trainer, "test")
 
 
 def _clean(d: dict[str, float]) -> dict[str, float | None]:
@@ -367,8 +362,6 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         )
     trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path, weights_only=True)
     trainer.validate(module, datamodule=datamodule, verbose=False)
-    if cfg.get("run_test", True):
-        trainer.test(module, datamodule=datamodule, verbose=False)
     choices = HydraConfig.get().runtime.choices if HydraConfig.initialized() else {}
     result = {
         "config": {
@@ -387,13 +380,18 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         "checkpoint": str(ckpt_dir / "last.ckpt"),
         **{split: _clean(vals) for split, vals in module.final_metrics.items()},
     }
-    if not trainer.is_global_zero:  # DDP: the metrics are pooled over ranks; rank zero writes the run's files
+    if not trainer.is_global_zero:  # DDP: rank zero evaluates the test sets and writes the run's files
         return result
+    if cfg.get("run_test", True):  # the one evaluation loop: vmfcontact.evaluate (eval.json, its pictures)
+        evaluated = evaluation_pictures(ckpt_dir / "last.ckpt", out_dir, trainer.logger)
+        # the metrics this model has (validation's: no epistemic ones without a flow) and the set sizes
+        keys = set(result.get("val") or evaluated["test"]) | {"num_scenes", "num_matched"}
+        for split in ("test", "ood"):
+            if evaluated.get(split) is not None:
+                result[split] = {k: v for k, v in evaluated[split].items() if k in keys}
     atomic_write_json(out_dir / "metrics.json", result, indent=2, sort_keys=True, default=float)
     atomic_write_text(out_dir / "config.yaml", OmegaConf.to_yaml(cfg))
     print(summary(result, out_dir))
-    if cfg.get("run_test", True):
-        evaluation_pictures(ckpt_dir / "last.ckpt", out_dir, trainer.logger)
     if int(cfg.clearing.rounds) > 0:
         gripper = OmegaConf.to_container(cfg.gripper, resolve=True) if "gripper" in cfg else None
         result["clearing"] = clearing_check(ckpt_dir / "last.ckpt", cfg.clearing, out_dir, gripper)
@@ -444,7 +442,7 @@ def clearing_check(
     common = [
         f"rounds={clear_cfg.rounds}",
         f"objects={clear_cfg.objects}",
-        f"scene={clear_cfg.scene}",
+        f"layout={clear_cfg.layout}",
         f"seed={clear_cfg.seed}",
         "progress=false",
         f"hydra.searchpath=[file://{conf.resolve()}]",

@@ -1,6 +1,6 @@
 # Simulated bin clearing (VGN protocol):
-#   python -m vmfcontact.clear ckpt=PATH objects=everyday scene=pile rounds=10 sort=score seed=0 out=clear.json
-#   python -m vmfcontact.clear policy=oracle objects=blobs      # scripted baselines: oracle | random
+#   python -m vmfcontact.clear ckpt=PATH objects=everyday layout=pile rounds=10 sort=score seed=0 out=clear.json
+#   python -m vmfcontact.clear policy=oracle objects=blobs      # scripted reference policies: oracle | random
 defaults:
   - objects: everyday         # conf/objects/<name>.yaml: the objects dropped in the bin
   - sim: default              # conf/sim/default.yaml: camera (one noisy view per attempt), scene physics
@@ -11,12 +11,13 @@ defaults:
 ckpt: null                    # a checkpoint written by train.py (policy=model)
 override_gripper: false       # true: run a model with a gripper other than the one it was trained for
 policy: model                 # model | oracle (ground-truth grasps of the live scene) | random
-scene: pile                   # pile | packed
+layout: pile                  # pile | packed: how the round's objects are placed
+scene: null                   # the earlier name of layout (still accepted, with a warning)
 rounds: 10
 objects_per_round: 5
-sort: score                   # model grasps ranked by score | uncertainty (total: likelihood and posterior) | expected (score x P(error < 15 deg))
+sort: score                   # model grasps ranked by score | certainty (total: likelihood and posterior; earlier name: uncertainty) | expected (score x P(error < 15 deg))
 top_k: 10                     # the grasp is drawn at random among the top_k best (paper)
-pool: 50                      # sort=uncertainty ranks only the `pool` best-scoring grasps (null: all; see ModelPolicy)
+pool: 50                      # sort=certainty ranks only the `pool` best-scoring grasps (null: all; see ModelPolicy)
 collision_check: true         # drop model grasps whose swept hand hits the observed cloud (false: the paper's protocol)
 collision_margin: 0.004       # m: the hand's boxes grown by this in that check (the labels' collision margin)
 min_score: 0.0                # model grasps below this score are not proposed (the paper only ranks; e.g. 0.5)

@@ -8,6 +8,7 @@ defaults:
   - logger: wandb          # wandb (offline unless logged in) | csv | none
   - trainer: cpu           # cpu | gpu | ddp
   - gripper: franka        # franka | robotiq_2f85: conf/gripper/<name>.yaml (labels, width range, poses, clearing)
+  - folding@model.folding: paper   # paper | small: the reconstruction head (recon=true only)
   - _self_
   - scale: paper           # paper | tiny: conf/scale/<scale>.yaml (heads, flow, folding, data) on top of the above
   - encoder_scale@encoder: ${encoder}_${scale}   # and conf/encoder_scale/<encoder>_<scale>.yaml (required)
@@ -19,11 +20,11 @@ max_steps: 20000
 pretrain_steps: 4000       # encoder + heads only; then flow and reconstruction join (paper)
 ckpt_path: null            # resume: "last" (this run directory's last.ckpt; warns and starts at 0 when absent) or a path
 checkpoint_every: 500      # steps between checkpoints (last.ckpt, written atomically); capped at max_steps
-run_test: true             # after training: test (in-distribution) and ood sets -> metrics.json
+run_test: true             # after training: vmfcontact.evaluate on the test and OOD sets -> eval.json, metrics.json
 clearing:                  # after training: a short simulated clearing run, model next to the oracle (rounds: 0 = off)
   rounds: 0
   objects: everyday
-  scene: pile
+  layout: pile
   seed: 1000
 
 model:
@@ -35,12 +36,6 @@ model:
     max_width: ${gripper.max_width}  # m: the gripper's opening
     kappa_range: [0.01, 500.0]
     max_offset: 0.0        # m; > 0 enables the contact-offset head
-  folding:
-    _target_: vmfcontact.nn.folding.FoldingHead
-    in_dim: ${encoder.out_dim}
-    grid_size: 6           # 36 points per patch
-    hidden_dim: 128
-    radius: ${loss.patch_radius}
   prior_concentration: 1.0 # k0 of the prior vMF(-n, k0)
   exact_posterior: true    # false: the paper's (non-unit) posterior mean
 

@@ -454,14 +454,12 @@ def collate_scenes(items: list[dict[str, Tensor]]) -> dict[str, Tensor]:
 class SceneDataModule(L.LightningDataModule):
     """Train/val/test splits by scene of ``data_dir``, plus an optional OOD test set from ``ood_dir``.
 
-    ``test_dataloader`` returns ``[in-distribution, out-of-distribution]`` loaders (the second only when
-    ``ood_dir`` is set). ``generate`` (a dict: ``num_scenes``, ``objects``, ``seed``, ``ood_num_scenes``,
-    ``ood_objects``, ``workers``, ``sim``: the simulation settings, checked here) makes missing data on the
-    fly
-    with :func:`ensure_dataset` (used by ``experiment=smoke``).
-    ``sample_seed``: reproducible, resumable sampling (see the module docstring; None: torch's global RNG and
-    a
-    shuffling loader). Scene files of the splits a stage uses are loaded once up front: a bad one raises
+    The test and OOD splits are read by :func:`vmfcontact.evaluate.evaluate` (through :func:`scene_loader`),
+    the one evaluation loop after training. ``generate`` (a dict: ``num_scenes``, ``objects``, ``seed``,
+    ``ood_num_scenes``, ``ood_objects``, ``workers``, ``sim``: the simulation settings, checked here) makes
+    missing data on the fly with :func:`ensure_dataset` (used by ``experiment=smoke``). ``sample_seed``:
+    reproducible, resumable sampling (see the module docstring; None: torch's global RNG and a shuffling
+    loader). Scene files of the splits a stage uses are loaded once up front: a bad one raises
     (``on_bad_file=raise``) or is skipped with a warning naming it (``skip``).
     ``cache_scenes``: each split's dataset keeps its scenes in memory (see :class:`SceneDataset`).
     ``gripper``: the hand the run trains for (a config or a :class:`~vmfcontact.gripper.Gripper`): every
@@ -595,6 +593,3 @@ class SceneDataModule(L.LightningDataModule):
 
     def val_dataloader(self) -> DataLoader:
         return self._loader("val", False)
-
-    def test_dataloader(self) -> list[DataLoader]:
-        return [self._loader(s, False) for s in ("test", "ood") if s in self.splits]

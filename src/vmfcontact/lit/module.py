@@ -47,7 +47,8 @@ UNCERTAINTIES = {SHORT_NAMES[name]: score for name, score in POSTERIOR_UNCERTAIN
 
 
 class EvalMetrics(torch.nn.Module):
-    """Metrics of one evaluation set (val, test, ood).
+    """Metrics of one evaluation set (validation during training; the test and OOD sets in
+    :func:`vmfcontact.evaluate.evaluate_split`).
 
     ``sync``: pool the states over DDP ranks in ``compute()`` (a collective); False for a single process's
     evaluation while a process group exists (e.g. rank zero's ``evaluate`` after a DDP run)."""
@@ -155,9 +156,9 @@ class VmfContactModule(L.LightningModule):
         self.lipschitz_iterations = lipschitz_iterations
         self.plot_dir, self.num_logged_clouds = plot_dir, num_logged_clouds
         with_flow = model.flow is not None
-        self.eval_metrics = torch.nn.ModuleDict(
-            {s: EvalMetrics(with_flow, fractions) for s in ("val", "test", "ood")}
-        )
+        # validation only: the test and OOD sets are evaluated after training by vmfcontact.evaluate (one
+        # loop, on rank zero), which also scores OOD detection per object and per scene
+        self.eval_metrics = torch.nn.ModuleDict({"val": EvalMetrics(with_flow, fractions)})
         self.final_metrics: dict[str, dict[str, float]] = {}
         self.run_config: dict | None = None  # the composed Hydra config, stored in checkpoints
         self.start_step = 0  # the step training (re)started from
@@ -203,7 +204,7 @@ class VmfContactModule(L.LightningModule):
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         self._resume_rng = checkpoint.get("vmfcontact_rng")
 
-    # evaluation (validation, test, the sanity check) draws from a fixed seed and leaves training's RNG
+    # validation (and its sanity check) draws from a fixed seed and leaves training's RNG
     # untouched, so evaluating does not change the training that follows and a resumed run matches an
     # uninterrupted one
     EVAL_SEED = 12345
@@ -222,12 +223,6 @@ class VmfContactModule(L.LightningModule):
         self._fork_rng()
 
     def on_validation_end(self) -> None:
-        self._join_rng()
-
-    def on_test_start(self) -> None:
-        self._fork_rng()
-
-    def on_test_end(self) -> None:
         self._join_rng()
 
     # ----------------------------------------------------------------------------------- training
@@ -343,9 +338,6 @@ class VmfContactModule(L.LightningModule):
         if batch_idx == 0:
             self._last_val = (batch, out)
 
-    def test_step(self, batch: dict[str, Tensor], batch_idx: int, dataloader_idx: int = 0) -> None:
-        self._eval_step("test" if dataloader_idx == 0 else "ood", batch)
-
     def _finish(self, split: str) -> dict[str, dict[str, Tensor]]:
         vals, curves = self.eval_metrics[split].compute()
         for k, v in vals.items():
@@ -373,11 +365,6 @@ class VmfContactModule(L.LightningModule):
             return
         while self._pending_plots:
             _plot_file(*self._pending_plots.pop(0))
-
-    def on_test_epoch_end(self) -> None:
-        self._finish("test")
-        if getattr(self.trainer, "test_dataloaders", None) and len(self.trainer.test_dataloaders) > 1:
-            self._finish("ood")
 
     def _log_pictures(self, curves: dict[str, dict[str, Tensor]]) -> None:
         if not curves or not len(curves["al"]["curve"]) or torch.isnan(curves["al"]["curve"]).all():

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ..geometry.frames import helper_axis_basis
 from ..grasp import Grasps, approach_frame, hand_pose
 from ..gripper import FRANKA, Gripper, GripperError
 from .gripper import SimHand
@@ -81,9 +82,7 @@ def antipodal_pairs(
     sin_t = np.sqrt(1 - cos_t**2)
     phi = rng.uniform(0, 2 * np.pi, m)
     d0 = -nrm
-    e1 = np.cross(d0, np.where(np.abs(d0[:, [2]]) < 0.9, [[0, 0, 1.0]], [[1.0, 0, 0]]))
-    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
-    e2 = np.cross(d0, e1)
+    e1, e2 = helper_axis_basis(d0)
     d = cos_t[:, None] * d0 + sin_t[:, None] * (np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2)
     reach = float(np.linalg.norm(mesh.extent)) + 0.01
     o = pts - reach * d

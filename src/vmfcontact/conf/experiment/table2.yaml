@@ -4,12 +4,8 @@
 # One torch thread, the two in parallel: ~12 minutes each here.
 defaults:
   - cpu
+  - override /folding@model.folding: small
   - _self_
 
 max_steps: 2000
 pretrain_steps: 700
-
-model:
-  folding:
-    grid_size: 4
-    hidden_dim: 32

@@ -2,11 +2,11 @@
 # Tiny widths for smoke runs and tests (N ~ 2048 points, seconds a step on a CPU): the encoder's
 # conf/encoder_scale/<encoder>_tiny.yaml (an encoder without one is a composition error), and here the heads,
 # the flow, the FoldingNet head and the clouds.
+defaults:
+  - override /folding@model.folding: small
+
 model:
   heads:
-    hidden_dim: 32
-  folding:
-    grid_size: 4
     hidden_dim: 32
 
 flow:
