@@ -258,3 +258,12 @@ def test_model_policy_ranks_certainty_within_the_score_pool(smoke_ckpt, smoke_da
     assert tuple(unpooled.contacts[0]) in everything_best  # without a pool: among the 5 most certain of all
     with pytest.raises(ValueError, match="pool"):
         ModelPolicy(pred, "certainty", top_k=10, pool=5)
+
+
+def test_the_stage_density_ablation_needs_a_model_with_one(smoke_ckpt):
+    from vmfcontact.clear import make_policy
+
+    cfg = {"policy": "model", "ckpt": str(smoke_ckpt), "sort": "score", "top_k": 10, "min_score": 0.0}
+    assert make_policy(cfg).predictor.model.stage_flow is None  # a model trained without one
+    with pytest.raises(ValueError, match="no stage density"):
+        make_policy({**cfg, "stage_flow": False})

@@ -49,6 +49,7 @@ MODEL_TARGETS = frozenset(
         "vmfcontact.nn.encoders.PointNeXtEncoder",
         "vmfcontact.nn.encoders.SPoTrEncoder",
         "vmfcontact.nn.flow.DensityFlow",
+        "vmfcontact.nn.stage_density.StageDensity",
         "vmfcontact.nn.heads.ContactHeads",
         "vmfcontact.nn.folding.FoldingHead",
         "vmfcontact.objective.GraspObjective",
@@ -217,6 +218,11 @@ def build_model(cfg: Any) -> tuple[VmfContact, Any]:
         folding=hydra.utils.instantiate(cfg.model.folding) if cfg.recon else None,
         prior_concentration=cfg.model.prior_concentration,
         exact_posterior=cfg.model.exact_posterior,
+        stage_flow=(
+            hydra.utils.instantiate(cfg.model.stage_flow, _convert_="all")
+            if objective.uses_flow and cfg.model.get("stage_flow")
+            else None
+        ),
     )
     return model, objective
 

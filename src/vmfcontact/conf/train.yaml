@@ -8,7 +8,8 @@ defaults:
   - logger: wandb          # wandb (offline unless logged in) | csv | none
   - trainer: cpu           # cpu | gpu | ddp
   - gripper: franka        # franka | robotiq_2f85: conf/gripper/<name>.yaml (labels, width range, poses, clearing)
-  - folding@model.folding: paper   # paper | small: the reconstruction head (recon=true only)
+  - folding: paper         # paper | small: the reconstruction head (recon=true only), at model.folding
+  - stage_flow: null       # null | stage2: evidence from an encoder stage too (loss=bayes only), at model.stage_flow
   - _self_
   - scale: paper           # paper | tiny: conf/scale/<scale>.yaml (heads, flow, folding, data) on top of the above
   - encoder_scale@encoder: ${encoder}_${scale}   # and conf/encoder_scale/<encoder>_<scale>.yaml (required)

@@ -192,6 +192,8 @@ class VmfContactModule(L.LightningModule):
         with float32_region(batch["points"]), trusted_inputs():
             out = out.float32()
             flow_loss = -out.log_density.mean() if use_flow and self.training else None
+            if flow_loss is not None and out.stage_log_density is not None:  # the stage density's own NLL
+                flow_loss = flow_loss - out.stage_log_density.mean()
             loss, parts, targets = self.objective(out, batch, step, flow_loss)
         return loss, parts, out, targets
 
@@ -303,6 +305,8 @@ class VmfContactModule(L.LightningModule):
         super().optimizer_step(*args, **kwargs)
         if self.model.flow is not None:
             self.model.flow.update_lipschitz(self.lipschitz_iterations)
+            if self.model.stage_flow is not None:
+                self.model.stage_flow.flow.update_lipschitz(self.lipschitz_iterations)
 
     def configure_optimizers(self):
         g = self.model.parameter_groups()

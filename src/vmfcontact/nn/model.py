@@ -16,6 +16,7 @@ from vmfcontact.nn.flow import DensityFlow
 from vmfcontact.nn.folding import FoldingHead
 from vmfcontact.nn.heads import ContactHeads
 from vmfcontact.nn.precision import float32_region, to_float32
+from vmfcontact.nn.stage_density import StageDensity
 from vmfcontact.ops._checks import trusted_inputs
 
 __all__ = ["VmfContact", "GraspOutput"]
@@ -35,7 +36,9 @@ class GraspOutput(Posterior):
     Evidence and posterior (None without a flow): log_evidence ``(B, N')`` log m_c; prior_direction
       ``(B, N', 3)`` = -normal at the contact, prior_kappa its concentration k0 (exact_posterior: which
       update); posterior_direction ``(B, N', 3)``; posterior_kappa ``(B, N')``.
-      log_density ``(B, N')`` the flow's log-density of each contact's latent (its KL loss is ``-mean``).
+      log_density ``(B, N')`` the flow's log-density of each contact's latent (its KL loss is ``-mean``);
+      stage_log_density ``(B, N')`` the stage density's (with a ``stage_flow``; log_evidence then combines
+      both).
     Scores: approach_scores ``(B, N', T)``; score_logit ``(B, N')`` (grasp success, pre-sigmoid).
     features ``(B, N', C)`` the contact features the heads saw.
     Certainty (``total_uncertainty``, ``certainty``, ``evidence``): the
@@ -57,6 +60,7 @@ class GraspOutput(Posterior):
     exact_posterior: bool = True
     log_evidence: Tensor | None = None
     log_density: Tensor | None = None
+    stage_log_density: Tensor | None = None
     posterior_direction: Tensor | None = None
     posterior_kappa: Tensor | None = None
     patches: Tensor | None = None
@@ -98,6 +102,8 @@ class VmfContact(nn.Module):
         encoder: a point encoder returning ``EncoderOutput`` (``vmfcontact.nn.encoders``), with ``out_dim``.
         heads: the per-contact heads (their ``in_dim`` must equal the encoder's ``out_dim``).
         flow: the density flow giving evidence; None for models trained without it (cosine, NLL).
+        stage_flow: a density of an encoder stage's features whose evidence joins the flow's (the less
+            familiar of the two, in eval mode; :mod:`vmfcontact.nn.stage_density`); needs ``flow``.
         folding: the FoldingNet head; None without reconstruction.
         prior_concentration: k0 of the prior ``vMF(-n_c, k0)``.
         exact_posterior: conjugate update (default) or the paper's form.
@@ -111,9 +117,21 @@ class VmfContact(nn.Module):
         folding: FoldingHead | None = None,
         prior_concentration: float = 1.0,
         exact_posterior: bool = True,
+        stage_flow: StageDensity | None = None,
     ) -> None:
         super().__init__()
+        if stage_flow is not None:
+            if flow is None:
+                raise ValueError("stage_flow needs a flow (its evidence is combined with the flow's)")
+            dims = list(getattr(encoder, "level_dims", []))
+            if stage_flow.stage >= len(dims):
+                raise ValueError(
+                    f"stage_flow: stage {stage_flow.stage} does not exist; the encoder's stages have "
+                    f"{dims} channels"
+                )
+            stage_flow.build(dims[stage_flow.stage])
         self.encoder, self.heads, self.flow, self.folding = encoder, heads, flow, folding
+        self.stage_flow = stage_flow
         self.prior_concentration = float(prior_concentration)
         self.exact_posterior = bool(exact_posterior)
 
@@ -138,6 +156,13 @@ class VmfContact(nn.Module):
         # heads (vMF concentration), flow and posterior in float32 (see vmfcontact.nn.precision)
         with float32_region(xyz), trusted_inputs():  # the vMF checks: on values computed here, not the user's
             out = self._heads_and_evidence(xyz, normals, enc, use_flow)
+            if self.stage_flow is not None and use_flow:
+                out.stage_log_density = self.stage_flow.log_prob(enc.levels, out.contacts)
+                out.log_evidence = self.stage_flow.combine(
+                    out.log_evidence, out.stage_log_density, *self.flow.log_evidence_range
+                )
+                if not self.stage_flow.training:  # the evidence changed: the posterior with it
+                    out.posterior_direction, out.posterior_kappa = out.posterior(out.baseline)
         if self.folding is not None and use_folding:
             out.patches = self.folding(out.features, out.contacts)
         return out
@@ -182,7 +207,10 @@ class VmfContact(nn.Module):
         """Parameters by role: ``backbone`` (encoder, attention, heads), ``flow``, ``reconstruction``."""
         groups = {
             "backbone": list(self.encoder.parameters()) + list(self.heads.parameters()),
-            "flow": [] if self.flow is None else list(self.flow.parameters()),
+            "flow": []
+            if self.flow is None
+            else list(self.flow.parameters())
+            + ([] if self.stage_flow is None else list(self.stage_flow.parameters())),
             "reconstruction": [] if self.folding is None else list(self.folding.parameters()),
         }
         return groups

@@ -4,7 +4,7 @@
 # One torch thread, the two in parallel: ~12 minutes each here.
 defaults:
   - cpu
-  - override /folding@model.folding: small
+  - override /folding: small
   - _self_
 
 max_steps: 2000

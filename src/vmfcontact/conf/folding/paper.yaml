@@ -1,3 +1,4 @@
+# @package model.folding
 # The FoldingNet reconstruction head at the paper's size (recon=true only): a grid folded onto the local
 # surface around each contact; vmfcontact.nn.folding.FoldingHead.
 _target_: vmfcontact.nn.folding.FoldingHead

@@ -1,3 +1,4 @@
+# @package model.folding
 # A small FoldingNet head (scale=tiny, experiment=table2): 16 points per patch, 32 hidden units.
 defaults:
   - paper

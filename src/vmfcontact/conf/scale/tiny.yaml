@@ -3,7 +3,7 @@
 # conf/encoder_scale/<encoder>_tiny.yaml (an encoder without one is a composition error), and here the heads,
 # the flow, the FoldingNet head and the clouds.
 defaults:
-  - override /folding@model.folding: small
+  - override /folding: small
 
 model:
   heads:

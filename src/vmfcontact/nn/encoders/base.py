@@ -9,7 +9,7 @@ All tensors are channels-last: points ``(B, N, 3)`` in metres, features ``(B, N,
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import torch
@@ -39,6 +39,8 @@ class EncoderOutput:
     xyz: ``(B, N', 3)`` contact-candidate positions (metres), equal to ``gather_points(input, index)``;
     features: ``(B, N', C)``; index: ``(B, N')`` int64 into the input points;
     coarse_xyz / coarse_features: ``(B, M, 3)`` / ``(B, M, Cc)``, the coarsest level (for cross-attention).
+    levels: every downsampling level's ``(positions (B, M_l, 3), features (B, M_l, C_l))``, finest first
+    (level 0: the contact level, before the decoder), e.g. for a density of an intermediate stage.
     """
 
     xyz: Tensor
@@ -46,6 +48,7 @@ class EncoderOutput:
     index: Tensor
     coarse_xyz: Tensor
     coarse_features: Tensor
+    levels: list[tuple[Tensor, Tensor]] = field(default_factory=list)
 
 
 def scale_width(c: int, multiplier: float) -> int:
@@ -141,7 +144,7 @@ class PointEncoder(nn.Module):
     """Base class: validates the input, runs :meth:`encode`, projects to ``out_dim``, applies the optional
     geometric self-attention, and returns an :class:`EncoderOutput`.
 
-    Subclasses implement ``encode(xyz) -> (xyz', features, index, coarse_xyz, coarse_features)`` with
+    Subclasses implement ``encode(xyz) -> (xyz', features, index, coarse_xyz, coarse_features, levels)`` with
     ``xyz' == gather_points(xyz, index)`` of ``num_contacts`` points, and set ``self.backbone_dim`` and
     ``self.coarse_dim`` before calling :meth:`_build_head`.
     """
@@ -169,7 +172,7 @@ class PointEncoder(nn.Module):
             else None
         )
 
-    def encode(self, xyz: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:  # pragma: no cover
+    def encode(self, xyz: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, list]:  # pragma: no cover
         raise NotImplementedError
 
     def forward(self, xyz: Tensor) -> EncoderOutput:
@@ -180,11 +183,13 @@ class PointEncoder(nn.Module):
                 f"xyz has N = {xyz.shape[1]} points, fewer than num_contacts = {self.num_contacts}"
             )
         with trusted_inputs():  # xyz checked above; the operations see tensors computed from it
-            pts, feats, index, cxyz, cfeats = self.encode(xyz)
+            pts, feats, index, cxyz, cfeats, levels = self.encode(xyz)
             feats = self.proj(feats)
             if self.attention is not None:
                 feats = self.attention(pts, feats, cxyz, cfeats)
-        return EncoderOutput(xyz=pts, features=feats, index=index, coarse_xyz=cxyz, coarse_features=cfeats)
+        return EncoderOutput(
+            xyz=pts, features=feats, index=index, coarse_xyz=cxyz, coarse_features=cfeats, levels=levels
+        )
 
 
 class PointNeXtDecoder(nn.Module):

@@ -121,6 +121,7 @@ class PointNet2Encoder(PointEncoder):
             self.sa.append(sa)
             c_in = sa.out_channels
             level_channels.append(c_in)
+        self.level_dims = list(level_channels)  # channels of EncoderOutput.levels, finest first
         self.global_sa = SharedMLP([c_in + 3, *sc(global_mlp)])
         c_coarse = sc(global_mlp)[-1]
         self.fp = nn.ModuleList()
@@ -129,7 +130,7 @@ class PointNet2Encoder(PointEncoder):
             c_coarse = sc(mlp)[-1]
         self._build_head(c_coarse, sc(fp_mlps[0])[-1], attention, attention_args)
 
-    def encode(self, xyz: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+    def encode(self, xyz: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, list]:
         pts, feats, idx = [], [], None
         p, f = xyz, None
         for i, sa in enumerate(self.sa):
@@ -147,4 +148,4 @@ class PointNet2Encoder(PointEncoder):
             up_xyz = pts[lvl]
             if j == 0:
                 coarse = up
-        return pts[0], up, idx, pts[-1], coarse
+        return pts[0], up, idx, pts[-1], coarse, list(zip(pts, feats))

@@ -164,11 +164,12 @@ class PointNeXtEncoder(PointEncoder):
             c = c_out
             channels.append(c)
         self.channels = channels  # stem, contact level, then coarser
+        self.level_dims = channels[1:]  # channels of EncoderOutput.levels, finest first
         self.decoder = PointNeXtDecoder(channels[1:], layers=decoder_layers)
         self._build_head(channels[1], channels[-1], attention, attention_args)
 
-    def encode(self, xyz: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+    def encode(self, xyz: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, list]:
         pts, feats, index = run_stages(
             self.stages, xyz, self.stem(xyz), stage_sizes(self.num_contacts, self.strides)
         )
-        return pts[0], self.decoder(pts, feats), index, pts[-1], feats[-1]
+        return pts[0], self.decoder(pts, feats), index, pts[-1], feats[-1], list(zip(pts, feats))
