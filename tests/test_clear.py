@@ -266,4 +266,12 @@ def test_the_stage_density_ablation_needs_a_model_with_one(smoke_ckpt):
     cfg = {"policy": "model", "ckpt": str(smoke_ckpt), "sort": "score", "top_k": 10, "min_score": 0.0}
     assert make_policy(cfg).predictor.model.stage_flow is None  # a model trained without one
     with pytest.raises(ValueError, match="no stage density"):
-        make_policy({**cfg, "stage_flow": False})
+        make_policy({**cfg, "stage_density": False})
+    r = subprocess.run(  # the CLI takes the option (no config group of that name)
+        [sys.executable, "-m", "vmfcontact.clear", f"ckpt={smoke_ckpt}", "stage_density=false", "rounds=1"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert r.returncode != 0
+    assert "stage_density=false: the checkpoint has no stage density" in r.stderr, r.stderr[-1000:]

@@ -151,9 +151,9 @@ def test_log_evidence_range_reclamps_the_evidence(runs, tmp_path):
         evaluate(run_dir=runs["bayes"], out=tmp_path / "c.json", log_evidence_range=(-30.0, 60.0))
     with pytest.raises(ValueError, match="flow"):
         evaluate(run_dir=runs["cosine"], out=tmp_path / "d.json", log_evidence_range=(-30.0, 40.0))
-    assert base["config"]["stage_flow"] is False
+    assert base["config"]["stage_density"] is False
     with pytest.raises(ValueError, match="no stage density"):  # the ablation needs a model with one
-        evaluate(run_dir=runs["bayes"], out=tmp_path / "e.json", stage_flow=False)
+        evaluate(run_dir=runs["bayes"], out=tmp_path / "e.json", stage_density=False)
 
 
 def test_evaluation_prints_its_progress(runs, tmp_path, capsys):

@@ -137,7 +137,7 @@ def _cfg_args() -> list[str]:
 
 def test_train_and_evaluate_with_a_stage_density_and_without_it(smoke_data, tmp_path):
     """A smoke run with stage_flow=stage2 trains, saves and loads the stage density; evaluate's
-    stage_flow=false ablation gives the flow's evidence alone, never below the combined one."""
+    stage_density=false ablation gives the flow's evidence alone, never below the combined one."""
     from test_train import FAST, data_overrides
 
     from vmfcontact.evaluate import evaluate
@@ -150,9 +150,9 @@ def test_train_and_evaluate_with_a_stage_density_and_without_it(smoke_data, tmp_
     state = torch.load(ckpt, weights_only=True)["state_dict"]
     assert torch.isfinite(state["model.stage_flow.stats"]).all()  # trained statistics are stored
     both = evaluate(ckpt=ckpt, out=tmp_path / "both" / "eval.json")
-    alone = evaluate(ckpt=ckpt, out=tmp_path / "alone" / "eval.json", stage_flow=False)
-    assert both["config"]["stage_flow"] is True
-    assert alone["config"]["stage_flow"] is False
+    alone = evaluate(ckpt=ckpt, out=tmp_path / "alone" / "eval.json", stage_density=False)
+    assert both["config"]["stage_density"] is True
+    assert alone["config"]["stage_density"] is False
     for split in ("test", "ood"):
         assert both[split]["log_evidence"] <= alone[split]["log_evidence"] + 1e-5  # the minimum of the two
     assert both["test"]["angle_deg"] is not None

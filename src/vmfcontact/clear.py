@@ -162,9 +162,9 @@ def make_policy(cfg: dict[str, Any]):
         gripper=gripper,
         override_gripper=bool(cfg.get("override_gripper", False)),
     )
-    if not cfg.get("stage_flow", True):  # the ablation: the flow's evidence alone
+    if not cfg.get("stage_density", True):  # the ablation: the flow's evidence alone
         if getattr(predictor.model, "stage_flow", None) is None:
-            raise ValueError("stage_flow=false: the checkpoint has no stage density (model.stage_flow)")
+            raise ValueError("stage_density=false: the checkpoint has no stage density (model.stage_flow)")
         predictor.model.stage_flow = None
     return ModelPolicy(
         predictor,

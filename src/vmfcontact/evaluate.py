@@ -2,7 +2,7 @@
 
     python -m vmfcontact.evaluate run_dir=outputs/pointnext_bayes_recontrue/2026-01-01_00-00-00
     python -m vmfcontact.evaluate ckpt=PATH/checkpoints/last.ckpt [data_dir=...] [ood_dir=...] [batch_size=8]
-        [out=...] [seed=0] [log_evidence_range=LO,HI] [stage_flow=false]
+        [out=...] [seed=0] [log_evidence_range=LO,HI] [stage_density=false]
 
 What it reports (per split ``test`` and ``ood``; the same keys as ``metrics.json``, computed by the training
 module's own metric code, :class:`vmfcontact.lit.module.EvalMetrics`): ``one_minus_cos`` and
@@ -24,7 +24,7 @@ saw, generated with ``python -m vmfcontact.generate objects=dir objects.path=...
 
 ``log_evidence_range=LO,HI`` evaluates with another clamp of ``log m`` than the checkpoint's (nats; the
 upper end at most 44, where the exact posterior update would overflow float32): contacts tied at a clamp
-rank nothing, so a clamp the evidence reaches hides part of its separation. ``stage_flow=false`` evaluates a
+rank nothing, so a clamp the evidence reaches hides part of its separation. ``stage_density=false`` evaluates a
 model with a stage density (``stage_flow=stage2`` in training) on its flow's evidence alone.
 
 The test split is the one :class:`SceneDataModule` makes from ``data_dir`` with the checkpoint's stored
@@ -183,7 +183,7 @@ def evaluate(
     out: str | Path | None = None,
     seed: int = 0,
     log_evidence_range: tuple[float, float] | None = None,
-    stage_flow: bool = True,
+    stage_density: bool = True,
 ) -> dict[str, Any]:
     """Evaluate ``ckpt`` (default ``<run_dir>/checkpoints/last.ckpt``); write and return ``eval.json``'s
     content.
@@ -192,7 +192,7 @@ def evaluate(
     be a list of directories (or one string of comma-separated ones);
     out defaults to ``<run_dir>/eval.json`` (run_dir: the checkpoint's run directory);
     log_evidence_range: ``(lo, hi)`` clamp of ``log m`` in nats instead of the checkpoint's (see the module
-    docstring; needs a flow). stage_flow: False evaluates a model with a stage density
+    docstring; needs a flow). stage_density: False evaluates a model with a stage density
     (:mod:`vmfcontact.nn.stage_density`) on its flow's evidence alone (an ablation; refused without one).
     """
     if ckpt is None and run_dir is None:
@@ -208,9 +208,9 @@ def evaluate(
         if model.flow is None:
             raise ValueError("log_evidence_range needs a model with a flow (loss=bayes)")
         model.flow.set_log_evidence_range(*log_evidence_range)
-    if not stage_flow:
+    if not stage_density:
         if model.stage_flow is None:
-            raise ValueError("stage_flow=false: the checkpoint has no stage density (model.stage_flow)")
+            raise ValueError("stage_density=false: the checkpoint has no stage density (model.stage_flow)")
         model.stage_flow = None
     data_cfg = dict(cfg.get("data", {}))
     data_dir = data_dir if data_dir is not None else data_cfg.get("data_dir")
@@ -247,7 +247,7 @@ def evaluate(
             "batch_size": bs,
             "seed": seed,
             "log_evidence_range": list(model.flow.log_evidence_range) if model.flow is not None else None,
-            "stage_flow": model.stage_flow is not None,
+            "stage_density": model.stage_flow is not None,
         },
         "plots": {},
     }
@@ -295,7 +295,7 @@ def evaluate(
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """CLI: ``python -m vmfcontact.evaluate ckpt=PATH|run_dir=DIR [data_dir= ood_dir=DIR[,DIR...] batch_size=
-    out= seed= log_evidence_range=LO,HI stage_flow=false]``."""
+    out= seed= log_evidence_range=LO,HI stage_density=false]``."""
     a = parse_key_values(
         sys.argv[1:] if argv is None else argv,
         (
@@ -307,7 +307,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             "out",
             "seed",
             "log_evidence_range",
-            "stage_flow",
+            "stage_density",
         ),
     )
     try:
@@ -317,9 +317,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             if len(parts) != 2:
                 raise ValueError(f"log_evidence_range must be LO,HI, got {a['log_evidence_range']!r}")
             clamp = (float(parts[0]), float(parts[1]))
-        use_stage = a.get("stage_flow", "true").lower()
+        use_stage = a.get("stage_density", "true").lower()
         if use_stage not in ("true", "false"):
-            raise ValueError(f"stage_flow must be true or false, got {a['stage_flow']!r}")
+            raise ValueError(f"stage_density must be true or false, got {a['stage_density']!r}")
         res = evaluate(
             a.get("ckpt"),
             a.get("run_dir"),
