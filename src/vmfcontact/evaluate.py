@@ -24,8 +24,8 @@ saw, generated with ``python -m vmfcontact.generate objects=dir objects.path=...
 
 ``log_evidence_range=LO,HI`` evaluates with another clamp of ``log m`` than the checkpoint's (nats; the
 upper end at most 44, where the exact posterior update would overflow float32): contacts tied at a clamp
-rank nothing, so a clamp the evidence reaches hides part of its separation. ``stage_density=false`` evaluates a
-model with a stage density (``stage_flow=stage2`` in training) on its flow's evidence alone.
+rank nothing, so a clamp the evidence reaches hides part of its separation. ``stage_density=false``
+evaluates a model with a stage density (``stage_flow=stage2`` in training) on its flow's evidence alone.
 
 The test split is the one :class:`SceneDataModule` makes from ``data_dir`` with the checkpoint's stored
 ``split_seed`` and fractions; evaluation uses no rotation or jitter and a fixed seed for point sampling.
