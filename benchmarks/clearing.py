@@ -36,7 +36,7 @@ def run(out: Path, policy: str, objects: str, layout: str, args: argparse.Namesp
             "vmfcontact.clear",
             *how,
             f"objects={objects}",
-            f"scene={layout}",
+            f"layout={layout}",
             f"rounds={args.rounds}",
             f"seed={args.seed}",
             f"out={path}",

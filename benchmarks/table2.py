@@ -72,7 +72,7 @@ def clear(out: Path, name: str, objects: str, args: argparse.Namespace, policy: 
             "vmfcontact.clear",
             *policy,
             f"objects={objects}",
-            f"scene={args.scene}",
+            f"layout={args.layout}",
             f"rounds={args.rounds}",
             f"objects_per_round={args.objects_per_round}",
             f"seed={args.seed}",
@@ -113,7 +113,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rounds", type=int, default=10)
     ap.add_argument("--objects-per-round", type=int, default=5)
-    ap.add_argument("--scene", default="pile", choices=["pile", "packed"])
+    ap.add_argument("--layout", default="pile", choices=["pile", "packed"])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--top-k", type=int, default=10)
     ap.add_argument("--min-score", type=float, default=0.0, help="the paper ranks without a score threshold")
@@ -136,7 +136,7 @@ def main() -> None:
 
     text = table(rows)
     head = (
-        f"Simulated Table II: {args.rounds} rounds x {args.objects_per_round} objects ({args.scene}), seed "
+        f"Simulated Table II: {args.rounds} rounds x {args.objects_per_round} objects ({args.layout}), seed "
         f"{args.seed}, "
         f"grasp drawn among the {args.top_k} best (min score {args.min_score}); ID = everyday, OOD = blobs; "
         "rates in %, 95% Wilson intervals in brackets."

@@ -200,7 +200,7 @@ def main() -> None:
         val_layers, val_scores = collect(model, objective, dm.splits["val"], dc)
     if args.dump:  # the validation split's contacts: held-out scenes to standardise scores on
         dumped["val"] = {
-            "scene": torch.cat(val_scores.scores["error"]).new_tensor(torch.cat(val_scores.scene)),
+            "scene": torch.cat(val_scores.scene),
             **{n: torch.cat(v) for n, v in val_scores.scores.items()},
             **{f"kNN {n} ({ref[n].shape[1]}-d)": knn_distance(ref[n], val_layers[n]) for n in ref},
         }

@@ -379,13 +379,14 @@ def test_trainings_clearing_check_runs_both_policies_with_the_runs_gripper(robot
     from vmfcontact.train import clearing_check
 
     own = {**ROBOTIQ.to_dict()}  # as composed by the run (e.g. with gripper.* overrides)
-    clear_cfg = OmegaConf.create({"rounds": 1, "objects": "everyday", "scene": "pile", "seed": 0})
+    clear_cfg = OmegaConf.create({"rounds": 1, "objects": "everyday", "layout": "packed", "seed": 0})
     rows = clearing_check(robotiq_ckpt, clear_cfg, tmp_path, own)
     assert set(rows) == {"model", "oracle"}
     for name in ("model", "oracle"):
         r = json.loads((tmp_path / f"clear_{name}.json").read_text())
         assert r["gripper"] == "robotiq_2f85"
         assert r["config"]["gripper"]["max_width"] == 0.085
+        assert r["layout"] == "packed"  # the run's clearing.layout reaches the clear CLI
     assert rows["oracle"]["attempts"] >= 1
 
 

@@ -464,7 +464,7 @@ def clearing_check(
         }
     lines = [
         f"\n[vmfcontact] clearing check: {clear_cfg.rounds} rounds of {clear_cfg.objects} "
-        f"({clear_cfg.scene}), seed {clear_cfg.seed}",
+        f"({clear_cfg.layout}), seed {clear_cfg.seed}",
         "| policy | success % (95% Wilson) | attempts | clearing % |",
         "|---|---|---|---|",
     ]
