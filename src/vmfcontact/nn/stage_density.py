@@ -7,6 +7,11 @@ blobs (0.92) and misses the EGAD meshes (0.62), while a density of the encoder's
 before the decoder) flags EGAD (0.88) and calls the blobs *more* familiar than held-out scenes. No layer flags
 both; the less familiar of the two does.
 
+Measured since (``results/cpu/README.md``, "Stop 23"): on two trained ``experiment=cpu_paper`` runs it did not
+help. On one, whose flow already separated both sets, it lowered blobs 0.90 -> 0.86. On the other (a post-hoc
+fit) it lowered blobs 0.83 -> 0.54 and raised only one of two EGAD sets (0.57 -> 0.71). It is an option
+(``stage_flow=stage2``, off by default) to build on, not a recommendation.
+
 :class:`StageDensity` models the features of stage ``stage`` (``EncoderOutput.levels``), taken at each
 contact's nearest point of that stage, with its own flow (:class:`~vmfcontact.nn.flow.DensityFlow`, input
 detached: the encoder is not trained through it), and maps its log-density onto the scale of the flow's
