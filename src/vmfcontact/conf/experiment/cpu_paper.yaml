@@ -10,8 +10,8 @@
 # ranking 0.54 vs 0.40. With the old clamp at log m = 30 most test contacts reached it; evaluated without it
 # (the same checkpoint) the per-scene AUROC is 0.90 (blobs) and 0.72 (EGAD), the epistemic gap 0.21 (was 0.16):
 # the clamp now ends at 40 nats (the exact posterior update squares m in float32: at most ~44).
-# Trained at 40 (results/cpu/README.md, "Stop 23"), two seeds: per-scene AUROC blobs 0.90 / 0.83, EGAD
-# 0.89 / 0.71 (seed 0 / seed 1): the separation depends on the run.
+# Trained at 40 (results/cpu/README.md, "Stop 23"), three seeds: per-scene AUROC blobs 0.90 / 0.83 / 0.81,
+# EGAD 0.89 / 0.71 / 0.59 (seeds 0 / 1 / 2): the separation depends on the run.
 defaults:
   - cpu
   - override /flow: residual_truncated
