@@ -100,7 +100,7 @@ def test_the_stage_features_are_taken_at_each_contacts_nearest_stage_point():
 
 
 def test_the_model_builds_the_stage_flow_for_the_encoders_stage_and_checks_it(tmp_path):
-    cfg = compose_cfg(["experiment=smoke", "encoder=pointnext", "loss=bayes", "stage_flow=stage2"], tmp_path)
+    cfg = compose_cfg(_cfg_args(), tmp_path)
     model, _ = build_model(cfg)
     assert model.stage_flow.flow.in_dim == model.encoder.level_dims[2]
     assert set(p for p in model.stage_flow.parameters()) <= set(model.parameter_groups()["flow"])

@@ -61,9 +61,7 @@ class ModelPolicy:
         pool: int | None = 50,
         collision_check: bool = True,
     ) -> None:
-        if sort not in RANKINGS and sort not in RANKING_ALIASES:
-            raise ValueError(f"sort must be one of {RANKINGS}, got {sort!r}")
-        sort = ranking(sort)
+        sort = ranking(sort)  # a ValueError for an unknown one, a warning for an earlier name
         if pool is not None and pool < top_k:
             raise ValueError(f"pool ({pool}) must be None or >= top_k ({top_k})")
         self.predictor, self.sort, self.top_k, self.min_score = predictor, sort, int(top_k), float(min_score)

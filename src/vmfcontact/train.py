@@ -383,7 +383,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     if not trainer.is_global_zero:  # DDP: rank zero evaluates the test sets and writes the run's files
         return result
     if cfg.get("run_test", True):  # the one evaluation loop: vmfcontact.evaluate (eval.json, its pictures)
-        evaluated = evaluation_pictures(ckpt_dir / "last.ckpt", out_dir, trainer.logger)
+        evaluated = final_evaluation(ckpt_dir / "last.ckpt", out_dir, trainer.logger)
         # the metrics this model has (validation's: no epistemic ones without a flow) and the set sizes
         keys = set(result.get("val") or evaluated["test"]) | {"num_scenes", "num_matched"}
         for split in ("test", "ood"):
@@ -399,7 +399,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     return result
 
 
-def evaluation_pictures(ckpt: Path, out_dir: Path, logger: Any) -> dict[str, Any]:
+def final_evaluation(ckpt: Path, out_dir: Path, logger: Any) -> dict[str, Any]:
     """``vmfcontact.evaluate`` of the final checkpoint (``<out_dir>/eval.json``: per-object and per-scene OOD
     AUROC, the gap fractions, the sparsification and log-evidence PNGs), its pictures also as wandb panels
     (``eval/<name>``) when the run logs to wandb. Returns eval.json's content."""

@@ -331,9 +331,7 @@ class DensityFlow(nn.Module):
             lp = log_prob.detach().float()
             finite = lp.isfinite()
             batch = torch.where(finite, lp, 0.0).sum() / finite.sum().clamp(min=1)  # no host sync
-            c = self.log_prob_center
-            new = torch.where(c.isnan(), batch, c + CENTER_MOMENTUM * (batch - c))
-            self.log_prob_center.copy_(torch.where(finite.any(), new, c))
+            running_update_(self.log_prob_center, batch, finite.any())
         center = self.log_prob_center.nan_to_num(0.0)  # never trained: no centring
         return self.target_log_evidence - center
 
@@ -347,6 +345,13 @@ class DensityFlow(nn.Module):
         """
         if self.family == "residual":
             nf.utils.update_lipschitz(self.flow, n_iterations)
+
+
+def running_update_(stat: Tensor, batch: Tensor, valid: Tensor) -> None:
+    """In place: ``stat <- stat + CENTER_MOMENTUM (batch - stat)`` (``batch`` where ``stat`` is still NaN),
+    unchanged where the 0-d bool ``valid`` is False. Runs on the device, no host sync."""
+    new = torch.where(stat.isnan(), batch, stat + CENTER_MOMENTUM * (batch - stat))
+    stat.copy_(torch.where(valid, new, stat))
 
 
 def _vjp_input(x: Tensor) -> tuple[Tensor, bool]:

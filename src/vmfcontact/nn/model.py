@@ -156,13 +156,6 @@ class VmfContact(nn.Module):
         # heads (vMF concentration), flow and posterior in float32 (see vmfcontact.nn.precision)
         with float32_region(xyz), trusted_inputs():  # the vMF checks: on values computed here, not the user's
             out = self._heads_and_evidence(xyz, normals, enc, use_flow)
-            if self.stage_flow is not None and use_flow:
-                out.stage_log_density = self.stage_flow.log_prob(enc.levels, out.contacts)
-                out.log_evidence = self.stage_flow.combine(
-                    out.log_evidence, out.stage_log_density, *self.flow.log_evidence_range
-                )
-                if not self.stage_flow.training:  # the evidence changed: the posterior with it
-                    out.posterior_direction, out.posterior_kappa = out.posterior(out.baseline)
         if self.folding is not None and use_folding:
             out.patches = self.folding(out.features, out.contacts)
         return out
@@ -200,6 +193,11 @@ class VmfContact(nn.Module):
         if self.flow is not None and use_flow:
             out.log_density = self.flow.log_prob(feats)
             out.log_evidence = self.flow.evidence_from_log_prob(out.log_density)
+            if self.stage_flow is not None:  # the less familiar layer decides (eval mode)
+                out.stage_log_density = self.stage_flow.log_prob(enc.levels, out.contacts)
+                out.log_evidence = self.stage_flow.combine(
+                    out.log_evidence, out.stage_log_density, *self.flow.log_evidence_range
+                )
             out.posterior_direction, out.posterior_kappa = out.posterior(h.mean)
         return out
 

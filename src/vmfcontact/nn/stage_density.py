@@ -30,7 +30,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from vmfcontact.nn.flow import CENTER_MOMENTUM, DensityFlow
+from vmfcontact.nn.flow import DensityFlow, running_update_
 from vmfcontact.ops import gather_points, knn
 
 __all__ = ["StageDensity"]
@@ -118,6 +118,4 @@ class StageDensity(nn.Module):
         for v in (log_m, log_p):
             mean = torch.where(ok, v, 0.0).sum() / n
             batch += [mean, torch.where(ok, (v - mean) ** 2, 0.0).sum() / n]
-        batch = torch.stack(batch)
-        new = torch.where(self.stats.isnan(), batch, self.stats + CENTER_MOMENTUM * (batch - self.stats))
-        self.stats.copy_(torch.where(ok.any(), new, self.stats))  # no host sync
+        running_update_(self.stats, torch.stack(batch), ok.any())
