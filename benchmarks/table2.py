@@ -43,14 +43,14 @@ CONDITIONS = {  # name: (recon, clear.py overrides)
 SETS = {"ID": "everyday", "OOD": "blobs"}
 
 
-def train(runs: Path, recon: str, extra: list[str]) -> Path:
-    """Train (or resume) the table2 model; returns its checkpoint."""
+def train(runs: Path, recon: str, extra: list[str], experiment: str = "table2") -> Path:
+    """Train (or resume) the ``experiment`` preset's model; returns its checkpoint."""
     run_dir = runs / f"recon_{recon}"
     if not (run_dir / "metrics.json").exists():
         cmd = [
             sys.executable,
             "train.py",
-            "experiment=table2",
+            f"experiment={experiment}",
             f"recon={recon}",
             f"hydra.run.dir={run_dir}",
             "ckpt_path=last",
@@ -120,12 +120,18 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=ROOT / "results/table2")
     ap.add_argument("--runs", type=Path, default=ROOT / "results/table2_runs")
     ap.add_argument(
+        "--experiment",
+        default="table2",
+        help="the training preset of both models (cpu_paper: the paper's uncertainty configuration; pass its "
+        "step counts and folding=small with --train-override for the table2 scale)",
+    )
+    ap.add_argument(
         "--train-override", action="append", default=[], help="extra train.py overrides (repeatable)"
     )
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
 
-    ckpts = {r: train(args.runs, r, args.train_override) for r in ("false", "true")}
+    ckpts = {r: train(args.runs, r, args.train_override, args.experiment) for r in ("false", "true")}
     rows: dict[str, dict[str, dict]] = {}
     for name, (recon, overrides) in CONDITIONS.items():
         rows[name] = {

@@ -9,6 +9,9 @@ same concentrations: errors drawn from ``vMF(mu, kappa)`` with this model's kapp
 of 5 draws). A perfectly calibrated likelihood with this spread of kappa closes that much of the gap and no
 more; a higher fraction needs a more discriminative kappa, not a better ranking rule.
 
+The ``epistemic ceiling: kNN <layer>`` rows rank the same contacts by the kNN distance of a layer (below): how
+much of the gap *any* density of that layer closes in distribution, where novelty and error need not meet.
+
 **OOD detection.** The flow's evidence can only separate unfamiliar objects if the features it models do. This
 prints, for the
 held-out test scenes of the checkpoint's ``data_dir`` against each OOD folder, the AUROC (OOD positive) per
@@ -98,8 +101,12 @@ def collect(
     return {k: torch.cat(v) for k, v in layers.items()}, scores
 
 
-def sparsification_ceiling(scores: ContactScores, draws: int = 5, seed: int = 0) -> None:
-    """Print the gap fractions of the model's rankings and of a calibrated model with the same kappa."""
+def sparsification_ceiling(
+    scores: ContactScores, densities: dict[str, Tensor] | None = None, draws: int = 5, seed: int = 0
+) -> None:
+    """Print the gap fractions of the model's rankings, of a calibrated model with the same kappa, and of
+    ranking by each ``densities`` entry (a kNN distance ``(M,)`` per object contact, in ``scores``' order):
+    what an epistemic score computed from that layer could close."""
     cat = lambda name: torch.cat(scores.scores[name]).double()  # noqa: E731
     err, kappa = cat("error"), cat("kappa")
     ok = torch.isfinite(err)
@@ -107,6 +114,7 @@ def sparsification_ceiling(scores: ContactScores, draws: int = 5, seed: int = 0)
     rows = [("aleatoric (-kappa)", -kappa), ("total", cat("total")[ok])]
     if "flow -log m" in scores.scores:
         rows.insert(1, ("epistemic (-log m)", cat("flow -log m")[ok]))
+    rows += [(f"epistemic ceiling: kNN {n}", d.double()[ok]) for n, d in (densities or {}).items()]
     print(
         f"\n### Sparsification, test split ({len(err)} matched object contacts, mean error "
         f"{float(err.mean()):.1f} deg)\n"
@@ -190,7 +198,7 @@ def main() -> None:
         f"checkpoint {args.ckpt} (step {step}); kNN reference: {args.train} training scene files, "
         f"{len(ref['features'])} object contacts; test: {len(dm.splits['test'])} files"
     )
-    sparsification_ceiling(test_scores)
+    sparsification_ceiling(test_scores, {n: knn_distance(ref[n], test_layers[n]) for n in ref})
     groups = {g: g.removeprefix("max:").split("+") for g in args.combine}
     used = {n for names in groups.values() for n in names}
     unknown = sorted(used - set(ref))
