@@ -12,6 +12,8 @@
 # the clamp now ends at 40 nats (the exact posterior update squares m in float32: at most ~44).
 # Trained at 40 (results/cpu/README.md, "Stop 23"), three seeds: per-scene AUROC blobs 0.90 / 0.83 / 0.81,
 # EGAD 0.89 / 0.71 / 0.59 (seeds 0 / 1 / 2): the separation depends on the run.
+# With recon=true it is unstable: 3 of 4 runs (reconstruction weight 10 or 2500, seeds 0 and 1) diverged between
+# steps 1250 and 1500, the Bayesian baseline loss first (results/cpu/README.md, "Stop 24").
 defaults:
   - cpu
   - override /flow: residual_truncated
