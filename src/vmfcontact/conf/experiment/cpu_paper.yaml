@@ -13,7 +13,8 @@
 # Trained at 40 (results/cpu/README.md, "Stop 23"), three seeds: per-scene AUROC blobs 0.90 / 0.83 / 0.81,
 # EGAD 0.89 / 0.71 / 0.59 (seeds 0 / 1 / 2): the separation depends on the run.
 # With recon=true it is unstable: 3 of 4 runs (reconstruction weight 10 or 2500, seeds 0 and 1) diverged between
-# steps 1250 and 1500, the Bayesian baseline loss first (results/cpu/README.md, "Stop 24").
+# steps 1250 and 1500, the Bayesian baseline loss first (results/cpu/README.md, "Stop 24"). Bounding the
+# concentration, model.heads.kappa_range=[0.01,100.0], kept the diverging seed stable (one run so far).
 defaults:
   - cpu
   - override /flow: residual_truncated
