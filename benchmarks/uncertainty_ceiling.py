@@ -198,7 +198,8 @@ def main() -> None:
         f"checkpoint {args.ckpt} (step {step}); kNN reference: {args.train} training scene files, "
         f"{len(ref['features'])} object contacts; test: {len(dm.splits['test'])} files"
     )
-    sparsification_ceiling(test_scores, {n: knn_distance(ref[n], test_layers[n]) for n in ref})
+    test_dists = {n: knn_distance(ref[n], test_layers[n]) for n in ref}  # also the ID side of every OOD set
+    sparsification_ceiling(test_scores, test_dists)
     groups = {g: g.removeprefix("max:").split("+") for g in args.combine}
     used = {n for names in groups.values() for n in names}
     unknown = sorted(used - set(ref))
@@ -230,7 +231,7 @@ def main() -> None:
         for name in ("kappa", "total"):
             del ood_scores.scores[name]
         for scores, layers in ((test_scores, test_layers), (ood_scores, ood_layers)):
-            dists = {name: knn_distance(ref[name], layers[name]) for name in ref}
+            dists = test_dists if scores is test_scores else {n: knn_distance(ref[n], layers[n]) for n in ref}
             for name, dist in dists.items():
                 scores.scores.setdefault(f"kNN {name} ({ref[name].shape[1]}-d)", []).append(dist)
             for group, names in groups.items():
