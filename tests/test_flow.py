@@ -98,6 +98,28 @@ def test_log_prob_gradients_flow_in_training():
     assert all(p.grad is not None for p in flow.parameters() if p.requires_grad)
 
 
+def test_density_loss_reaches_the_flow_not_the_encoder():
+    # detach_input=False (the paper configuration): the evidence reshapes the encoder, the KL term must not
+    args = dict(in_dim=6, latent_dim=4, num_blocks=1, hidden_dim=8, n_modes=2, detach_input=False)
+    flow = DensityFlow(**args, evidence_gradient=True)
+    x = torch.randn(32, 6, requires_grad=True)
+    log_prob = flow.log_prob(x)
+    flow.density_loss(x, log_prob).backward()
+    assert x.grad is None
+    assert all(
+        p.grad is not None and p.grad.abs().sum() > 0 for p in flow.flow.parameters() if p.requires_grad
+    )
+    flow.evidence_from_log_prob(log_prob).sum().backward()
+    assert x.grad is not None and x.grad.abs().sum() > 0
+    flow.eval()  # deterministic log-det: the detached pass has the value of the shared one
+    with torch.no_grad():
+        torch.testing.assert_close(flow.density_loss(x, None), -flow.log_prob(x).mean())
+    shared = DensityFlow(**args, detach_loss_input=False)
+    y = torch.randn(32, 6, requires_grad=True)
+    shared.density_loss(y, shared.log_prob(y)).backward()
+    assert y.grad is not None and y.grad.abs().sum() > 0
+
+
 def test_evidence_budget_and_clamp():
     flow, x = _trained_flow(latent_dim=4)
     with torch.no_grad():

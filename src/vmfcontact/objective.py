@@ -7,8 +7,8 @@ to a ground-truth grasp; the score term over all contacts (unmatched ones are ne
 
 Schedule: before ``pretrain_steps`` the flow and the reconstruction are off; a Bayesian model trains its
 likelihood with the NLL meanwhile (an untrained flow's evidence would make the posterior meaningless).
-The flow's KL term sees detached features: it learns the density of what the encoder produces, while the
-Bayesian loss shapes the encoder through the evidence.
+The flow's KL term sees detached features (``flow.detach_loss_input``): it learns the density of what the
+encoder produces, while the Bayesian loss shapes the encoder through the evidence.
 """
 
 from __future__ import annotations

@@ -191,7 +191,9 @@ class VmfContactModule(L.LightningModule):
         # inputs are the model's outputs and scene files checked when loaded (training_step tests the loss)
         with float32_region(batch["points"]), trusted_inputs():
             out = out.float32()
-            flow_loss = -out.log_density.mean() if use_flow and self.training else None
+            flow_loss = None
+            if use_flow and self.training:  # the flow's KL term (its input detached unless configured)
+                flow_loss = self.model.flow.density_loss(out.features, out.log_density)
             if flow_loss is not None and out.stage_log_density is not None:  # the stage density's own NLL
                 flow_loss = flow_loss - out.stage_log_density.mean()
             loss, parts, targets = self.objective(out, batch, step, flow_loss)

@@ -181,6 +181,11 @@ class DensityFlow(nn.Module):
             :data:`MAX_LOG_EVIDENCE` (the exact posterior update squares ``k0 mu0 + m mu`` in float32).
         detach_input: the flow sees detached features, so neither its density loss nor the evidence reshapes
             the encoder (the encoder is trained by the prediction losses; the flow models what it produces).
+        detach_loss_input: with ``detach_input=False``, still fit the density (:meth:`density_loss`) to
+            detached features, so that only the evidence's gradient reshapes the encoder. A density loss
+            that reaches the encoder rewards it for packing its features into a smaller volume, whatever
+            that does to the predictions. ``False``: one pass serves both (the stop-21 to stop-24 runs of
+            ``experiment=cpu_paper``).
         evidence_gradient: let the Bayesian loss's gradient reach the flow through the evidence (NatPN).
             Off by default: the flow is then a pure density estimator trained by its KL term. With it on,
             the Bayesian gradient outweighs the KL term (weight 1e-4) on the flow's parameters. Measured with
@@ -209,6 +214,7 @@ class DensityFlow(nn.Module):
         log_evidence_range: tuple[float, float] = (-30.0, 30.0),
         detach_input: bool = True,
         evidence_gradient: bool = False,
+        detach_loss_input: bool = True,
         family: str = "residual",
         estimator: str = "exact",
         eval_terms: int = 4,
@@ -236,6 +242,7 @@ class DensityFlow(nn.Module):
         self.in_dim = in_dim
         self.latent_dim = latent_dim or in_dim
         self.detach_input = bool(detach_input)
+        self.detach_loss_input = bool(detach_loss_input)
         self.evidence_gradient = bool(evidence_gradient)
         self.family, self.estimator, self.eval_terms = family, estimator, int(eval_terms)
         self.proj = (
@@ -338,6 +345,15 @@ class DensityFlow(nn.Module):
     def loss(self, features: Tensor) -> Tensor:
         """Forward KL to the data, up to a constant: ``-mean log f(u)``."""
         return -self.log_prob(features).mean()
+
+    def density_loss(self, features: Tensor, log_prob: Tensor | None = None) -> Tensor:
+        """The training KL term of features ``(..., C)``: :meth:`loss`, on detached features where
+        ``detach_loss_input`` asks for it (a second flow pass when the input is not detached already).
+        log_prob: this batch's :meth:`log_prob` of ``features``, reused where it has the right graph."""
+        detached_pass = self.detach_loss_input and not self.detach_input
+        if log_prob is not None and not detached_pass:
+            return -log_prob.mean()
+        return self.loss(features.detach() if detached_pass else features)
 
     def update_lipschitz(self, n_iterations: int = 5) -> None:
         """Re-project every Lipschitz layer (call after each optimiser step; a no-op without residual

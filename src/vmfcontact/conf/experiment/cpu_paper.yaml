@@ -26,6 +26,7 @@ flow:
   hidden_dim: 512
   n_modes: 20
   detach_input: false
+  detach_loss_input: false   # the density fit (weight 1e-4) reaches the encoder as well: see below
   evidence_gradient: true
   log_evidence_range: [-30.0, 40.0]
 
