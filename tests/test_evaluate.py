@@ -146,6 +146,11 @@ def test_log_evidence_range_reclamps_the_evidence(runs, tmp_path):
     assert low["test"]["log_evidence"] <= lo + 1e-5
     assert low["test"]["log_evidence"] < base["test"]["log_evidence"]
     assert low["config"]["log_evidence_range"] == [lo - 1.0, lo]
+    # the fraction of contacts at the clamp's upper end: every one of them below every contact's log m
+    assert 0.0 <= base["test"]["log_evidence_at_max"] < low["test"]["log_evidence_at_max"] <= 1.0
+    floor = evaluate(run_dir=runs["bayes"], out=tmp_path / "f.json", log_evidence_range=(-1001.0, -1000.0))
+    assert floor["test"]["log_evidence_at_max"] == 1.0
+    assert floor["test"]["log_evidence"] == pytest.approx(-1000.0)
     assert base["config"]["log_evidence_range"] == [-30.0, 30.0]
     with pytest.raises(ValueError, match="44"):
         evaluate(run_dir=runs["bayes"], out=tmp_path / "c.json", log_evidence_range=(-30.0, 60.0))

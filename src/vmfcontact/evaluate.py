@@ -72,6 +72,7 @@ ENCODER_NAMES = {"PointNet2Encoder": "pointnet2", "PointNeXtEncoder": "pointnext
 METRIC_KEYS = (
     "one_minus_cos", "angle_deg", "ausc_al", "ause_al", "gap_al", "ausc_ep", "ause_ep", "gap_ep",
     "ausc_total", "ause_total", "gap_total", "score_ap", "width_mae", "log_evidence",
+    "log_evidence_at_max",
 )  # fmt: skip
 # OOD scores per contact (higher = more likely OOD): the sparsification rankings' uncertainties (AUROC only
 # depends on their order), by the names eval.json uses (the one definition: distributions.posterior)
@@ -96,7 +97,8 @@ def evaluate_split(
     """
     with_flow = model.flow is not None
     # this process's data only, also under a DDP process group
-    metrics = EvalMetrics(with_flow, None, sync=False)
+    hi = model.flow.log_evidence_range[1] if with_flow else None
+    metrics = EvalMetrics(with_flow, None, sync=False, log_evidence_max=hi)
     scores = ContactScores()
     num_matched = 0
     start, num_batches = time.monotonic(), len(loader)

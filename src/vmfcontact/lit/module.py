@@ -51,9 +51,19 @@ class EvalMetrics(torch.nn.Module):
     :func:`vmfcontact.evaluate.evaluate_split`).
 
     ``sync``: pool the states over DDP ranks in ``compute()`` (a collective); False for a single process's
-    evaluation while a process group exists (e.g. rank zero's ``evaluate`` after a DDP run)."""
+    evaluation while a process group exists (e.g. rank zero's ``evaluate`` after a DDP run).
+    ``log_evidence_max``: the upper end of the flow's ``log m`` clamp (nats); with it, ``log_evidence_at_max``
+    is the fraction of contacts at that end. Contacts there are tied and rank nothing: a fraction near 1
+    is the runaway of the paper configuration (``DensityFlow`` ``detach_loss_input``), where the typical
+    contact's density rose by 50-120 nats above its budget."""
 
-    def __init__(self, with_flow: bool, fractions: list[float] | None, sync: bool = True) -> None:
+    def __init__(
+        self,
+        with_flow: bool,
+        fractions: list[float] | None,
+        sync: bool = True,
+        log_evidence_max: float | None = None,
+    ) -> None:
         super().__init__()
         kw = {"sync_on_compute": sync}
         self.one_minus_cos = MeanMetric(**kw)
@@ -63,6 +73,8 @@ class EvalMetrics(torch.nn.Module):
         self.kinds = ["al", "ep", "total"] if with_flow else ["al"]
         self.sparsification = torch.nn.ModuleDict({k: Sparsification(fractions, **kw) for k in self.kinds})
         self.log_evidence = MeanMetric(**kw) if with_flow else None
+        self.log_evidence_max = log_evidence_max if with_flow else None
+        self.at_max = MeanMetric(**kw) if self.log_evidence_max is not None else None
 
     def update(self, out: GraspOutput, targets: Any, positives: Tensor | None = None) -> None:
         """positives ``(B, N')``: the grasp score's targets (``GraspObjective.score_target``; default:
@@ -81,6 +93,8 @@ class EvalMetrics(torch.nn.Module):
                 self.sparsification[k].update(err, UNCERTAINTIES[k](out)[m])
         if self.log_evidence is not None:
             self.log_evidence.update(out.log_evidence.flatten())
+        if self.at_max is not None:
+            self.at_max.update((out.log_evidence >= self.log_evidence_max).float().flatten())
 
     def compute(self) -> tuple[dict[str, float], dict[str, dict[str, Tensor]]]:
         """The set's metrics, pooled over DDP ranks. Every metric is computed on every rank, in a fixed order
@@ -104,6 +118,8 @@ class EvalMetrics(torch.nn.Module):
             vals["score_ap"] = math.nan if math.isnan(vals["one_minus_cos"]) else ap
             if self.log_evidence is not None:
                 vals["log_evidence"] = float(self.log_evidence.compute())
+            if self.at_max is not None:
+                vals["log_evidence_at_max"] = float(self.at_max.compute())
             for k in self.kinds:
                 r = self.sparsification[k].compute()
                 vals[f"ausc_{k}"], vals[f"ause_{k}"] = float(r["ausc"]), float(r["ause"])
@@ -158,7 +174,10 @@ class VmfContactModule(L.LightningModule):
         with_flow = model.flow is not None
         # validation only: the test and OOD sets are evaluated after training by vmfcontact.evaluate (one
         # loop, on rank zero), which also scores OOD detection per object and per scene
-        self.eval_metrics = torch.nn.ModuleDict({"val": EvalMetrics(with_flow, fractions)})
+        hi = model.flow.log_evidence_range[1] if with_flow else None
+        self.eval_metrics = torch.nn.ModuleDict(
+            {"val": EvalMetrics(with_flow, fractions, log_evidence_max=hi)}
+        )
         self.final_metrics: dict[str, dict[str, float]] = {}
         self.run_config: dict | None = None  # the composed Hydra config, stored in checkpoints
         self.start_step = 0  # the step training (re)started from
