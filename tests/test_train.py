@@ -92,6 +92,7 @@ def test_cli_runs_the_smoke_experiment(smoke_data, tmp_path):
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert saved["global_step"] == 4
     assert math.isfinite(saved["val"]["log_evidence"])
+    assert 0.0 <= saved["val"]["log_evidence_at_max"] <= 1.0  # the module passes its flow's clamp on
     assert list((tmp_path / "wandb").glob("offline-run-*")), "the default logger is wandb, offline"
     assert list((tmp_path / "plots").glob("sparsification_step*.png"))
     # the smoke preset has no progress bar: one status line per 5% of the steps instead

@@ -14,7 +14,11 @@
 # EGAD 0.89 / 0.71 / 0.59 (seeds 0 / 1 / 2): the separation depends on the run.
 # With recon=true it is unstable: 3 of 4 runs (reconstruction weight 10 or 2500, seeds 0 and 1) diverged between
 # steps 1250 and 1500, the Bayesian baseline loss first (results/cpu/README.md, "Stop 24"). Bounding the
-# concentration, model.heads.kappa_range=[0.01,100.0], kept the diverging seed stable (one run so far).
+# concentration (model.heads.kappa_range=[0.01,100.0]) kept that seed stable, but without reconstruction one
+# of two seeds at 100 diverged and the other degraded ("Stop 25"). Every diverged run has 64-89% of its test
+# contacts at the upper end of the log m clamp (eval.json: log_evidence_at_max), every stable run none: the
+# density's KL term, sharing the flow pass with the evidence, reaches the encoder and squeezes its features.
+# flow.detach_loss_input=true fits the density to detached features (a second flow pass).
 defaults:
   - cpu
   - override /flow: residual_truncated
