@@ -55,7 +55,7 @@ class EvalMetrics(torch.nn.Module):
     ``log_evidence_max``: the upper end of the flow's ``log m`` clamp (nats); with it, ``log_evidence_at_max``
     is the fraction of contacts at that end. Contacts there are tied and rank nothing: a fraction near 1
     is the runaway of the paper configuration (``DensityFlow`` ``detach_loss_input``), where the typical
-    contact's density rose by 50-120 nats above its budget."""
+    contact's log-density rose by 50-120 nats."""
 
     def __init__(
         self,

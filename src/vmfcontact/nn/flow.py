@@ -184,7 +184,7 @@ class DensityFlow(nn.Module):
         detach_loss_input: with ``detach_input=False``, still fit the density (:meth:`density_loss`) to
             detached features, so that only the evidence's gradient reshapes the encoder. A density loss
             that reaches the encoder rewards it for packing its features into a smaller volume, whatever
-            that does to the predictions. ``False``: one pass serves both (the stop-21 to stop-24 runs of
+            that does to the predictions. ``False``: one pass serves both (the committed runs of
             ``experiment=cpu_paper``).
         evidence_gradient: let the Bayesian loss's gradient reach the flow through the evidence (NatPN).
             Off by default: the flow is then a pure density estimator trained by its KL term. With it on,

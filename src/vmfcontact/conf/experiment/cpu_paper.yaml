@@ -18,7 +18,9 @@
 # of two seeds at 100 diverged and the other degraded ("Stop 25"). Every diverged run has 64-89% of its test
 # contacts at the upper end of the log m clamp (eval.json: log_evidence_at_max), every stable run none: the
 # density's KL term, sharing the flow pass with the evidence, reaches the encoder and squeezes its features.
-# flow.detach_loss_input=true fits the density to detached features (a second flow pass).
+# flow.detach_loss_input=true fits the density to detached features (a second flow pass, ~2x the step time):
+# with it both of those seeds stayed stable, none at the clamp (test error 18.0 / 19.9 deg, per-scene AUROC
+# blobs 0.82 / 0.85, EGAD 0.73 / 0.87). Two seeds: the shared pass stays the default until more are measured.
 defaults:
   - cpu
   - override /flow: residual_truncated
@@ -30,7 +32,7 @@ flow:
   hidden_dim: 512
   n_modes: 20
   detach_input: false
-  detach_loss_input: false   # the density fit (weight 1e-4) reaches the encoder as well: see below
+  detach_loss_input: false   # the density fit (weight 1e-4) reaches the encoder as well: see above
   evidence_gradient: true
   log_evidence_range: [-30.0, 40.0]
 
