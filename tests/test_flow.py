@@ -104,8 +104,13 @@ def test_density_loss_reaches_the_flow_not_the_encoder():
     flow = DensityFlow(**args, evidence_gradient=True)
     x = torch.randn(32, 6, requires_grad=True)
     log_prob = flow.log_prob(x)
+    once = flow.norm.running_mean.clone(), flow.norm.running_var.clone()
     flow.density_loss(x, log_prob).backward()
     assert x.grad is None
+    # the second pass leaves the running statistics where the first put them (and restores the momentum)
+    torch.testing.assert_close(flow.norm.running_mean, once[0], rtol=0, atol=0)
+    torch.testing.assert_close(flow.norm.running_var, once[1], rtol=0, atol=0)
+    assert flow.norm.momentum == 0.1 and not torch.equal(once[0], torch.zeros(4))
     assert all(
         p.grad is not None and p.grad.abs().sum() > 0 for p in flow.flow.parameters() if p.requires_grad
     )
@@ -118,6 +123,29 @@ def test_density_loss_reaches_the_flow_not_the_encoder():
     y = torch.randn(32, 6, requires_grad=True)
     shared.density_loss(y, shared.log_prob(y)).backward()
     assert y.grad is not None and y.grad.abs().sum() > 0
+
+
+def test_density_loss_on_a_subset_is_the_mean_over_the_drawn_rows():
+    args = dict(in_dim=6, latent_dim=4, num_blocks=1, hidden_dim=8, n_modes=2, detach_input=False)
+    flow = DensityFlow(**args, loss_subset=5).eval()  # eval: deterministic log-densities per row
+    x = torch.randn(3, 4, 6)
+    with torch.no_grad():
+        per_row = flow.log_prob(x).reshape(-1)
+        torch.manual_seed(7)
+        got = flow.density_loss(x)
+        torch.manual_seed(7)
+        rows = torch.randperm(12)[:5]
+        torch.testing.assert_close(got, -per_row[rows].mean())
+        assert not torch.allclose(got, -per_row.mean())  # a subset, not every row
+        flow.loss_subset = 12  # as many as there are: every row
+        torch.testing.assert_close(flow.density_loss(x), -per_row.mean())
+    flow.train()  # training: the subset's gradient reaches the flow, not the features
+    y = x.clone().requires_grad_(True)
+    flow.loss_subset = 5
+    flow.density_loss(y).backward()
+    assert y.grad is None and all(p.grad is not None for p in flow.flow.parameters() if p.requires_grad)
+    with pytest.raises(ValueError, match="loss_subset"):
+        DensityFlow(**args, loss_subset=0)
 
 
 def test_evidence_budget_and_clamp():

@@ -97,8 +97,7 @@ def evaluate_split(
     """
     with_flow = model.flow is not None
     # this process's data only, also under a DDP process group
-    hi = model.flow.log_evidence_range[1] if with_flow else None
-    metrics = EvalMetrics(with_flow, None, sync=False, log_evidence_max=hi)
+    metrics = EvalMetrics.for_model(model, None, sync=False)
     scores = ContactScores()
     num_matched = 0
     start, num_batches = time.monotonic(), len(loader)

@@ -76,6 +76,14 @@ class EvalMetrics(torch.nn.Module):
         self.log_evidence_max = log_evidence_max if with_flow else None
         self.at_max = MeanMetric(**kw) if self.log_evidence_max is not None else None
 
+    @classmethod
+    def for_model(cls, model: Any, fractions: list[float] | None, sync: bool = True) -> EvalMetrics:
+        """The metrics of ``model``'s (``VmfContactNet``) outputs: with the evidence's, and the upper end of
+        its flow's current ``log m`` clamp, where it has a flow."""
+        flow = model.flow
+        hi = None if flow is None else flow.log_evidence_range[1]
+        return cls(flow is not None, fractions, sync, log_evidence_max=hi)
+
     def update(self, out: GraspOutput, targets: Any, positives: Tensor | None = None) -> None:
         """positives ``(B, N')``: the grasp score's targets (``GraspObjective.score_target``; default:
         matched)."""
@@ -171,13 +179,9 @@ class VmfContactModule(L.LightningModule):
         self.scheduler_name, self.max_steps = scheduler, max_steps
         self.lipschitz_iterations = lipschitz_iterations
         self.plot_dir, self.num_logged_clouds = plot_dir, num_logged_clouds
-        with_flow = model.flow is not None
         # validation only: the test and OOD sets are evaluated after training by vmfcontact.evaluate (one
         # loop, on rank zero), which also scores OOD detection per object and per scene
-        hi = model.flow.log_evidence_range[1] if with_flow else None
-        self.eval_metrics = torch.nn.ModuleDict(
-            {"val": EvalMetrics(with_flow, fractions, log_evidence_max=hi)}
-        )
+        self.eval_metrics = torch.nn.ModuleDict({"val": EvalMetrics.for_model(model, fractions)})
         self.final_metrics: dict[str, dict[str, float]] = {}
         self.run_config: dict | None = None  # the composed Hydra config, stored in checkpoints
         self.start_step = 0  # the step training (re)started from

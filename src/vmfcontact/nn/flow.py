@@ -186,6 +186,9 @@ class DensityFlow(nn.Module):
             that reaches the encoder rewards it for packing its features into a smaller volume, whatever
             that does to the predictions. ``False``: one pass serves both (the committed runs of
             ``experiment=cpu_paper``).
+        loss_subset: rows (contacts) of that detached fit per training step, drawn at random from the
+            batch's ``B * N'`` after the batch normalisation (an unbiased estimate of the same mean, at a
+            fraction of the second pass's cost); ``None``: every row.
         evidence_gradient: let the Bayesian loss's gradient reach the flow through the evidence (NatPN).
             Off by default: the flow is then a pure density estimator trained by its KL term. With it on,
             the Bayesian gradient outweighs the KL term (weight 1e-4) on the flow's parameters. Measured with
@@ -215,6 +218,7 @@ class DensityFlow(nn.Module):
         detach_input: bool = True,
         evidence_gradient: bool = False,
         detach_loss_input: bool = True,
+        loss_subset: int | None = None,
         family: str = "residual",
         estimator: str = "exact",
         eval_terms: int = 4,
@@ -243,6 +247,9 @@ class DensityFlow(nn.Module):
         self.latent_dim = latent_dim or in_dim
         self.detach_input = bool(detach_input)
         self.detach_loss_input = bool(detach_loss_input)
+        if loss_subset is not None and int(loss_subset) < 1:
+            raise ValueError(f"loss_subset must be >= 1 rows or None, got {loss_subset}")
+        self.loss_subset = None if loss_subset is None else int(loss_subset)
         self.evidence_gradient = bool(evidence_gradient)
         self.family, self.estimator, self.eval_terms = family, estimator, int(eval_terms)
         self.proj = (
@@ -287,9 +294,11 @@ class DensityFlow(nn.Module):
         :meth:`latent_log_prob` with the configured estimator (deterministic).
         """
         shape = features.shape[:-1]
-        u = self.latent(features.reshape(-1, features.shape[-1]))
-        lp = self.flow.log_prob(u) if self.training else self.latent_log_prob(u)
-        return lp.reshape(shape)
+        return self._log_prob_of_latent(self.latent(features.reshape(-1, features.shape[-1]))).reshape(shape)
+
+    def _log_prob_of_latent(self, u: Tensor) -> Tensor:
+        """:meth:`log_prob` of latents ``(M, H)`` -> ``(M,)``, by the mode's estimator."""
+        return self.flow.log_prob(u) if self.training else self.latent_log_prob(u)
 
     def latent_log_prob(self, u: Tensor, estimator: str | None = None) -> Tensor:
         """Deterministic log-density of latents ``u (M, H)`` -> ``(M,)``; ``estimator`` overrides the
@@ -349,11 +358,24 @@ class DensityFlow(nn.Module):
     def density_loss(self, features: Tensor, log_prob: Tensor | None = None) -> Tensor:
         """The training KL term of features ``(..., C)``: :meth:`loss`, on detached features where
         ``detach_loss_input`` asks for it (a second flow pass when the input is not detached already).
-        log_prob: this batch's :meth:`log_prob` of ``features``, reused where it has the right graph."""
+        log_prob: this batch's :meth:`log_prob` of ``features``, reused where it has the right graph.
+
+        The second pass normalises every row with the batch's statistics, as the first did (same values),
+        but leaves the input BatchNorm's running statistics alone, so they move once per step, not twice;
+        then the flow runs on ``loss_subset`` of the rows."""
         detached_pass = self.detach_loss_input and not self.detach_input
         if log_prob is not None and not detached_pass:
             return -log_prob.mean()
-        return self.loss(features.detach() if detached_pass else features)
+        if not detached_pass:
+            return self.loss(features)
+        momentum, self.norm.momentum = self.norm.momentum, 0.0  # running <- running + 0 (batch - running)
+        try:
+            u = self.latent(features.detach().reshape(-1, features.shape[-1]))
+        finally:
+            self.norm.momentum = momentum
+        if self.loss_subset is not None and len(u) > self.loss_subset:
+            u = u[torch.randperm(len(u), device=u.device)[: self.loss_subset]]
+        return -self._log_prob_of_latent(u).mean()
 
     def update_lipschitz(self, n_iterations: int = 5) -> None:
         """Re-project every Lipschitz layer (call after each optimiser step; a no-op without residual

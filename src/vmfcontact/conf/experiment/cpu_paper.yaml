@@ -33,6 +33,7 @@ flow:
   n_modes: 20
   detach_input: false
   detach_loss_input: false   # the density fit (weight 1e-4) reaches the encoder as well: see above
+  loss_subset: null          # rows of the detached fit per step (null: all B x 256)
   evidence_gradient: true
   log_evidence_range: [-30.0, 40.0]
 
