@@ -184,8 +184,8 @@ class DensityFlow(nn.Module):
         detach_loss_input: with ``detach_input=False``, still fit the density (:meth:`density_loss`) to
             detached features, so that only the evidence's gradient reshapes the encoder. A density loss
             that reaches the encoder rewards it for packing its features into a smaller volume, whatever
-            that does to the predictions. ``False``: one pass serves both (the committed runs of
-            ``experiment=cpu_paper``).
+            that does to the predictions. ``False``: one pass serves both (``experiment=cpu_paper``'s runs
+            in ``results/cpu/`` before it fitted detached features).
         loss_subset: rows (contacts) of that detached fit per training step, drawn at random from the
             batch's ``B * N'`` after the batch normalisation (an unbiased estimate of the same mean, at a
             fraction of the second pass's cost); ``None``: every row.
