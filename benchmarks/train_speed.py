@@ -1,8 +1,13 @@
-"""Small-scale training speed, before/after: optimiser steps per minute of the ``experiment=table2`` model
-with reconstruction (PointNeXt tiny-S, 2048 -> 256 points, flow + FoldingNet), on real scenes.
+"""Small-scale training speed, before/after: optimiser steps per minute of a model (by default the
+``experiment=table2`` one with reconstruction: PointNeXt tiny-S, 2048 -> 256 points, flow + FoldingNet;
+``--config`` another), on real scenes.
 
     OMP_NUM_THREADS=1 python benchmarks/train_speed.py --threads 1 --before d72a798
     OMP_NUM_THREADS=2 python benchmarks/train_speed.py --threads 2 --before d72a798
+    # the paper configuration (residual flow on the 48-d features), e.g. before the evidence at the matched
+    # contacts only; its steps after pre-training take seconds, so fewer of them
+    OMP_NUM_THREADS=1 python benchmarks/train_speed.py --before 584f6c0 --config experiment=cpu_paper \
+        --steps 8 --rounds 3
 
 One step as Lightning runs it here: next batch from a DataLoader (num_workers 0, the config's batch size;
 ``after`` with ``data.cache_scenes``, warmed by one epoch over the ``--files`` scenes: the steady state of a
@@ -83,6 +88,12 @@ def main() -> None:
     )
     ap.add_argument("--batch", type=int, default=None, help="batch size (default: the config's)")
     ap.add_argument(
+        "--config",
+        nargs="+",
+        default=["experiment=table2", "recon=true"],
+        help="train.py overrides of the model timed (default: experiment=table2 recon=true)",
+    )
+    ap.add_argument(
         "--profile", action="store_true", help="cProfile the working tree's steps after pre-training"
     )
     args = ap.parse_args()
@@ -99,9 +110,7 @@ def main() -> None:
     from vmfcontact.lit import VmfContactModule
 
     over = [] if args.batch is None else [f"data.batch_size={args.batch}"]
-    cfg = _baseline.compose(
-        ["experiment=table2", "recon=true", "logger=none", f"data.data_dir={data}", *over]
-    )
+    cfg = _baseline.compose([*args.config, "logger=none", f"data.data_dir={data}", *over])
     new_pkg = type("pkg", (), {"data_datamodule": new_dm})
     rows = []
     for phase, pretrain in (("during pre-training", 10**9), ("after pre-training", 0)):
@@ -124,7 +133,9 @@ def main() -> None:
         )
         batch = new_dm.collate_scenes([ds[i] for i in range(len(ds))])
         mod_old.train(), mod_new.train()
-        l_old, p_old = mod_old._step(batch)[:2]
+        torch.manual_seed(1)  # the same draws (dropout, the density fit's subset) for both
+        l_old, p_old = (getattr(mod_old, "step_loss", None) or mod_old._step)(batch)[:2]
+        torch.manual_seed(1)
         l_new, p_new = mod_new.step_loss(batch)[:2]
         po, pn = (
             {k: float(v.detach()) for k, v in p_old.items()},
@@ -152,7 +163,7 @@ def main() -> None:
         spm = {k: 60 * args.steps / statistics.median(v) for k, v in t.items()}
         rows.append((phase, spm["before"], spm["after"]))
     print(
-        f"\nexperiment=table2 recon=true (batch {cfg.data.batch_size}, {cfg.data.num_points} -> "
+        f"\n{' '.join(args.config)} (batch {cfg.data.batch_size}, {cfg.data.num_points} -> "
         f"{cfg.encoder.num_contacts} points), "
         f"{args.threads} thread(s), {args.steps} steps x {args.rounds} interleaved rounds, median"
     )

@@ -148,6 +148,46 @@ def test_density_loss_on_a_subset_is_the_mean_over_the_drawn_rows():
         DensityFlow(**args, loss_subset=0)
 
 
+def test_log_prob_on_rows_is_the_full_pass_there_with_its_gradients():
+    """``rows``: the selected rows' log-densities and their gradients (through the batch statistics, into
+    every row's features) equal those of a pass over all rows; the others are NaN."""
+    torch.manual_seed(0)
+    # autoregressive: an exact log-det, the same in training and eval (the residual's training estimator
+    # draws random probes, whose number depends on the rows)
+    flow = DensityFlow(
+        in_dim=6,
+        latent_dim=4,
+        num_blocks=2,
+        hidden_dim=8,
+        n_modes=2,
+        family="autoregressive",
+        detach_input=False,
+    )
+    x = torch.randn(3, 5, 6)
+    rows = torch.rand(3, 5) < 0.4
+    rows[0, 0] = True
+    for train in (True, False):
+        flow.train(train)
+        full_x, part_x = x.clone().requires_grad_(True), x.clone().requires_grad_(True)
+        full, part = flow.log_prob(full_x), flow.log_prob(part_x, rows)
+        assert part.shape == (3, 5) and torch.isnan(part[~rows]).all() and torch.isfinite(part[rows]).all()
+        torch.testing.assert_close(part[rows], full[rows])
+        full[rows].square().sum().backward()
+        part[rows].square().sum().backward()
+        torch.testing.assert_close(part_x.grad, full_x.grad)
+        # training: the batch statistics reach the other rows; eval: the running ones, which do not
+        assert bool((part_x.grad[~rows].abs().sum(-1) > 0).all()) == train
+    none = flow.log_prob(x, torch.zeros(3, 5, dtype=torch.bool))
+    assert torch.isnan(none).all()
+    with pytest.raises(ValueError, match="rows must be a bool mask"):
+        flow.log_prob(x, rows.float())
+    with pytest.raises(ValueError, match="rows must be a bool mask"):
+        flow.log_prob(x, rows[:, :4])
+    assert flow.fits_separately  # detach_loss_input (default) with detach_input=False
+    assert not DensityFlow(in_dim=6, latent_dim=4, detach_input=True).fits_separately
+    assert not DensityFlow(in_dim=6, latent_dim=4, detach_input=False, budget="centered").fits_separately
+
+
 def test_evidence_budget_and_clamp():
     flow, x = _trained_flow(latent_dim=4)
     with torch.no_grad():

@@ -245,6 +245,45 @@ def test_bayesian_evidence_is_higher_on_training_scenes_than_ood(smoke_data, tmp
     assert ev_id > ev_ood + 1.0, (ev_id, ev_ood)
 
 
+def test_evidence_at_the_matched_contacts_only_gives_the_full_loss_and_gradients(smoke_data, tmp_path):
+    """Training with a density fit of its own (the paper configuration's): the first flow pass at the
+    matched contacts only gives the loss and every gradient of a pass over all contacts."""
+    from vmfcontact.lit import VmfContactModule
+
+    batch, _ = _fixed_batches(smoke_data)
+    flow = ["flow.detach_input=false", "flow.evidence_gradient=true"]  # detach_loss_input: true by default
+    cfg = compose_cfg(
+        ["experiment=smoke", "encoder=pointnext", "loss=bayes", "flow=autoregressive", *flow], tmp_path
+    )
+    torch.manual_seed(0)
+    model, objective = build_model(cfg)
+    module = VmfContactModule(model, objective).train()
+    step = cfg.pretrain_steps + 1  # the flow is active
+    results = {}
+    for on_matched in (False, True):
+        module.evidence_on_matched = on_matched
+        module.zero_grad()
+        torch.manual_seed(1)  # the same dropout masks and subset draws
+        loss, parts, out, t = module.step_loss(batch, step)
+        loss.backward()
+        grads = {n: p.grad.clone() for n, p in module.named_parameters() if p.grad is not None}
+        results[on_matched] = loss.detach(), parts, out, t, grads
+    (l0, p0, o0, t0, g0), (l1, p1, o1, t1, g1) = results[False], results[True]
+    matched = t1.matched
+    assert torch.equal(matched, t0.matched) and 0 < int(matched.sum()) < matched.numel()
+    assert torch.isfinite(o0.log_density).all()
+    assert torch.isnan(o1.log_density[~matched]).all()  # the sparse pass did run
+    torch.testing.assert_close(o1.log_evidence[matched], o0.log_evidence[matched])
+    torch.testing.assert_close(l1, l0)
+    assert set(p1) == set(p0) and all(torch.allclose(p1[k], p0[k], atol=1e-6) for k in p0)
+    assert set(g1) == set(g0) and any(n.startswith("model.flow") for n in g1)
+    for n in g0:
+        torch.testing.assert_close(g1[n], g0[n], rtol=1e-4, atol=1e-6, msg=n)
+    module.eval()  # evaluation: every contact's evidence
+    with torch.no_grad():
+        assert torch.isfinite(module.step_loss(batch, step)[2].log_density).all()
+
+
 def test_finite_gradient_check_is_exact(tmp_path):
     """The fused check raises for a NaN or inf gradient, names the parameter, and lets huge finite ones pass
     (whose L1 norm overflows: the exact per-parameter test decides)."""

@@ -107,13 +107,20 @@ class GraspObjective:
         return t.matched if self.score_radius is None else t.matched & (t.distance <= self.score_radius)
 
     def __call__(
-        self, out: GraspOutput, batch: dict[str, Tensor], step: int, flow_loss: Tensor | None = None
+        self,
+        out: GraspOutput,
+        batch: dict[str, Tensor],
+        step: int,
+        flow_loss: Tensor | None = None,
+        targets: GraspTargets | None = None,
     ) -> tuple[Tensor, dict[str, Tensor], GraspTargets]:
         """Total loss, its parts (unweighted, for logging) and the targets.
 
         flow_loss: the flow's KL term (``-mean log f(u)`` of detached features), when the flow is active.
+        targets: :meth:`targets` of ``out`` and ``batch`` if already computed (they do not depend on the
+        evidence).
         """
-        t = self.targets(out, batch)
+        t = self.targets(out, batch) if targets is None else targets
         w = t.matched.to(out.kappa.dtype)
         parts: dict[str, Tensor] = {
             "width": losses.width_loss(out.width, t.width, weight=w),

@@ -190,6 +190,11 @@ class VmfContactModule(L.LightningModule):
         self._resume_rng: dict[str, Any] | None = None
         self._pending_plots: list[tuple[dict, Path, str]] = []  # validation PNGs, written at the end of fit
         self._scaler_skips = 0  # consecutive GradScaler overflow steps (16-mixed)
+        # training with a density fit of its own (DensityFlow.fits_separately): the flow's first pass runs on
+        # the matched contacts only (~a quarter of them), the only ones whose evidence enters a loss. The
+        # loss and its gradients are those of a pass over every contact (tests/test_train.py); False: every
+        # contact (e.g. to compare the two)
+        self.evidence_on_matched = True
         self.save_hyperparameters(ignore=["model", "objective"])
 
     # ------------------------------------------------------------------------------------ forward
@@ -209,7 +214,26 @@ class VmfContactModule(L.LightningModule):
         step = self.global_step if step is None else int(step)
         use_flow = self.model.flow is not None and (not self.training or self.objective.flow_active(step))
         use_rec = self.model.folding is not None and self.objective.reconstruction_active(step)
-        out = self.model(batch["points"], batch["normals"], use_flow=use_flow, use_folding=use_rec)
+        found: list[Any] = []  # the targets, when the evidence is computed at the matched contacts only
+
+        def matched(o: GraspOutput) -> Tensor:
+            found.append(self.objective.targets(o, batch))
+            return found[-1].matched
+
+        sparse = (
+            use_flow
+            and self.training
+            and self.evidence_on_matched
+            and self.model.stage_flow is None
+            and self.model.flow.fits_separately
+        )
+        out = self.model(
+            batch["points"],
+            batch["normals"],
+            use_flow=use_flow,
+            use_folding=use_rec,
+            evidence_rows=matched if sparse else None,
+        )
         # the losses (vMF log-normalisers, Chamfer) in float32 under autocast; their value checks skipped: the
         # inputs are the model's outputs and scene files checked when loaded (training_step tests the loss)
         with float32_region(batch["points"]), trusted_inputs():
@@ -219,7 +243,7 @@ class VmfContactModule(L.LightningModule):
                 flow_loss = self.model.flow.density_loss(out.features, out.log_density)
             if flow_loss is not None and out.stage_log_density is not None:  # the stage density's own NLL
                 flow_loss = flow_loss - out.stage_log_density.mean()
-            loss, parts, targets = self.objective(out, batch, step, flow_loss)
+            loss, parts, targets = self.objective(out, batch, step, flow_loss, found[0] if found else None)
         return loss, parts, out, targets
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:

@@ -287,14 +287,36 @@ class DensityFlow(nn.Module):
             features = features.detach()
         return self.norm(self.proj(features))
 
-    def log_prob(self, features: Tensor) -> Tensor:
+    def log_prob(self, features: Tensor, rows: Tensor | None = None) -> Tensor:
         """Log-density of the latent of each feature. features ``(..., C)`` -> ``(...)`` (nats).
 
         Training mode: normflows' own ``log_prob`` (residual: its unbiased stochastic estimator). Eval mode:
         :meth:`latent_log_prob` with the configured estimator (deterministic).
+        rows: optional bool mask ``(...)``: the flow runs on those rows only and the others are NaN. Every row
+        is still batch-normalised together, so the selected rows get the values (and, through the batch
+        statistics, the gradients) of a pass over all of them.
         """
         shape = features.shape[:-1]
-        return self._log_prob_of_latent(self.latent(features.reshape(-1, features.shape[-1]))).reshape(shape)
+        u = self.latent(features.reshape(-1, features.shape[-1]))
+        if rows is None:
+            return self._log_prob_of_latent(u).reshape(shape)
+        if rows.shape != shape or rows.dtype != torch.bool:
+            raise ValueError(
+                f"rows must be a bool mask of shape {tuple(shape)}, got {rows.dtype} {tuple(rows.shape)}"
+            )
+        sel = rows.reshape(-1).nonzero().squeeze(-1)
+        out = torch.full((len(u),), float("nan"), dtype=u.dtype, device=u.device)
+        if len(sel):
+            out = out.index_put((sel,), self._log_prob_of_latent(u[sel]))
+        return out.reshape(shape)
+
+    @property
+    def fits_separately(self) -> bool:
+        """Whether the density fit (:meth:`density_loss`) is a pass of its own over detached features, so a
+        training step needs the first pass's log-densities only where the evidence enters a loss (see
+        ``rows`` of :meth:`log_prob`). False for the ``centered`` budget, whose running mean averages the
+        first pass over every row."""
+        return self.detach_loss_input and not self.detach_input and self.budget != "centered"
 
     def _log_prob_of_latent(self, u: Tensor) -> Tensor:
         """:meth:`log_prob` of latents ``(M, H)`` -> ``(M,)``, by the mode's estimator."""

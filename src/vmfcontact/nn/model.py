@@ -141,12 +141,17 @@ class VmfContact(nn.Module):
         normals: Tensor | Callable[[Tensor], Tensor],
         use_flow: bool = True,
         use_folding: bool = True,
+        evidence_rows: Callable[[GraspOutput], Tensor] | None = None,
     ) -> GraspOutput:
         """xyz, normals ``(B, N, 3)`` (metres; unit normals towards the camera) -> :class:`GraspOutput`.
 
         Only the contact candidates' normals are used: ``normals`` may also be a function of their indices
         ``(B, N')`` into xyz returning their normals ``(B, N', 3)`` (e.g. estimated there only).
         ``use_flow`` / ``use_folding`` skip those parts (e.g. while pre-training); their fields are then None.
+        ``evidence_rows``: a function of the output before its evidence, returning the ``(B, N')`` bool mask
+        of the contacts whose evidence is needed (training: the matched ones). The flow then runs on those
+        only (``DensityFlow.log_prob``'s ``rows``): ``log_density`` is NaN elsewhere, and ``log_evidence``
+        there is the clamp's lower end, so the posterior is the prior. Not with a ``stage_flow``.
         """
         given = not callable(normals)
         if xyz.ndim != 3 or xyz.shape[-1] != 3 or (given and normals.shape != xyz.shape):
@@ -155,13 +160,18 @@ class VmfContact(nn.Module):
         enc = self.encoder(xyz)  # may run in half precision under autocast
         # heads (vMF concentration), flow and posterior in float32 (see vmfcontact.nn.precision)
         with float32_region(xyz), trusted_inputs():  # the vMF checks: on values computed here, not the user's
-            out = self._heads_and_evidence(xyz, normals, enc, use_flow)
+            out = self._heads_and_evidence(xyz, normals, enc, use_flow, evidence_rows)
         if self.folding is not None and use_folding:
             out.patches = self.folding(out.features, out.contacts)
         return out
 
     def _heads_and_evidence(
-        self, xyz: Tensor, normals: Tensor | Callable[[Tensor], Tensor], enc: Any, use_flow: bool
+        self,
+        xyz: Tensor,
+        normals: Tensor | Callable[[Tensor], Tensor],
+        enc: Any,
+        use_flow: bool,
+        evidence_rows: Callable[[GraspOutput], Tensor] | None = None,
     ) -> GraspOutput:
         given = not callable(normals)
         feats = to_float32(enc.features)
@@ -191,8 +201,16 @@ class VmfContact(nn.Module):
             exact_posterior=self.exact_posterior,
         )
         if self.flow is not None and use_flow:
-            out.log_density = self.flow.log_prob(feats)
-            out.log_evidence = self.flow.evidence_from_log_prob(out.log_density)
+            if evidence_rows is None:
+                out.log_density = self.flow.log_prob(feats)
+                out.log_evidence = self.flow.evidence_from_log_prob(out.log_density)
+            else:
+                if self.stage_flow is not None:
+                    raise ValueError("evidence_rows: the stage density needs every contact's evidence")
+                rows = evidence_rows(out)
+                out.log_density = self.flow.log_prob(feats, rows)
+                log_m = self.flow.evidence_from_log_prob(out.log_density)
+                out.log_evidence = torch.where(rows, log_m, self.flow.log_evidence_range[0])
             if self.stage_flow is not None:  # the less familiar layer decides (eval mode)
                 out.stage_log_density = self.stage_flow.log_prob(enc.levels, out.contacts)
                 out.log_evidence = self.stage_flow.combine(
