@@ -192,8 +192,8 @@ class VmfContactModule(L.LightningModule):
         self._scaler_skips = 0  # consecutive GradScaler overflow steps (16-mixed)
         # training with a density fit of its own (DensityFlow.fits_separately): the flow's first pass runs on
         # the matched contacts only (~a quarter of them), the only ones whose evidence enters a loss. The
-        # loss and its gradients are those of a pass over every contact (tests/test_train.py); False: every
-        # contact (e.g. to compare the two)
+        # loss and its gradients are those of a pass over every contact (tests/test_train.py), at the cost of
+        # one host sync per step (the number of matched contacts); False: every contact (e.g. to compare)
         self.evidence_on_matched = True
         self.save_hyperparameters(ignore=["model", "objective"])
 

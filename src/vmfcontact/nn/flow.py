@@ -185,7 +185,9 @@ class DensityFlow(nn.Module):
             detached features, so that only the evidence's gradient reshapes the encoder. A density loss
             that reaches the encoder rewards it for packing its features into a smaller volume, whatever
             that does to the predictions. ``False``: one pass serves both (``experiment=cpu_paper``'s runs
-            in ``results/cpu/`` before it fitted detached features).
+            in ``results/cpu/`` before it fitted detached features). With the fit a pass of its own
+            (:attr:`fits_separately`), a training step runs the first pass at the matched contacts only,
+            the ones whose evidence enters the Bayesian loss (``VmfContactModule.evidence_on_matched``).
         loss_subset: rows (contacts) of that detached fit per training step, drawn at random from the
             batch's ``B * N'`` after the batch normalisation (an unbiased estimate of the same mean, at a
             fraction of the second pass's cost); ``None``: every row.
