@@ -98,6 +98,36 @@ def test_log_prob_gradients_flow_in_training():
     assert all(p.grad is not None for p in flow.parameters() if p.requires_grad)
 
 
+def test_residual_training_gradients_are_per_row():
+    """Training mode, residual family: a row's log-density has gradients from that row alone, for any
+    per-row weights (the evidence enters the Bayesian loss weighted per contact, 0 where unmatched).
+    normflows' memory-saving estimator (``reduce_memory=True``) scaled the log-det gradient of every row
+    by the weight of row 0, so with all weight on row 0 its gradients were the sum over every row."""
+    flow, _ = _trained_flow(None, in_dim=4, steps=10)
+    flow.train()
+    torch.manual_seed(3)
+    x = torch.randn(16, 4)
+    other = torch.cat([x[:1], 3 * torch.randn(15, 4)])  # the same row 0, other rows elsewhere
+    weight = torch.zeros(16)
+    weight[0] = 1.0
+
+    def grads(u):
+        flow.zero_grad()
+        np.random.seed(1)  # the power-series lengths
+        torch.manual_seed(1)  # the probes: the same for row 0 at the same batch shape
+        u = u.clone().requires_grad_(True)
+        (flow.flow.log_prob(u) * weight).sum().backward()
+        return u.grad, {n: p.grad.clone() for n, p in flow.flow.named_parameters() if p.grad is not None}
+
+    gx, gp = grads(x)
+    ox, op = grads(other)
+    assert torch.equal(gx[1:], torch.zeros(15, 4)) and torch.equal(ox[1:], torch.zeros(15, 4))
+    torch.testing.assert_close(gx[0], ox[0])
+    assert set(gp) == set(op) and any("iresblock" in n and gp[n].abs().sum() > 0 for n in gp)
+    for n in gp:
+        torch.testing.assert_close(gp[n], op[n], msg=n)
+
+
 def test_density_loss_reaches_the_flow_not_the_encoder():
     # detach_input=False (the paper configuration): the evidence reshapes the encoder, the KL term must not
     args = dict(in_dim=6, latent_dim=4, num_blocks=1, hidden_dim=8, n_modes=2, detach_input=False)

@@ -97,7 +97,12 @@ def _residual_layers(d: int, hidden: int, num_blocks: int, lipschitz_const: floa
     layers: list[nf.flows.Flow] = []
     for _ in range(num_blocks):
         net = nf.nets.LipschitzMLP([d, hidden, hidden, d], init_zeros=True, lipschitz_const=lipschitz_const)
-        block = nf.flows.Residual(net, reduce_memory=True)
+        # reduce_memory=False: normflows' memory-saving estimator (gradient in the forward pass) scales every
+        # row's log-det gradient by the upstream gradient of row 0, right only for a loss that weights all
+        # rows alike (a mean NLL). The evidence enters the Bayesian loss with per-contact weights (0 for
+        # unmatched contacts), so it would get row 0's weight on the sum over all rows
+        # (tests/test_flow.py::test_residual_training_gradients_are_per_row)
+        block = nf.flows.Residual(net, reduce_memory=False)
         # the power-series distribution's parameters are read with .item(): constants, not weights
         block.iresblock.geom_p.requires_grad_(False)
         block.iresblock.lamb.requires_grad_(False)

@@ -3,15 +3,18 @@
 # 48-d contact features (no projection), the Bayesian loss's gradient reaching the flow and the encoder
 # through the evidence (NatPN), and one loss for the likelihood's mean and concentration (mean_loss=joint).
 #   python train.py experiment=cpu_paper                                     # 7500 steps (not yet run here)
-#   python train.py experiment=cpu_paper max_steps=2000 pretrain_steps=700   # 101 min here, loaded
+#   python train.py experiment=cpu_paper max_steps=2000 pretrain_steps=700   # 60 min here, beside another run
 # The density's KL term is fitted to detached features (flow.detach_loss_input; 512 random contacts a step,
 # flow.loss_subset) and the concentration is bounded at 100 (model.heads.kappa_range), since stop 26
 # (results/cpu/README.md, "Stop 25" and "Stop 26"). Before, one flow pass served the evidence and the KL term,
 # so the KL term reached the encoder and squeezed its features: the evidence ran away to the log m clamp and
 # 5 of the 7 runs of stops 24-25 diverged or degraded (64-89% of their test contacts at the clamp). With the
-# detached fit, 3 of 3 runs are stable with no contact at the clamp (seeds 0, 1 with every contact; seed 0
+# detached fit, 3 of 4 runs are stable with no contact at the clamp (seeds 0, 1 with every contact; seed 0
 # with 512): test error 18.0-19.9 deg, per-scene OOD AUROC by evidence blobs 0.82-0.91, EGAD 0.68-0.90 (four
-# sets; the 512 run 0.89 / 0.91 / 0.90 / 0.88). With 512 rows a step runs ~1.5x faster than with every row.
+# sets; the 512 run 0.89 / 0.91 / 0.90 / 0.88). Seed 1 with 512 (stop 27) degraded after step ~1550 (83% of
+# the test contacts at the clamp, AUROC 0.51-0.71): the detached fit makes the runaway rarer, not impossible.
+# With 512 rows a step runs ~1.5x faster than with every row, and the evidence at the matched contacts only
+# (VmfContactModule.evidence_on_matched) another 2.3x.
 # The committed runs before stop 26 (results/cpu/paper_clamp40*, "Stop 23"-"Stop 25"): add
 #   flow.detach_loss_input=false flow.loss_subset=null 'model.heads.kappa_range=[0.01,500.0]'
 # The 7500-step preset has not been run here: experiment=cpu (the autoregressive flow on detached features)
