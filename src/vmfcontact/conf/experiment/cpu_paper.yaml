@@ -15,6 +15,10 @@
 # the test contacts at the clamp, AUROC 0.51-0.71): the detached fit makes the runaway rarer, not impossible.
 # With 512 rows a step runs ~1.5x faster than with every row, and the evidence at the matched contacts only
 # (VmfContactModule.evidence_on_matched) another 2.3x.
+# Stop 27: all of these runs trained the residual blocks with normflows' memory-saving estimator, which in about
+# three steps of four dropped the log-det part of the evidence's gradient (nn/flow.py, _residual_layers). Fixed
+# since; with that gradient in every step 3 of 3 runs ran away (results/cpu/README.md, "Stop 27"), so this preset
+# now reproduces the runaway, not the stable runs above.
 # The committed runs before stop 26 (results/cpu/paper_clamp40*, "Stop 23"-"Stop 25"): add
 #   flow.detach_loss_input=false flow.loss_subset=null 'model.heads.kappa_range=[0.01,500.0]'
 # The 7500-step preset has not been run here: experiment=cpu (the autoregressive flow on detached features)
