@@ -14,7 +14,7 @@
 # sets; the 512 run 0.89 / 0.91 / 0.90 / 0.88). Seed 1 with 512 (stop 27) degraded after step ~1550 (83% of
 # the test contacts at the clamp, AUROC 0.51-0.71): the detached fit makes the runaway rarer, not impossible.
 # With 512 rows a step runs ~1.5x faster than with every row, and the evidence at the matched contacts only
-# (VmfContactModule.evidence_on_matched) another 2.3x.
+# (VmfContactModule.evidence_on_matched) another 2.1x.
 # Stop 27: all of these runs trained the residual blocks with normflows' memory-saving estimator, which in about
 # three steps of four dropped the log-det part of the evidence's gradient (nn/flow.py, _residual_layers). Fixed
 # since; with that gradient in every step 3 of 3 runs ran away (results/cpu/README.md, "Stop 27"), so this preset
