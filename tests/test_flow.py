@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 import hydra
+import normflows as nf
 import numpy as np
 import pytest
 import torch
@@ -126,6 +127,69 @@ def test_residual_training_gradients_are_per_row():
     assert set(gp) == set(op) and any("iresblock" in n and gp[n].abs().sum() > 0 for n in gp)
     for n in gp:
         torch.testing.assert_close(gp[n], op[n], msg=n)
+
+
+def test_evidence_without_the_log_det_gradient_keeps_the_value_and_drops_only_that_gradient():
+    """``evidence_log_det_gradient=False``: the training log-density is normflows' (same draws, same value),
+    and its gradient is the exact log-density's minus the residual blocks' exact log-dets' (the base density
+    and the affine layers only), for the input and every parameter."""
+    args = dict(detach_input=False, evidence_gradient=True)
+    full, _ = _trained_flow(None, in_dim=4, steps=10, **args)
+    part = DensityFlow(
+        in_dim=4,
+        latent_dim=None,
+        num_blocks=2,
+        hidden_dim=16,
+        n_modes=3,
+        **args,
+        evidence_log_det_gradient=False,
+    )
+    part.load_state_dict(full.state_dict())
+    full.train(), part.train()
+    torch.manual_seed(3)
+    x = torch.randn(16, 4)
+    weight = torch.rand(16)
+
+    def grads(loss_of):
+        part.zero_grad()
+        xi = x.clone().requires_grad_(True)
+        (loss_of(xi) * weight).sum().backward()
+        return xi.grad, {n: p.grad.clone() for n, p in part.named_parameters() if p.grad is not None}
+
+    def seeded(flow, xi):
+        np.random.seed(1)
+        torch.manual_seed(1)
+        return flow.log_prob(xi)
+
+    def oracle(xi):  # exact log-density minus the residual blocks' exact log-dets, on part's parameters
+        u = part.latent(xi)
+        z, volume = u, 0.0
+        for layer in reversed(part.flow.flows):
+            if isinstance(layer, nf.flows.Residual):
+                z_next, log_det = residual_log_det_exact(layer.iresblock.nnet, z)
+                volume = volume + log_det
+            else:
+                z_next = layer.inverse(z)[0]
+            z = z_next
+        return part.latent_log_prob(u, "exact") - volume
+
+    torch.testing.assert_close(seeded(part, x), seeded(full, x).detach(), rtol=0, atol=0)
+    gx, gp = grads(lambda xi: seeded(part, xi))
+    ox, op = grads(oracle)
+    torch.testing.assert_close(gx, ox)
+    assert set(gp) == set(op) and any("iresblock" in n and gp[n].abs().sum() > 0 for n in gp)
+    for n in gp:
+        torch.testing.assert_close(gp[n], op[n], msg=n)
+    # and it is not the full gradient (the blocks' log-dets do carry one)
+    fx = grads(lambda xi: part.latent_log_prob(part.latent(xi), "exact"))[0]
+    assert (fx - gx).abs().max() > 1e-3 * fx.abs().max()
+    # the density fit keeps the full gradient
+    part.zero_grad()
+    part.density_loss(x.requires_grad_(True)).backward()
+    assert x.grad is None and any(p.grad is not None and p.grad.abs().sum() > 0 for p in part.parameters())
+    for bad in (dict(detach_input=True), dict(detach_loss_input=False), dict(family="coupling")):
+        with pytest.raises(ValueError, match="evidence_log_det_gradient"):
+            DensityFlow(in_dim=4, latent_dim=None, **{**args, **bad}, evidence_log_det_gradient=False)
 
 
 def test_density_loss_reaches_the_flow_not_the_encoder():

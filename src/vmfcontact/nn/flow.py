@@ -203,6 +203,13 @@ class DensityFlow(nn.Module):
             evidence flags procedural blobs per scene (AUROC 0.90 with the clamp at 40 nats, against 0.48
             for the default; at 30 most test contacts were clamped and tied). With the earlier, broken labels
             it had ranked OOD objects *above* training objects.
+        evidence_log_det_gradient: with ``evidence_gradient``, whether the residual blocks' log-dets carry
+            the evidence's gradient. ``False``: they still enter its value (training: normflows' unbiased
+            estimator, no graph), but the evidence trains the flow and the encoder through the base density
+            at the flow's output (and the affine layers) only; the volume the residual blocks give each
+            region is fitted by :meth:`density_loss` alone, over every contact, not only the matched ones
+            whose evidence the Bayesian loss rewards. Needs the density fit as a pass of its own
+            (``detach_loss_input=True``, ``detach_input=False``) and ``family="residual"``.
         family: the flow layers, one of :data:`FAMILIES`.
         estimator: the residual family's eval-mode log-det, one of :data:`ESTIMATORS` (other families:
             ``"exact"``).
@@ -224,6 +231,7 @@ class DensityFlow(nn.Module):
         log_evidence_range: tuple[float, float] = (-30.0, 30.0),
         detach_input: bool = True,
         evidence_gradient: bool = False,
+        evidence_log_det_gradient: bool = True,
         detach_loss_input: bool = True,
         loss_subset: int | None = None,
         family: str = "residual",
@@ -258,6 +266,15 @@ class DensityFlow(nn.Module):
             raise ValueError(f"loss_subset must be >= 1 rows or None, got {loss_subset}")
         self.loss_subset = None if loss_subset is None else int(loss_subset)
         self.evidence_gradient = bool(evidence_gradient)
+        self.evidence_log_det_gradient = bool(evidence_log_det_gradient)
+        if not self.evidence_log_det_gradient and (
+            family != "residual" or detach_input or not detach_loss_input
+        ):
+            raise ValueError(
+                "evidence_log_det_gradient=False needs family='residual' and the density fit as a pass of"
+                f" its own (detach_loss_input=True, detach_input=False); got family={family!r}, "
+                f"detach_input={detach_input}, detach_loss_input={detach_loss_input}"
+            )
         self.family, self.estimator, self.eval_terms = family, estimator, int(eval_terms)
         self.proj = (
             orthogonal(nn.Linear(in_dim, self.latent_dim, bias=False)) if latent_dim else nn.Identity()
@@ -306,7 +323,7 @@ class DensityFlow(nn.Module):
         shape = features.shape[:-1]
         u = self.latent(features.reshape(-1, features.shape[-1]))
         if rows is None:
-            return self._log_prob_of_latent(u).reshape(shape)
+            return self._log_prob_of_latent(u, evidence=True).reshape(shape)
         if rows.shape != shape or rows.dtype != torch.bool:
             raise ValueError(
                 f"rows must be a bool mask of shape {tuple(shape)}, got {rows.dtype} {tuple(rows.shape)}"
@@ -314,7 +331,7 @@ class DensityFlow(nn.Module):
         sel = rows.reshape(-1).nonzero().squeeze(-1)
         out = torch.full((len(u),), float("nan"), dtype=u.dtype, device=u.device)
         if len(sel):
-            out = out.index_put((sel,), self._log_prob_of_latent(u[sel]))
+            out = out.index_put((sel,), self._log_prob_of_latent(u[sel], evidence=True))
         return out.reshape(shape)
 
     @property
@@ -325,9 +342,30 @@ class DensityFlow(nn.Module):
         first pass over every row."""
         return self.detach_loss_input and not self.detach_input and self.budget != "centered"
 
-    def _log_prob_of_latent(self, u: Tensor) -> Tensor:
-        """:meth:`log_prob` of latents ``(M, H)`` -> ``(M,)``, by the mode's estimator."""
-        return self.flow.log_prob(u) if self.training else self.latent_log_prob(u)
+    def _log_prob_of_latent(self, u: Tensor, evidence: bool = False) -> Tensor:
+        """:meth:`log_prob` of latents ``(M, H)`` -> ``(M,)``, by the mode's estimator; ``evidence``: the pass
+        whose result becomes the evidence (see ``evidence_log_det_gradient``)."""
+        if not self.training:
+            return self.latent_log_prob(u)
+        if evidence and not self.evidence_log_det_gradient:
+            return self._log_prob_without_volume_gradient(u)
+        return self.flow.log_prob(u)
+
+    def _log_prob_without_volume_gradient(self, u: Tensor) -> Tensor:
+        """normflows' training ``log_prob`` of latents ``(M, H)`` -> ``(M,)`` (same value, same random draws),
+        with the residual blocks' log-dets detached: their value is estimated on a detached copy of each
+        block's input, and the block's output ``z + g(z)`` keeps its graph."""
+        log_q = torch.zeros(len(u), dtype=u.dtype, device=u.device)
+        z = u
+        for layer in reversed(self.flow.flows):
+            if isinstance(layer, nf.flows.Residual) and layer.reverse:
+                with torch.no_grad():
+                    _, log_det = layer.inverse(z.detach())
+                z = z + layer.iresblock.nnet(z)
+            else:
+                z, log_det = layer.inverse(z)
+            log_q = log_q + log_det
+        return log_q + self.flow.q0.log_prob(z)
 
     def latent_log_prob(self, u: Tensor, estimator: str | None = None) -> Tensor:
         """Deterministic log-density of latents ``u (M, H)`` -> ``(M,)``; ``estimator`` overrides the
@@ -382,7 +420,7 @@ class DensityFlow(nn.Module):
 
     def loss(self, features: Tensor) -> Tensor:
         """Forward KL to the data, up to a constant: ``-mean log f(u)``."""
-        return -self.log_prob(features).mean()
+        return -self._log_prob_of_latent(self.latent(features.reshape(-1, features.shape[-1]))).mean()
 
     def density_loss(self, features: Tensor, log_prob: Tensor | None = None) -> Tensor:
         """The training KL term of features ``(..., C)``: :meth:`loss`, on detached features where

@@ -19,3 +19,4 @@ target_log_evidence: 3.0     # budget=centered: log m of a typical training cont
 log_evidence_range: [-30.0, 30.0]
 detach_input: true
 evidence_gradient: false
+evidence_log_det_gradient: true   # false: the residual log-dets enter the evidence, not its gradient
