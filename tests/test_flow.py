@@ -192,6 +192,30 @@ def test_evidence_without_the_log_det_gradient_keeps_the_value_and_drops_only_th
             DensityFlow(in_dim=4, latent_dim=None, **{**args, **bad}, evidence_log_det_gradient=False)
 
 
+def test_input_gradient_scale_scales_the_encoder_gradient_only():
+    """``input_gradient_scale``: the same log-densities, the features' gradient times the factor, the flow's
+    parameter gradients unchanged; outside ``(0, 1]`` refused."""
+    args = dict(in_dim=6, latent_dim=4, num_blocks=1, hidden_dim=8, n_modes=2, detach_input=False)
+    full = DensityFlow(**args, family="coupling")
+    part = DensityFlow(**args, family="coupling", input_gradient_scale=0.25)
+    part.load_state_dict(full.state_dict())
+    x = torch.randn(32, 6)
+    out = []
+    for flow in (full, part):
+        xi = x.clone().requires_grad_(True)
+        lp = flow.log_prob(xi)
+        lp[:5].sum().backward()
+        out.append((lp.detach(), xi.grad, [p.grad.clone() for p in flow.parameters() if p.grad is not None]))
+    torch.testing.assert_close(out[1][0], out[0][0], rtol=0, atol=0)
+    torch.testing.assert_close(out[1][1], 0.25 * out[0][1])
+    assert out[0][1].abs().max() > 0 and len(out[0][2]) == len(out[1][2]) > 0
+    for a, b in zip(out[0][2], out[1][2]):
+        torch.testing.assert_close(a, b)
+    for bad in (0.0, 1.5):
+        with pytest.raises(ValueError, match="input_gradient_scale"):
+            DensityFlow(**args, input_gradient_scale=bad)
+
+
 def test_density_loss_reaches_the_flow_not_the_encoder():
     # detach_input=False (the paper configuration): the evidence reshapes the encoder, the KL term must not
     args = dict(in_dim=6, latent_dim=4, num_blocks=1, hidden_dim=8, n_modes=2, detach_input=False)

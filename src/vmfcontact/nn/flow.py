@@ -186,6 +186,8 @@ class DensityFlow(nn.Module):
             :data:`MAX_LOG_EVIDENCE` (the exact posterior update squares ``k0 mu0 + m mu`` in float32).
         detach_input: the flow sees detached features, so neither its density loss nor the evidence reshapes
             the encoder (the encoder is trained by the prediction losses; the flow models what it produces).
+        input_gradient_scale: with ``detach_input=False``, the factor on the gradient reaching the features
+            from the flow (the evidence's push on the encoder), in ``(0, 1]``; the values are unchanged.
         detach_loss_input: with ``detach_input=False``, still fit the density (:meth:`density_loss`) to
             detached features, so that only the evidence's gradient reshapes the encoder. A density loss
             that reaches the encoder rewards it for packing its features into a smaller volume, whatever
@@ -230,6 +232,7 @@ class DensityFlow(nn.Module):
         target_log_evidence: float = 3.0,
         log_evidence_range: tuple[float, float] = (-30.0, 30.0),
         detach_input: bool = True,
+        input_gradient_scale: float = 1.0,
         evidence_gradient: bool = False,
         evidence_log_det_gradient: bool = True,
         detach_loss_input: bool = True,
@@ -261,6 +264,9 @@ class DensityFlow(nn.Module):
         self.in_dim = in_dim
         self.latent_dim = latent_dim or in_dim
         self.detach_input = bool(detach_input)
+        if not 0.0 < float(input_gradient_scale) <= 1.0:
+            raise ValueError(f"input_gradient_scale must be in (0, 1], got {input_gradient_scale}")
+        self.input_gradient_scale = float(input_gradient_scale)
         self.detach_loss_input = bool(detach_loss_input)
         if loss_subset is not None and int(loss_subset) < 1:
             raise ValueError(f"loss_subset must be >= 1 rows or None, got {loss_subset}")
@@ -309,6 +315,8 @@ class DensityFlow(nn.Module):
         """Projected, normalised latent ``(M, H)`` of features ``(M, C)``."""
         if self.detach_input:
             features = features.detach()
+        elif self.input_gradient_scale != 1.0:  # the same values, a scaled gradient
+            features = features.detach() + self.input_gradient_scale * (features - features.detach())
         return self.norm(self.proj(features))
 
     def log_prob(self, features: Tensor, rows: Tensor | None = None) -> Tensor:

@@ -17,10 +17,15 @@
 # (VmfContactModule.evidence_on_matched) another 2.1x.
 # Stop 27: all of these runs trained the residual blocks with normflows' memory-saving estimator, which in about
 # three steps of four dropped the log-det part of the evidence's gradient (nn/flow.py, _residual_layers). Fixed
-# since; with that gradient in every step 3 of 3 runs ran away (results/cpu/README.md, "Stop 27"), so this preset
-# now reproduces the runaway, not the stable runs above.
-# The committed runs before stop 26 (results/cpu/paper_clamp40*, "Stop 23"-"Stop 25"): add
+# since; with that gradient in every step 3 of 3 runs ran away (results/cpu/README.md, "Stop 27").
+# Stop 28: the residual blocks' log-dets enter the evidence's value but not its gradient
+# (flow.evidence_log_det_gradient=false): the evidence trains the flow and the encoder through the base density at
+# the flow's output, and the volume of each region is fitted by the density fit alone, over all contacts. Seed 1,
+# which ran away twice without it, is stable (results/cpu/README.md, "Stop 28"). The paper's full gradient:
+#   flow.evidence_log_det_gradient=true
+# The committed runs before stop 26 (results/cpu/paper_clamp40*, "Stop 23"-"Stop 25"), but with the fixed estimator:
 #   flow.detach_loss_input=false flow.loss_subset=null 'model.heads.kappa_range=[0.01,500.0]'
+#   flow.evidence_log_det_gradient=true   (detach_loss_input=false needs the full gradient)
 # The 7500-step preset has not been run here: experiment=cpu (the autoregressive flow on detached features)
 # stays the default recipe until it is.
 defaults:
@@ -37,6 +42,7 @@ flow:
   detach_loss_input: true    # the density fit (weight 1e-4) does not reach the encoder: see above
   loss_subset: 512           # rows of that fit per step, of the batch's 8 x 256 (null: all)
   evidence_gradient: true
+  evidence_log_det_gradient: false   # the residual log-dets in the evidence's value only: see above
   log_evidence_range: [-30.0, 40.0]
 
 model:

@@ -19,4 +19,5 @@ target_log_evidence: 3.0     # budget=centered: log m of a typical training cont
 log_evidence_range: [-30.0, 30.0]
 detach_input: true
 evidence_gradient: false
+input_gradient_scale: 1.0   # with detach_input=false: the factor on the gradient the flow sends the encoder
 evidence_log_det_gradient: true   # false: the residual log-dets enter the evidence, not its gradient
