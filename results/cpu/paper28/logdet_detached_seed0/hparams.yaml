@@ -1,9 +1,0 @@
-lr: 0.002
-flow_lr: 0.003
-weight_decay: 0.0
-scheduler: cosine
-max_steps: 2000
-lipschitz_iterations: 5
-fractions: null
-plot_dir: /work/main/results/cpu_runs/paper28_c_s0
-num_logged_clouds: 2
