@@ -21,7 +21,8 @@
 # Stop 28: the residual blocks' log-dets enter the evidence's value but not its gradient
 # (flow.evidence_log_det_gradient=false): the evidence trains the flow and the encoder through the base density at
 # the flow's output, and the volume of each region is fitted by the density fit alone, over all contacts. Seed 1,
-# which ran away twice without it, is stable (results/cpu/README.md, "Stop 28"). The paper's full gradient:
+# which ran away twice without it, is stable; seed 0 ran away at step ~1300 (results/cpu/README.md, "Stop 28").
+# The paper's full gradient:
 #   flow.evidence_log_det_gradient=true
 # The committed runs before stop 26 (results/cpu/paper_clamp40*, "Stop 23"-"Stop 25"), but with the fixed estimator:
 #   flow.detach_loss_input=false flow.loss_subset=null 'model.heads.kappa_range=[0.01,500.0]'
