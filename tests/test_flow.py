@@ -216,6 +216,69 @@ def test_input_gradient_scale_scales_the_encoder_gradient_only():
             DensityFlow(**args, input_gradient_scale=bad)
 
 
+def test_latent_noise_is_isotropic_in_training_only_and_keeps_the_gradient():
+    """``latent_noise``: in training mode the latent is the clean one plus N(0, σ² I) noise (fresh each
+    call), the features' gradient unchanged; in eval mode no noise; a negative σ refused."""
+    torch.manual_seed(0)
+    args = dict(in_dim=6, latent_dim=4, num_blocks=1, hidden_dim=8, n_modes=2, family="coupling")
+    clean = DensityFlow(**args, detach_input=False)
+    noisy = DensityFlow(**args, detach_input=False, latent_noise=0.2)
+    noisy.load_state_dict(clean.state_dict())
+    x = torch.randn(20000, 6) @ torch.randn(6, 6)
+    xi = x.clone().requires_grad_(True)
+    diff = noisy.latent(xi) - clean.latent(x)
+    cov = torch.cov(diff.detach().T)
+    torch.testing.assert_close(cov, 0.04 * torch.eye(4), atol=3e-3, rtol=0)
+    assert diff.detach().mean(0).abs().max() < 0.01
+    again = noisy.latent(x) - clean.latent(x)
+    assert (again - diff.detach()).abs().mean() > 0.1  # fresh noise each call
+    w = torch.randn(4)
+    (noisy.latent(xi) @ w).sum().backward()
+    xc = x.clone().requires_grad_(True)
+    (clean.latent(xc) @ w).sum().backward()
+    torch.testing.assert_close(xi.grad, xc.grad)
+    noisy.eval(), clean.eval()
+    torch.testing.assert_close(noisy.latent(x), clean.latent(x), rtol=0, atol=0)
+    torch.testing.assert_close(noisy.log_prob(x), clean.log_prob(x), rtol=0, atol=0)
+    with pytest.raises(ValueError, match="latent_noise"):
+        DensityFlow(**args, latent_noise=-0.1)
+
+
+def test_latent_noise_bounds_the_fit_of_rank_deficient_features():
+    """Features on a line (x2 = x1): the likelihood of a flow fitted to them has no maximum, and the fit's
+    NLL falls below any bound. With noise σ the fit is a cross-entropy of ``u + σ ε``, at least that
+    variable's entropy ``0.5 log(2 π e (2 + σ²)) + 0.5 log(2 π e σ²)`` (closed form: batch-normalised, the
+    two coordinates are one unit-variance variable, 2 + σ² along the line, σ² across)."""
+    sigma = 0.2
+    bound = 0.5 * math.log(2 * math.pi * math.e * (2 + sigma**2)) + 0.5 * math.log(
+        2 * math.pi * math.e * sigma**2
+    )
+    nll = {}
+    for noise in (0.0, sigma):
+        torch.manual_seed(0)
+        flow = DensityFlow(
+            in_dim=2,
+            latent_dim=None,
+            num_blocks=2,
+            hidden_dim=16,
+            n_modes=2,
+            family="autoregressive",
+            latent_noise=noise,
+        )
+        opt = torch.optim.Adam(flow.parameters(), lr=2e-2)
+        for _ in range(300):
+            z = torch.randn(512, 1)
+            loss = flow.loss(torch.cat([z, z], 1))
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        z = torch.randn(8192, 1)  # held-out features, the fit's own (training-mode) loss
+        with torch.no_grad():
+            nll[noise] = flow.loss(torch.cat([z, z], 1)).item()
+    assert nll[sigma] > bound - 0.1, (nll, bound)
+    assert nll[0.0] < bound - 1.0, (nll, bound)
+
+
 def test_density_loss_reaches_the_flow_not_the_encoder():
     # detach_input=False (the paper configuration): the evidence reshapes the encoder, the KL term must not
     args = dict(in_dim=6, latent_dim=4, num_blocks=1, hidden_dim=8, n_modes=2, detach_input=False)

@@ -186,6 +186,14 @@ class DensityFlow(nn.Module):
             :data:`MAX_LOG_EVIDENCE` (the exact posterior update squares ``k0 mu0 + m mu`` in float32).
         detach_input: the flow sees detached features, so neither its density loss nor the evidence reshapes
             the encoder (the encoder is trained by the prediction losses; the flow models what it produces).
+        latent_noise: standard deviation σ of isotropic Gaussian noise added to the normalised latent in
+            training mode (every pass: evidence and density fit), none in eval mode. The encoder's features
+            are rank-deficient (their covariance has an exact null direction and most of its variance in a
+            few directions), and the likelihood of a flow on such data has no maximum: it grows without
+            bound as the flow contracts the thin directions, and the gradient it sends those features grows
+            as 1 / (their spread)^2. On ``u + σ ε`` every density is at most ``(2 π σ^2)^(-H/2)``, so the
+            fit is well posed (a smoothed density; a flow that fits it is smooth at the scale σ).
+            ``0``: no noise.
         input_gradient_scale: with ``detach_input=False``, the factor on the gradient reaching the features
             from the flow (the evidence's push on the encoder), in ``(0, 1]``; the values are unchanged.
         detach_loss_input: with ``detach_input=False``, still fit the density (:meth:`density_loss`) to
@@ -233,6 +241,7 @@ class DensityFlow(nn.Module):
         log_evidence_range: tuple[float, float] = (-30.0, 30.0),
         detach_input: bool = True,
         input_gradient_scale: float = 1.0,
+        latent_noise: float = 0.0,
         evidence_gradient: bool = False,
         evidence_log_det_gradient: bool = True,
         detach_loss_input: bool = True,
@@ -267,6 +276,9 @@ class DensityFlow(nn.Module):
         if not 0.0 < float(input_gradient_scale) <= 1.0:
             raise ValueError(f"input_gradient_scale must be in (0, 1], got {input_gradient_scale}")
         self.input_gradient_scale = float(input_gradient_scale)
+        if not float(latent_noise) >= 0.0:
+            raise ValueError(f"latent_noise must be >= 0 (a standard deviation), got {latent_noise}")
+        self.latent_noise = float(latent_noise)
         self.detach_loss_input = bool(detach_loss_input)
         if loss_subset is not None and int(loss_subset) < 1:
             raise ValueError(f"loss_subset must be >= 1 rows or None, got {loss_subset}")
@@ -312,12 +324,16 @@ class DensityFlow(nn.Module):
         self.log_evidence_range = (lo, hi)
 
     def latent(self, features: Tensor) -> Tensor:
-        """Projected, normalised latent ``(M, H)`` of features ``(M, C)``."""
+        """Projected, normalised latent ``(M, H)`` of features ``(M, C)``; plus ``latent_noise`` in training
+        mode."""
         if self.detach_input:
             features = features.detach()
         elif self.input_gradient_scale != 1.0:  # the same values, a scaled gradient
             features = features.detach() + self.input_gradient_scale * (features - features.detach())
-        return self.norm(self.proj(features))
+        u = self.norm(self.proj(features))
+        if self.training and self.latent_noise > 0.0:
+            u = u + self.latent_noise * torch.randn_like(u)
+        return u
 
     def log_prob(self, features: Tensor, rows: Tensor | None = None) -> Tensor:
         """Log-density of the latent of each feature. features ``(..., C)`` -> ``(...)`` (nats).

@@ -10,4 +10,5 @@ budget: normal
 target_log_evidence: 3.0     # budget=centered: log m of a typical training contact
 log_evidence_range: [-30.0, 30.0]
 detach_input: true
+latent_noise: 0.0          # std of the noise on the normalised latent in training (0: none; see nn/flow.py)
 evidence_gradient: false
