@@ -193,6 +193,9 @@ class DensityFlow(nn.Module):
             bound as the flow contracts the thin directions, and the gradient it sends those features grows
             as 1 / (their spread)^2. On ``u + σ ε`` every density is at most ``(2 π σ^2)^(-H/2)``, so the
             fit is well posed (a smoothed density; a flow that fits it is smooth at the scale σ).
+            The bound is loose where H is large: collapsing a unit-variance direction onto the noise raises
+            the mean log-density by at most ``0.5 log((1 + σ^2) / σ^2)`` nats, so at H = 48 a complete
+            collapse gains up to 60 nats at σ = 0.3 (past a 40-nat evidence clamp) and 32 at σ = 0.6.
             ``0``: no noise.
         input_gradient_scale: with ``detach_input=False``, the factor on the gradient reaching the features
             from the flow (the evidence's push on the encoder), in ``(0, 1]``; the values are unchanged.
