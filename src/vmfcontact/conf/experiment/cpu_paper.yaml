@@ -22,6 +22,9 @@
 # (flow.evidence_log_det_gradient=false): the evidence trains the flow and the encoder through the base density at
 # the flow's output, and the volume of each region is fitted by the density fit alone, over all contacts. Seed 1,
 # which ran away twice without it, is stable; seed 0 ran away at step ~1300 (results/cpu/README.md, "Stop 28").
+# Stop 29: why it runs away: the flow's 48-d input is rank-deficient (benchmarks/flow_input_spectrum.py), so the
+# density fit has no maximum. flow.latent_noise=0.3 (noise on the normalised latent in training) held the error
+# on 3 of 3 seeds but not the evidence (at the clamp on 2); 0.6 and above keep it low and uninformative. Off here.
 # The paper's full gradient:
 #   flow.evidence_log_det_gradient=true
 # The committed runs before stop 26 (results/cpu/paper_clamp40*, "Stop 23"-"Stop 25"), but with the fixed estimator:
