@@ -3,7 +3,7 @@
 # 48-d contact features (no projection), the Bayesian loss's gradient reaching the flow and the encoder
 # through the evidence (NatPN), and one loss for the likelihood's mean and concentration (mean_loss=joint).
 #   python train.py experiment=cpu_paper                                     # 7500 steps (not yet run here)
-#   python train.py experiment=cpu_paper max_steps=2000 pretrain_steps=700   # 60 min here, beside another run
+#   python train.py experiment=cpu_paper max_steps=2000 pretrain_steps=700   # 27-60 min here, beside another run
 # The density's KL term is fitted to detached features (flow.detach_loss_input; 512 random contacts a step,
 # flow.loss_subset) and the concentration is bounded at 100 (model.heads.kappa_range), since stop 26
 # (results/cpu/README.md, "Stop 25" and "Stop 26"). Before, one flow pass served the evidence and the KL term,
