@@ -375,13 +375,7 @@ def _quality_of_encoder(args, ckpt: Path, encoder: int, rows: dict[tuple[str, st
 
     model, objective, cfg, step = load_checkpoint(ckpt)
     data = dict(cfg["data"])
-    dm = SceneDataModule(
-        data["data_dir"],
-        data["ood_dir"],
-        val_fraction=data["val_fraction"],
-        test_fraction=data["test_fraction"],
-        split_seed=data.get("split_seed", 0),
-    )
+    dm = SceneDataModule.of_run(data, ood_dir=data["ood_dir"])
     dm.setup("test")
     feats = _features(model, dm.splits["train"], data, args.feature_passes)
     n_train = len(dm.splits["train"])

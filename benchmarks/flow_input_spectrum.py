@@ -39,13 +39,7 @@ def flow_latents(ckpt: str, split: str, objects_only: bool, max_files: int | Non
     if model.flow is None:
         raise SystemExit(f"{ckpt}: the model has no flow (trained with a cosine or NLL loss)")
     dc = dict(cfg["data"])
-    dm = SceneDataModule(
-        dc["data_dir"],
-        None,
-        val_fraction=dc.get("val_fraction", 0.1),
-        test_fraction=dc.get("test_fraction", 0.1),
-        split_seed=dc.get("split_seed", 0),
-    )
+    dm = SceneDataModule.of_run(dc)
     dm.setup("test" if split == "test" else "fit")
     files = dm.splits[split][:max_files]
     torch.manual_seed(0)

@@ -183,13 +183,7 @@ def main() -> None:
     dumped: dict[str, dict[str, Tensor]] = {}
     model, objective, cfg, step = load_checkpoint(args.ckpt)
     dc = dict(cfg["data"])
-    dm = SceneDataModule(
-        args.data_dir or dc["data_dir"],
-        None,
-        val_fraction=dc.get("val_fraction", 0.1),
-        test_fraction=dc.get("test_fraction", 0.1),
-        split_seed=dc.get("split_seed", 0),
-    )
+    dm = SceneDataModule.of_run(dc, args.data_dir)
     dm.setup("fit")
     dm.setup("test")
     ref, _ = collect(model, objective, dm.splits["train"][: args.train], dc)

@@ -180,3 +180,24 @@ def test_bad_inputs_name_the_path(runs, tmp_path):
     with pytest.raises(FileNotFoundError, match="no_such_scenes"):
         evaluate(run_dir=runs["cosine"], data_dir=tmp_path / "no_such_scenes", out=tmp_path / "e.json")
     assert_one_line_error(cli("vmfcontact.evaluate", f"ckpt={missing}"), str(missing))
+
+
+def test_the_splits_of_a_run_are_those_it_trained_on(smoke_data):
+    """``SceneDataModule.of_run`` (used by evaluate and the benchmarks) makes the same split as the
+    DataModule the run trained with, from its data config; folder overrides win; no data_dir is an error."""
+    from vmfcontact.data.datamodule import SceneDataModule
+
+    data_cfg = {"data_dir": smoke_data["id"], "val_fraction": 0.25, "test_fraction": 0.25, "split_seed": 3}
+    trained = SceneDataModule(smoke_data["id"], None, val_fraction=0.25, test_fraction=0.25, split_seed=3)
+    again = SceneDataModule.of_run(data_cfg)
+    other = SceneDataModule.of_run({**data_cfg, "split_seed": 4})
+    for dm in (trained, again, other):
+        dm.setup("fit")
+    assert again.splits == trained.splits and "ood" not in again.splits
+    assert other.splits["val"] != trained.splits["val"]  # the seed is read, not defaulted
+    with_ood = SceneDataModule.of_run({"val_fraction": 0.25}, smoke_data["id"], smoke_data["ood"])
+    with_ood.setup("test")
+    # test_fraction defaults to 0.1: one of the 8 scenes (one view each)
+    assert len(with_ood.splits["ood"]) == 2 and len(with_ood.splits["test"]) == 1
+    with pytest.raises(ValueError, match="data_dir"):
+        SceneDataModule.of_run({"val_fraction": 0.25})

@@ -224,12 +224,10 @@ def evaluate(
             raise FileNotFoundError(f"OOD directory {d} does not exist (pass ood_dir=DIR)")
     names = _set_names(ood_dirs)
     trained_for = gripper_from_config(cfg.get("gripper"), f"checkpoint {ckpt}: gripper")
-    dm = SceneDataModule(
-        str(data_dir),
-        str(ood_dirs[0]) if ood_dirs else None,
-        val_fraction=data_cfg.get("val_fraction", 0.1),
-        test_fraction=data_cfg.get("test_fraction", 0.1),
-        split_seed=data_cfg.get("split_seed", 0),
+    dm = SceneDataModule.of_run(
+        data_cfg,
+        data_dir,
+        ood_dirs[0] if ood_dirs else None,
         gripper=trained_for,  # the scene files must be labelled for the checkpoint's gripper
     )
     dm.setup("test")

@@ -515,6 +515,29 @@ class SceneDataModule(L.LightningDataModule):
         self.splits: dict[str, list[Path]] = {}
         self.gripper = None if gripper is None else gripper_from_config(gripper, "data.gripper")
 
+    @classmethod
+    def of_run(
+        cls,
+        data_cfg: Mapping[str, Any],
+        data_dir: str | Path | None = None,
+        ood_dir: str | Path | None = None,
+        **kwargs: Any,
+    ) -> SceneDataModule:
+        """The scene splits a trained run used: ``data_cfg`` is its ``data`` config (``data_dir``, the
+        val/test fractions and ``split_seed``); ``data_dir`` and ``ood_dir`` override its folders (no OOD
+        set unless given); ``kwargs`` go to the constructor (e.g. ``gripper``)."""
+        data_dir = data_dir if data_dir is not None else data_cfg.get("data_dir")
+        if data_dir is None:
+            raise ValueError("the run's data config has no data_dir: pass data_dir")
+        return cls(
+            str(data_dir),
+            None if ood_dir is None else str(ood_dir),
+            val_fraction=data_cfg.get("val_fraction", 0.1),
+            test_fraction=data_cfg.get("test_fraction", 0.1),
+            split_seed=data_cfg.get("split_seed", 0),
+            **kwargs,
+        )
+
     def prepare_data(self) -> None:
         if not self.generate:
             return
