@@ -9,6 +9,15 @@ same concentrations: errors drawn from ``vMF(mu, kappa)`` with this model's kapp
 of 5 draws). A perfectly calibrated likelihood with this spread of kappa closes that much of the gap and no
 more; a higher fraction needs a more discriminative kappa, not a better ranking rule.
 
+The ``local labels`` rows measure what the labels allow. A contact's target is its nearest consistent
+ground-truth contact within the match radius (``objective.targets``), and which of the grasps the labeller
+sampled around it is nearest is chance, not geometry. A learner that knows every local label (the mean
+direction of the consistent ground-truth baselines within the radius, each counted once) and ranks by their
+mean angle to that direction (its expected error) closes ``local labels: learner`` of its own gap: a ceiling
+for a ranking of what can be learnt, against an oracle that also knows the chance part. ``local labels:
+spread, model's errors``: the model's errors ranked by that spread (how much of the model's gap the label
+ambiguity alone explains).
+
 The ``epistemic ceiling: kNN <layer>`` rows rank the same contacts by the kNN distance of a layer (below): how
 much of the gap *any* density of that layer closes in distribution, where novelty and error need not meet.
 
@@ -75,9 +84,12 @@ def collect(
         t = objective.targets(out, batch)
         ids = torch.gather(batch["point_object_ids"], 1, out.index)
         err = torch.where(t.matched, angular_error_deg(out.direction, t.baseline), torch.nan)
+        label_err, label_spread = local_label_learner(out, batch, t, objective)
         own = {
             "-log kappa": -out.kappa.log(),
             "error": err,
+            "label error": label_err,
+            "label spread": label_spread,
             "kappa": out.kappa,
             "total": out.total_uncertainty,
         }
@@ -99,6 +111,30 @@ def collect(
     for h in hooks:
         h.remove()
     return {k: torch.cat(v) for k, v in layers.items()}, scores
+
+
+def local_label_learner(out, batch: dict[str, Tensor], t, objective) -> tuple[Tensor, Tensor]:
+    """The local-label learner at each contact ``(B, M)``: its error against the contact's target (degrees;
+    NaN where unmatched) and its expected error (the mean angle of the consistent ground-truth baselines
+    within the match radius to their normalised mean direction; NaN where none)."""
+    b, m = out.contacts.shape[:2]
+    gt, base, mask = batch["grasp_contacts"], batch["grasp_baselines"], batch["grasp_mask"]
+    nan = torch.full((b, m), torch.nan)
+    if gt.shape[1] == 0:
+        return nan, nan
+    parked = torch.where(mask[..., None], gt, torch.full_like(gt, 1e3))
+    d2, idx = knn(parked, out.contacts, min(32, gt.shape[1]))  # (B, M, k)
+    nb = gather_points(base, idx.reshape(b, -1)).reshape(b, m, -1, 3)
+    ok = d2 <= objective.match_radius**2
+    if objective.match_max_angle_deg is not None:
+        cos_max = torch.cos(torch.deg2rad(torch.tensor(objective.match_max_angle_deg)))
+        ok &= (nb * out.prior_direction.unsqueeze(2)).sum(-1) >= cos_max
+    mean = torch.nn.functional.normalize((nb * ok[..., None]).sum(2), dim=-1)
+    angle = angular_error_deg(mean.unsqueeze(2).expand_as(nb), nb)  # (B, M, k)
+    spread = (angle * ok).sum(-1) / ok.sum(-1).clamp(min=1)
+    spread = torch.where(ok.any(-1), spread, torch.nan)
+    err = torch.where(t.matched, angular_error_deg(mean, t.baseline), torch.nan)
+    return err, spread
 
 
 def sparsification_ceiling(
@@ -132,6 +168,18 @@ def sparsification_ceiling(
         f"| calibrated kappa (errors ~ vMF(kappa), mean {mean_sim:.1f} deg) | | | "
         f"{sum(gaps) / len(gaps):.3f} |"
     )
+    if "label error" in scores.scores:
+        lerr, spread = cat("label error")[ok], cat("label spread")[ok]
+        r = sparsification(lerr, spread)
+        print(
+            f"| local labels: learner (mean error {float(lerr.mean()):.1f} deg), ranked by the spread | "
+            f"{float(r['ausc']):.2f} | {float(r['ause']):.2f} | {float(r['gap_closed']):.3f} |"
+        )
+        r = sparsification(err, spread)
+        print(
+            f"| local labels: spread, model's errors | {float(r['ausc']):.2f} | {float(r['ause']):.2f} | "
+            f"{float(r['gap_closed']):.3f} |"
+        )
 
 
 def knn_distance(train: Tensor, query: Tensor, k: int = 10, chunk: int = 2048, skip: int = 0) -> Tensor:
@@ -217,12 +265,12 @@ def main() -> None:
             + ", ".join(f"{n} {v:.3f}" for n, v in scale.items())
         )
     for s in (test_scores,):
-        for name in ("kappa", "total"):
+        for name in ("kappa", "total", "label error", "label spread"):
             del s.scores[name]
     for d in args.ood:
         files = sorted(Path(d).glob("scene_*.npz"))
         ood_layers, ood_scores = collect(model, objective, files, dc)
-        for name in ("kappa", "total"):
+        for name in ("kappa", "total", "label error", "label spread"):
             del ood_scores.scores[name]
         for scores, layers in ((test_scores, test_layers), (ood_scores, ood_layers)):
             dists = test_dists if scores is test_scores else {n: knn_distance(ref[n], layers[n]) for n in ref}

@@ -21,6 +21,7 @@ from vmfcontact.nn.flow import (
     FAMILIES,
     MAX_LOG_EVIDENCE,
     DensityFlow,
+    Whitening,
     _logabsdet,
     probe_vectors,
     residual_log_det_exact,
@@ -277,6 +278,82 @@ def test_latent_noise_bounds_the_fit_of_rank_deficient_features():
             nll[noise] = flow.loss(torch.cat([z, z], 1)).item()
     assert nll[sigma] > bound - 0.1, (nll, bound)
     assert nll[0.0] < bound - 1.0, (nll, bound)
+
+
+def test_whitening_against_numpy_in_training_and_eval_mode():
+    """Training mode: ``L^-1 (x - mean)`` with the batch's mean and (biased) covariance, L its Cholesky factor
+    with the ``eps`` ridge, so the batch comes out with identity covariance; the running estimates move by
+    ``momentum`` (unbiased covariance); eval mode uses them (NumPy, float64, as the oracle)."""
+    torch.manual_seed(0)
+    x = (torch.randn(500, 5) @ torch.randn(5, 5) + torch.arange(5.0)).double()
+    w = Whitening(5, eps=1e-6, momentum=0.25).double()
+    u = w(x)
+    xn = x.numpy()
+    mean, cov = xn.mean(0), np.cov(xn.T, bias=True)
+    chol = np.linalg.cholesky(cov + 1e-6 * np.trace(cov) / 5 * np.eye(5))
+    np.testing.assert_allclose(u.detach().numpy(), np.linalg.solve(chol, (xn - mean).T).T, atol=1e-9)
+    np.testing.assert_allclose(np.cov(u.detach().numpy().T, bias=True), np.eye(5), atol=1e-4)
+    np.testing.assert_allclose(w.running_mean.numpy(), 0.25 * mean, atol=1e-12)
+    np.testing.assert_allclose(w.running_cov.numpy(), 0.75 * np.eye(5) + 0.25 * np.cov(xn.T), atol=1e-12)
+    w.eval()
+    y = torch.randn(7, 5).double()
+    rc, rm = w.running_cov.numpy(), w.running_mean.numpy()
+    chol = np.linalg.cholesky(rc + 1e-6 * np.trace(rc) / 5 * np.eye(5))
+    np.testing.assert_allclose(w(y).numpy(), np.linalg.solve(chol, (y.numpy() - rm).T).T, atol=1e-9)
+    with pytest.raises(ValueError, match="rows"):
+        w(torch.randn(7, 4).double())
+    with pytest.raises(ValueError, match="2 rows"):
+        w.train()(torch.randn(1, 5).double())
+    with pytest.raises(ValueError, match="eps"):
+        Whitening(5, eps=0.0)
+    with pytest.raises(ValueError, match="normalization"):
+        DensityFlow(in_dim=4, latent_dim=None, normalization="layer")
+
+
+def test_whitening_makes_the_latent_blind_to_a_collapse():
+    """Features ``(z1, z1 + s z2)`` collapse onto a line as s -> 0. Batch norm keeps that collapse (its two
+    coordinates become equal), so a flow's density of them can grow without bound; the whitened latent is the
+    same for every s (Cholesky whitening is invariant under lower-triangular maps of the features), and every
+    row's Mahalanobis norm is the same under any invertible affine map of the features."""
+    torch.manual_seed(0)
+    z = torch.randn(2000, 2, dtype=torch.float64)
+
+    def features(s):
+        return torch.stack([z[:, 0], z[:, 0] + s * z[:, 1]], 1)
+
+    whiten = Whitening(2, eps=1e-12).double()
+    batch = torch.nn.BatchNorm1d(2, affine=False).double()
+    torch.testing.assert_close(whiten(features(1e-1)), whiten(features(1e-3)), atol=1e-5, rtol=0)
+    u = batch(features(1e-3))
+    assert (u[:, 0] - u[:, 1]).abs().max() < 1e-2  # batch norm: still on a line
+    x = torch.randn(300, 4, dtype=torch.float64)
+    a = torch.randn(4, 4, dtype=torch.float64) + 3 * torch.eye(4, dtype=torch.float64)
+    w4 = Whitening(4, eps=1e-12).double()
+    torch.testing.assert_close(w4(x @ a + 5.0).norm(dim=1), w4(x).norm(dim=1), atol=1e-6, rtol=0)
+
+
+def test_whitened_density_loss_leaves_the_running_estimates_alone():
+    """The density fit's second pass (detached features) uses the batch statistics without moving the
+    running mean and covariance, as with batch norm."""
+    flow = DensityFlow(
+        in_dim=6, latent_dim=None, num_blocks=1, hidden_dim=8, n_modes=2, detach_input=False,
+        normalization="whiten", evidence_gradient=True,
+    )  # fmt: skip
+    x = torch.randn(64, 6) @ torch.randn(6, 6)
+    log_prob = flow.log_prob(x)
+    once = flow.norm.running_mean.clone(), flow.norm.running_cov.clone()
+    flow.density_loss(x, log_prob)
+    torch.testing.assert_close(flow.norm.running_mean, once[0], rtol=0, atol=0)
+    torch.testing.assert_close(flow.norm.running_cov, once[1], rtol=0, atol=0)
+    assert flow.norm.momentum == 0.1 and not torch.equal(once[1], torch.eye(6))
+    state = flow.state_dict()
+    assert {"norm.running_mean", "norm.running_cov"} <= set(state)
+    again = DensityFlow(
+        in_dim=6, latent_dim=None, num_blocks=1, hidden_dim=8, n_modes=2, normalization="whiten"
+    )
+    again.load_state_dict(state)
+    with torch.no_grad():
+        torch.testing.assert_close(again.eval().latent(x), flow.eval().latent(x))
 
 
 def test_density_loss_reaches_the_flow_not_the_encoder():

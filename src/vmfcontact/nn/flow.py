@@ -25,7 +25,9 @@ module therefore makes the estimator an explicit, configured choice (``conf/flow
 Every family models ``latent_dim`` features: the contact features are projected by a matrix with orthonormal
 rows (NatPN; a learned subspace; orthonormality stops the projection collapsing the latent onto a line,
 where every input, out-of-distribution ones included, would get the same high density), then
-batch-normalised without affine parameters. ``latent_dim=None`` models the features themselves (the paper).
+batch-normalised without affine parameters (``normalization="batch"``) or whitened (``"whiten"``: identity
+covariance in every direction, so a collapse of the features onto a subspace cannot raise their density).
+``latent_dim=None`` models the features themselves (the paper).
 All families evaluate deterministically in eval mode. ``benchmarks/evidence.py`` measures cost and quality.
 
 Evidence: ``log m = clamp(log N_H + log f(u))`` with a clamp that keeps the gradient (straight-through),
@@ -54,6 +56,8 @@ __all__ = [
     "BUDGETS",
     "MAX_LOG_EVIDENCE",
     "ESTIMATORS",
+    "NORMALIZATIONS",
+    "Whitening",
     "FAMILIES",
     "DensityFlow",
     "probe_vectors",
@@ -169,6 +173,60 @@ def probe_vectors(d: int, num: int | None, seed: int) -> Tensor:
     return signs / math.sqrt(num)
 
 
+# how DensityFlow normalises its latent (see its docstring)
+NORMALIZATIONS = ("batch", "whiten")
+
+
+class Whitening(nn.Module):
+    """Batch whitening of ``(M, H)`` rows: ``u = L^-1 (x - mean)``, ``L L^T = cov + eps * (tr(cov) / H) I``
+    (Cholesky), so the rows of a training batch have identity covariance in every direction, not only per
+    coordinate as with batch norm. Training mode: the batch's mean and covariance (the gradient flows through
+    them, as batch norm's does) and running estimates ``running <- running + momentum (batch - running)``;
+    eval mode: the running ones. ``momentum=0`` leaves the running estimates alone.
+
+    Why: an input that shrinks in some direction (features collapsing onto a subspace, e.g. under a gradient
+    that rewards density) stays at unit variance after whitening, so a density of ``u`` gains nothing from the
+    collapse and its gradient does not reward it. Directions below ``eps`` of the mean variance (an exact null
+    direction, e.g. of a LayerNorm output) are not rescaled; ``DensityFlow(latent_noise=...)`` bounds those.
+    """
+
+    def __init__(self, dim: int, eps: float = 1e-5, momentum: float = 0.1) -> None:
+        super().__init__()
+        if dim < 1 or not eps > 0.0 or not 0.0 <= momentum <= 1.0:
+            raise ValueError(f"need dim >= 1, eps > 0, 0 <= momentum <= 1; got {dim}, {eps}, {momentum}")
+        self.dim, self.eps, self.momentum = int(dim), float(eps), float(momentum)
+        self.register_buffer("running_mean", torch.zeros(dim))
+        self.register_buffer("running_cov", torch.eye(dim))
+
+    @staticmethod
+    def _factor(cov: Tensor, eps: float) -> Tensor:
+        """Lower Cholesky factor of ``cov + eps * (tr(cov) / H) I`` ``(H, H)``."""
+        d = cov.shape[-1]
+        eye = torch.eye(d, dtype=cov.dtype, device=cov.device)
+        return torch.linalg.cholesky(cov + (eps * cov.diagonal().mean().clamp(min=1e-12)) * eye)
+
+    def forward(self, x: Tensor) -> Tensor:
+        if x.dim() != 2 or x.shape[1] != self.dim:
+            raise ValueError(f"Whitening expects (M, {self.dim}) rows, got {tuple(x.shape)}")
+        if self.training:
+            if len(x) < 2:
+                raise ValueError(f"Whitening needs at least 2 rows in training mode, got {len(x)}")
+            mean = x.mean(0)
+            xc = x - mean
+            cov = xc.T @ xc / len(x)
+            if self.momentum > 0.0:
+                with torch.no_grad():
+                    n = len(x)
+                    self.running_mean.lerp_(mean.detach().to(self.running_mean.dtype), self.momentum)
+                    unbiased = cov.detach().to(self.running_cov.dtype) * (n / (n - 1))
+                    self.running_cov.lerp_(unbiased, self.momentum)
+        else:
+            mean, cov = self.running_mean.to(x.dtype), self.running_cov.to(x.dtype)
+            xc = x - mean
+        chol = self._factor(cov, self.eps)
+        return torch.linalg.solve_triangular(chol, xc.T, upper=False).T
+
+
 class DensityFlow(nn.Module):
     """Density of contact features and the evidence it implies.
 
@@ -197,6 +255,11 @@ class DensityFlow(nn.Module):
             the mean log-density by at most ``0.5 log((1 + σ^2) / σ^2)`` nats, so at H = 48 a complete
             collapse gains up to 60 nats at σ = 0.3 (past a 40-nat evidence clamp) and 32 at σ = 0.6.
             ``0``: no noise.
+        normalization: how the (projected) latent is normalised, one of :data:`NORMALIZATIONS`:
+            ``"batch"``: per-coordinate batch norm without affine parameters (NatPN); ``"whiten"``: batch
+            whitening (:class:`Whitening`, identity covariance in every direction), so that features
+            collapsing onto a subspace do not raise the density (with ``latent_noise`` for the exact null
+            directions it cannot rescale).
         input_gradient_scale: with ``detach_input=False``, the factor on the gradient reaching the features
             from the flow (the evidence's push on the encoder), in ``(0, 1]``; the values are unchanged.
         detach_loss_input: with ``detach_input=False``, still fit the density (:meth:`density_loss`) to
@@ -245,6 +308,7 @@ class DensityFlow(nn.Module):
         detach_input: bool = True,
         input_gradient_scale: float = 1.0,
         latent_noise: float = 0.0,
+        normalization: str = "batch",
         evidence_gradient: bool = False,
         evidence_log_det_gradient: bool = True,
         detach_loss_input: bool = True,
@@ -260,6 +324,8 @@ class DensityFlow(nn.Module):
             raise ValueError(f"budget must be one of {sorted(BUDGETS)}, got {budget!r}")
         if family not in FAMILIES:
             raise ValueError(f"family must be one of {sorted(FAMILIES)}, got {family!r}")
+        if normalization not in NORMALIZATIONS:
+            raise ValueError(f"normalization must be one of {list(NORMALIZATIONS)}, got {normalization!r}")
         if estimator not in ESTIMATORS:
             raise ValueError(f"estimator must be one of {list(ESTIMATORS)}, got {estimator!r}")
         if family != "residual" and estimator != "exact":
@@ -300,7 +366,12 @@ class DensityFlow(nn.Module):
         self.proj = (
             orthogonal(nn.Linear(in_dim, self.latent_dim, bias=False)) if latent_dim else nn.Identity()
         )
-        self.norm = nn.BatchNorm1d(self.latent_dim, affine=False)
+        self.normalization = normalization
+        self.norm = (
+            nn.BatchNorm1d(self.latent_dim, affine=False)
+            if normalization == "batch"
+            else Whitening(self.latent_dim)
+        )
         d = self.latent_dim
         layers = FAMILIES[family](d, hidden_dim, num_blocks, lipschitz_const)
         base = nf.distributions.GaussianMixture(n_modes, d, trainable=True)

@@ -11,4 +11,5 @@ target_log_evidence: 3.0     # budget=centered: log m of a typical training cont
 log_evidence_range: [-30.0, 30.0]
 detach_input: true
 latent_noise: 0.0          # std of the noise on the normalised latent in training (0: none; see nn/flow.py)
+normalization: batch       # batch (per-coordinate batch norm) | whiten (identity covariance; see nn/flow.py)
 evidence_gradient: false

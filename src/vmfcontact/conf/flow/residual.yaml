@@ -17,6 +17,7 @@ target_log_evidence: 3.0     # budget=centered: log m of a typical training cont
 log_evidence_range: [-30.0, 30.0]
 detach_input: true         # the flow models the features; it does not reshape the encoder
 latent_noise: 0.0          # std of the noise on the normalised latent in training (0: none; see nn/flow.py)
+normalization: batch       # batch (per-coordinate batch norm) | whiten (identity covariance; see nn/flow.py)
 evidence_gradient: false   # true: the Bayesian loss also trains the flow (NatPN); see nn/flow.py
 input_gradient_scale: 1.0   # with detach_input=false: the factor on the gradient the flow sends the encoder
 evidence_log_det_gradient: true   # false: the residual log-dets enter the evidence, not its gradient
