@@ -24,7 +24,12 @@
 # which ran away twice without it, is stable; seed 0 ran away at step ~1300 (results/cpu/README.md, "Stop 28").
 # Stop 29: why it runs away: the flow's 48-d input is rank-deficient (benchmarks/flow_input_spectrum.py), so the
 # density fit has no maximum. flow.latent_noise=0.3 (noise on the normalised latent in training) held the error
-# on 3 of 3 seeds but not the evidence (at the clamp on 2); 0.6 and above keep it low and uninformative. Off here.
+# on 3 of 3 seeds but not the evidence (at the clamp on 2); 0.6 and above keep it low and uninformative.
+# Stop 30: the latent is whitened (flow.normalization=whiten: identity covariance in every direction, so a collapse
+# of the features cannot raise their density), with latent_noise 0.1 for the one exact null direction (the
+# attention's final LayerNorm) that whitening cannot rescale. Seeds 0 and 1 are stable (no test contact at the
+# clamp, mean test log m 10-14 nats; seed 0 ran away without it), test error 18.7-20.2 deg (results/cpu/README.md,
+# "Stop 30"). Before stop 30: flow.normalization=batch flow.latent_noise=0.
 # The paper's full gradient:
 #   flow.evidence_log_det_gradient=true
 # The committed runs before stop 26 (results/cpu/paper_clamp40*, "Stop 23"-"Stop 25"), but with the fixed estimator:
@@ -48,6 +53,8 @@ flow:
   evidence_gradient: true
   evidence_log_det_gradient: false   # the residual log-dets in the evidence's value only: see above
   log_evidence_range: [-30.0, 40.0]
+  normalization: whiten      # see "Stop 30" above
+  latent_noise: 0.1
 
 model:
   heads:
