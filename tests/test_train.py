@@ -229,11 +229,30 @@ def test_nll_and_bayesian_means_learn_as_fast_as_the_cosine_one(smoke_data, tmp_
     assert nll_kappa > 3.0, nll_kappa
 
 
-def test_bayesian_evidence_is_higher_on_training_scenes_than_ood(smoke_data, tmp_path):
+# the paper configuration's flow (experiment=cpu_paper's choices, small): the residual flow on the whole
+# features, the evidence's gradient into the encoder, the density fit on detached features, a whitened latent
+PAPER_FLOW = [
+    "flow=residual_truncated",
+    "flow.latent_dim=null",
+    "flow.num_blocks=2",
+    "flow.hidden_dim=64",
+    "flow.detach_input=false",
+    "flow.evidence_gradient=true",
+    "flow.evidence_log_det_gradient=false",
+    "flow.normalization=whiten",
+    "flow.latent_noise=0.1",
+    "flow.log_evidence_range=[-30.0,40.0]",
+    "loss.mean_loss=joint",
+]
+
+
+@pytest.mark.parametrize("flow", [[], PAPER_FLOW], ids=["default_flow", "paper_flow_whitened"])
+def test_bayesian_evidence_is_higher_on_training_scenes_than_ood(flow, smoke_data, tmp_path):
     """40 NLL pre-training steps, then 200 Bayesian steps (flow lr 1e-2): mean log-evidence on the objects
-    of the training scenes exceeds that on the objects of out-of-distribution scenes by > 1 nat."""
+    of the training scenes exceeds that on the objects of out-of-distribution scenes by > 1 nat, with the
+    default flow and with the paper configuration's (whose evidence must also stay below its clamp)."""
     batch, ood = _fixed_batches(smoke_data)
-    module = _fit(["loss=bayes", "pretrain_steps=40", "optim.flow_lr=1e-2"], batch, 240, tmp_path)
+    module = _fit(["loss=bayes", "pretrain_steps=40", "optim.flow_lr=1e-2", *flow], batch, 240, tmp_path)
 
     def object_evidence(b):
         out = _evaluate(module, b)[1]
@@ -243,6 +262,8 @@ def test_bayesian_evidence_is_higher_on_training_scenes_than_ood(smoke_data, tmp
     ev_id, ev_ood = object_evidence(batch), object_evidence(ood)
     print(f"log-evidence on objects: training scenes {ev_id:.2f}, OOD scenes {ev_ood:.2f}")
     assert ev_id > ev_ood + 1.0, (ev_id, ev_ood)
+    hi = module.model.flow.log_evidence_range[1]
+    assert ev_id < hi - 1.0, (ev_id, hi)  # not tied at the clamp
 
 
 def test_evidence_at_the_matched_contacts_only_gives_the_full_loss_and_gradients(smoke_data, tmp_path):
