@@ -43,7 +43,8 @@ class StageDensity(nn.Module):
         stage: the index into ``EncoderOutput.levels`` (0: the contact level before the decoder).
         in_dim: that stage's channel count; None: the encoder's (:class:`VmfContact` calls :meth:`build`
             with its ``level_dims``, and checks a given one).
-        latent_dim, num_blocks, hidden_dim, n_modes, family: the flow (:class:`DensityFlow`'s arguments).
+        latent_dim, num_blocks, hidden_dim, n_modes, family, normalization, latent_noise: the flow
+            (:class:`DensityFlow`'s arguments).
     """
 
     def __init__(
@@ -55,6 +56,8 @@ class StageDensity(nn.Module):
         hidden_dim: int = 64,
         n_modes: int = 20,
         family: str = "autoregressive",
+        normalization: str = "batch",
+        latent_noise: float = 0.0,
     ) -> None:
         super().__init__()
         if isinstance(stage, bool) or not isinstance(stage, int) or stage < 0:
@@ -66,6 +69,8 @@ class StageDensity(nn.Module):
             hidden_dim=hidden_dim,
             n_modes=n_modes,
             family=family,
+            normalization=normalization,
+            latent_noise=latent_noise,
         )
         self.flow: DensityFlow | None = None
         if in_dim is not None:

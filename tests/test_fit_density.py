@@ -1,0 +1,92 @@
+"""vmfcontact.fit_density: a stage density fitted to a trained checkpoint (the smoke model, real scenes)."""
+
+import hashlib
+
+import pytest
+import torch
+from conftest import assert_one_line_error, cli
+from test_evaluate import _train
+
+from vmfcontact.checkpoint import load_checkpoint
+from vmfcontact.fit_density import fit_density, fit_stage_density, stage_rows
+from vmfcontact.nn.stage_density import StageDensity
+
+
+def _digest(path):
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture(scope="module")
+def fitted(smoke_ckpt, tmp_path_factory):
+    before = _digest(smoke_ckpt)
+    out = tmp_path_factory.mktemp("fit") / "stage1.ckpt"
+    fit_density(smoke_ckpt, out, steps=60, train_files=4, rows=256, lr=3e-3, stage=1)
+    assert _digest(smoke_ckpt) == before  # the input checkpoint is left as it is
+    return out
+
+
+def test_the_fitted_checkpoint_combines_the_two_evidences_by_the_less_familiar(fitted, smoke_ckpt):
+    """The written checkpoint loads with its stage density; in eval mode a contact's log m is the minimum of
+    the flow's and the stage log-density mapped by the stored statistics (clamped), computed here by hand."""
+    base, _, _, _ = load_checkpoint(smoke_ckpt)
+    model, _, cfg, _ = load_checkpoint(fitted)
+    assert base.stage_flow is None and model.stage_flow is not None
+    assert (
+        cfg["model"]["stage_flow"]["stage"] == 1 and cfg["model"]["stage_flow"]["normalization"] == "whiten"
+    )
+    stats = model.stage_flow.stats
+    assert torch.isfinite(stats).all() and stats[1] > 0 and stats[3] > 0
+    torch.manual_seed(0)
+    pts = torch.rand(2, 1024, 3) * 0.2
+    nrm = torch.nn.functional.normalize(torch.randn(2, 1024, 3), dim=-1)
+    with torch.no_grad():
+        flow_only = base(pts, nrm, use_folding=False)
+        out = model(pts, nrm, use_folding=False)
+    mapped = stats[0] + (out.stage_log_density - stats[2]) * (stats[1] / stats[3]).sqrt()
+    lo, hi = model.flow.log_evidence_range
+    want = torch.minimum(flow_only.log_evidence, mapped.clamp(lo, hi))
+    torch.testing.assert_close(out.log_evidence, want)
+    assert (out.log_evidence <= flow_only.log_evidence + 1e-5).all()
+
+
+def test_the_fit_raises_the_likelihood_of_training_contacts(smoke_ckpt, smoke_data):
+    """Adam steps on the stage flow's NLL lower it on the contacts it was fitted to (first vs last loss), and
+    the statistics are those of the held-out rows given (mean and variance of log m and of log p)."""
+    from vmfcontact.data.datamodule import scene_files
+
+    model, _, cfg, _ = load_checkpoint(smoke_ckpt)
+    density = StageDensity(
+        in_dim=model.encoder.level_dims[1], stage=1, latent_dim=None, normalization="whiten"
+    )
+    files = scene_files(smoke_data["id"])
+    torch.manual_seed(0)
+    feats, log_m = stage_rows(model, density, files[:4], dict(cfg["data"]))
+    held = stage_rows(model, density, files[4:6], dict(cfg["data"]))
+    assert feats.shape[1] == model.encoder.level_dims[1] and log_m.shape == feats.shape[:1]
+    history = fit_stage_density(density, feats, log_m, steps=150, rows=512, lr=3e-3, held_out=held)
+    assert history[-1] < history[0] - 5.0, history
+    with torch.no_grad():
+        log_p = density.flow.log_prob(held[0])
+    want = torch.stack([held[1].mean(), held[1].var(correction=0), log_p.mean(), log_p.var(correction=0)])
+    torch.testing.assert_close(density.stats, want)
+    with pytest.raises(ValueError, match="finite"):
+        fit_stage_density(density, feats.clone().fill_(float("nan")), log_m, steps=1)
+    with pytest.raises(ValueError, match=r"\(R, C\)"):
+        fit_stage_density(density, feats, log_m[:-1], steps=1)
+
+
+def test_bad_requests_are_refused_and_write_nothing(smoke_ckpt, smoke_data, tmp_path):
+    with pytest.raises(ValueError, match="input checkpoint"):
+        fit_density(smoke_ckpt, smoke_ckpt, steps=1)
+    with pytest.raises(ValueError, match="stages"):
+        fit_density(smoke_ckpt, tmp_path / "a.ckpt", steps=1, stage=9)
+    with pytest.raises(ValueError, match="unknown stage density argument"):
+        fit_density(smoke_ckpt, tmp_path / "a.ckpt", steps=1, colour="red")
+    cosine = _train("cosine", "false", smoke_data, tmp_path / "cosine") / "checkpoints" / "last.ckpt"
+    with pytest.raises(ValueError, match="no flow"):
+        fit_density(cosine, tmp_path / "a.ckpt", steps=1)
+    assert not (tmp_path / "a.ckpt").exists()
+    r = cli("vmfcontact.fit_density", f"ckpt={tmp_path / 'missing.ckpt'}")
+    assert_one_line_error(r, "does not exist")
+    r = cli("vmfcontact.fit_density", f"ckpt={smoke_ckpt}", "normalization=layer")
+    assert_one_line_error(r, "normalization")
