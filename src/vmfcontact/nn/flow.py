@@ -200,10 +200,11 @@ class Whitening(nn.Module):
 
     @staticmethod
     def _factor(cov: Tensor, eps: float) -> Tensor:
-        """Lower Cholesky factor of ``cov + eps * (tr(cov) / H) I`` ``(H, H)``."""
+        """Lower Cholesky factor of ``cov + eps * (tr(cov) / H) I`` ``(H, H)`` (``cholesky_ex``: no host sync
+        for its error check; the ridge keeps the matrix positive definite)."""
         d = cov.shape[-1]
         eye = torch.eye(d, dtype=cov.dtype, device=cov.device)
-        return torch.linalg.cholesky(cov + (eps * cov.diagonal().mean().clamp(min=1e-12)) * eye)
+        return torch.linalg.cholesky_ex(cov + (eps * cov.diagonal().mean().clamp(min=1e-12)) * eye).L
 
     def forward(self, x: Tensor) -> Tensor:
         if x.dim() != 2 or x.shape[1] != self.dim:
