@@ -27,9 +27,11 @@
 # on 3 of 3 seeds but not the evidence (at the clamp on 2); 0.6 and above keep it low and uninformative.
 # Stop 30: the latent is whitened (flow.normalization=whiten: identity covariance in every direction, so a collapse
 # of the features cannot raise their density), with latent_noise 0.1 for the one exact null direction (the
-# attention's final LayerNorm) that whitening cannot rescale. Seeds 0 and 1 are stable (no test contact at the
-# clamp, mean test log m 10-14 nats; seed 0 ran away without it), test error 18.7-20.2 deg (results/cpu/README.md,
-# "Stop 30"). Before stop 30: flow.normalization=batch flow.latent_noise=0.
+# attention's final LayerNorm) that whitening cannot rescale. At 2000 steps seeds 0 and 1 are stable (no test
+# contact at the clamp, mean test log m 10-14 nats; seed 0 ran away without it), test error 18.7-20.2 deg. At 7500
+# steps seed 0 still diverged, later (step ~4750: the flow's NLL 52 -> 131 nats in 250 steps, 70% of validation
+# contacts at the clamp); results/cpu/README.md, "Stop 30". Before stop 30: flow.normalization=batch
+# flow.latent_noise=0.
 # The paper's full gradient:
 #   flow.evidence_log_det_gradient=true
 # The committed runs before stop 26 (results/cpu/paper_clamp40*, "Stop 23"-"Stop 25"), but with the fixed estimator:
