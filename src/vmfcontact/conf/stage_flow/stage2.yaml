@@ -10,3 +10,5 @@ num_blocks: 4
 hidden_dim: 64
 n_modes: 20
 family: autoregressive
+normalization: batch       # batch | whiten (python -m vmfcontact.fit_density fits one post hoc, whitened by default)
+latent_noise: 0.0
