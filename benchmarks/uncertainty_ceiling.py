@@ -55,6 +55,7 @@ from vmfcontact.data.datamodule import SceneDataModule
 from vmfcontact.distributions import vmf
 from vmfcontact.evaluate import _loader
 from vmfcontact.geometry.descriptors import local_shape_descriptor
+from vmfcontact.grasp import consistent_candidates
 from vmfcontact.metrics import angular_error_deg, sparsification
 from vmfcontact.metrics.ood import ContactScores, detect
 from vmfcontact.ops import gather_points, knn
@@ -117,18 +118,14 @@ def local_label_learner(out, batch: dict[str, Tensor], t, objective) -> tuple[Te
     """The local-label learner at each contact ``(B, M)``: its error against the contact's target (degrees;
     NaN where unmatched) and its expected error (the mean angle of the consistent ground-truth baselines
     within the match radius to their normalised mean direction; NaN where none)."""
-    b, m = out.contacts.shape[:2]
-    gt, base, mask = batch["grasp_contacts"], batch["grasp_baselines"], batch["grasp_mask"]
-    nan = torch.full((b, m), torch.nan)
+    gt = batch["grasp_contacts"]
     if gt.shape[1] == 0:
+        nan = torch.full(out.contacts.shape[:2], torch.nan)
         return nan, nan
-    parked = torch.where(mask[..., None], gt, torch.full_like(gt, 1e3))
-    d2, idx = knn(parked, out.contacts, min(32, gt.shape[1]))  # (B, M, k)
-    nb = gather_points(base, idx.reshape(b, -1)).reshape(b, m, -1, 3)
-    ok = d2 <= objective.match_radius**2
-    if objective.match_max_angle_deg is not None:
-        cos_max = torch.cos(torch.deg2rad(torch.tensor(objective.match_max_angle_deg)))
-        ok &= (nb * out.prior_direction.unsqueeze(2)).sum(-1) >= cos_max
+    _, _, nb, ok = consistent_candidates(  # the entries match_grasps would accept, up to 32 per contact
+        out.contacts, gt, batch["grasp_baselines"], batch["grasp_mask"], objective.match_radius,
+        out.prior_direction, objective.match_max_angle_deg,
+    )  # fmt: skip
     mean = torch.nn.functional.normalize((nb * ok[..., None]).sum(2), dim=-1)
     angle = angular_error_deg(mean.unsqueeze(2).expand_as(nb), nb)  # (B, M, k)
     spread = (angle * ok).sum(-1) / ok.sum(-1).clamp(min=1)

@@ -114,3 +114,27 @@ def test_surface_patches_kdtree_matches_reference(generator, radius):
     # nearest first, like the reference
     d = (pts - c.unsqueeze(2)).norm(dim=-1).masked_fill(~mask, float("inf"))
     assert bool((d[..., 1:] >= d[..., :-1]).all())
+
+
+def test_consistent_candidates_are_the_entries_match_grasps_chooses_from():
+    """The first accepted candidate of each contact is the ground-truth entry match_grasps takes, and a
+    contact with none accepted is unmatched (random contacts, ground truth and normals; brute force)."""
+    from vmfcontact.grasp import consistent_candidates, match_grasps
+
+    torch.manual_seed(0)
+    contacts, gt = torch.rand(2, 50, 3) * 0.05, torch.rand(2, 40, 3) * 0.05
+    base = torch.nn.functional.normalize(torch.randn(2, 40, 3), dim=-1)
+    inward = torch.nn.functional.normalize(torch.randn(2, 50, 3), dim=-1)
+    mask = torch.rand(2, 40) > 0.2
+    args = (contacts, gt, base, mask, 0.01, inward, 60.0)
+    d2, idx, nb, ok = consistent_candidates(*args, candidates=32)
+    t = match_grasps(*args[:3], torch.zeros(2, 40, 3), torch.zeros(2, 40), mask, 0.01, inward, 60.0)
+    torch.testing.assert_close(nb, torch.stack([base[i][idx[i]] for i in range(2)]))
+    for i in range(2):
+        for j in range(50):
+            dist = (gt[i] - contacts[i, j]).norm(dim=-1)
+            good = mask[i] & (dist <= 0.01) & ((base[i] * inward[i, j]).sum(-1) >= 0.5)
+            assert bool(ok[i, j].any()) == bool(good.any()) == bool(t.matched[i, j])
+            if good.any():
+                first = idx[i, j][ok[i, j]][0]
+                assert int(first) == int(dist.masked_fill(~good, 1e9).argmin())

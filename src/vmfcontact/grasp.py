@@ -45,6 +45,7 @@ __all__ = [
     "RANKINGS",
     "GraspTargets",
     "match_grasps",
+    "consistent_candidates",
     "match_to_ground_truth",
 ]
 
@@ -382,15 +383,11 @@ def match_grasps(
         return GraspTargets(
             z.bool(), z.long(), contacts.new_zeros(b, m, 3), contacts.new_zeros(b, m, 3), z, z + _FAR
         )
-    parked = torch.where(gt_mask[..., None], gt_contacts, torch.full_like(gt_contacts, _FAR))
-    k = 1 if max_angle_deg is None else min(candidates, gt_contacts.shape[1])
-    d2, idx = knn(parked, contacts, k)  # (B, M, k), nearest first
-    ok = d2 <= radius**2
-    if max_angle_deg is not None:
-        if inward is None:
-            raise ValueError("max_angle_deg needs the contacts' inward normals (inward=)")
-        nb = torch.gather(gt_baselines, 1, idx.reshape(b, m * k, 1).expand(-1, -1, 3)).reshape(b, m, k, 3)
-        ok &= (nb * inward.unsqueeze(2)).sum(-1) >= math.cos(math.radians(max_angle_deg))
+    k = 1 if max_angle_deg is None else candidates
+    d2, idx, _, ok = consistent_candidates(
+        contacts, gt_contacts, gt_baselines, gt_mask, radius, inward, max_angle_deg, k
+    )
+    k = idx.shape[-1]
     first = torch.where(ok, torch.arange(k, device=ok.device), k).min(-1).values  # k where none is ok
     matched = first < k
     pick = first.clamp_max(k - 1).unsqueeze(-1)
@@ -403,6 +400,36 @@ def match_grasps(
         return torch.gather(x, 1, idx.view(b, m, *([1] * (x.ndim - 2))).expand(b, m, *x.shape[2:]))
 
     return GraspTargets(matched, idx, take(gt_baselines), take(gt_approaches), take(gt_widths), d2.sqrt())
+
+
+def consistent_candidates(
+    contacts: Tensor,
+    gt_contacts: Tensor,
+    gt_baselines: Tensor,
+    gt_mask: Tensor,
+    radius: float,
+    inward: Tensor | None = None,
+    max_angle_deg: float | None = None,
+    candidates: int = 32,
+) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """The ``candidates`` nearest ground-truth entries of each contact and which of them :func:`match_grasps`
+    would accept (within ``radius`` and, with ``max_angle_deg``, within that angle of ``inward``).
+
+    Shapes as in :func:`match_grasps` (at least one ground-truth column). Returns squared distances
+    ``(B, M, k)`` (m^2, nearest first), their indices ``(B, M, k)``, their baselines ``(B, M, k, 3)`` and the
+    bool mask ``(B, M, k)``; ``k = min(candidates, G)``.
+    """
+    b, m = contacts.shape[:2]
+    parked = torch.where(gt_mask[..., None], gt_contacts, torch.full_like(gt_contacts, _FAR))
+    k = min(candidates, gt_contacts.shape[1])
+    d2, idx = knn(parked, contacts, k)  # (B, M, k), nearest first
+    nb = torch.gather(gt_baselines, 1, idx.reshape(b, m * k, 1).expand(-1, -1, 3)).reshape(b, m, k, 3)
+    ok = d2 <= radius**2
+    if max_angle_deg is not None:
+        if inward is None:
+            raise ValueError("max_angle_deg needs the contacts' inward normals (inward=)")
+        ok &= (nb * inward.unsqueeze(2)).sum(-1) >= math.cos(math.radians(max_angle_deg))
+    return d2, idx, nb, ok
 
 
 def match_to_ground_truth(
