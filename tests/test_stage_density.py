@@ -29,6 +29,20 @@ def test_eval_mode_takes_the_smaller_of_the_flow_and_the_mapped_stage_evidence()
     torch.testing.assert_close(sd.combine(log_m, log_p, -30.0, 9.0), torch.tensor([9.0, 8.0, 9.0]))
 
 
+def test_combine_mean_averages_the_two_z_scores_on_the_flows_scale():
+    sd = StageDensity(stage=0, in_dim=6, latent_dim=None, num_blocks=2, hidden_dim=16, n_modes=3, combine="mean")
+    sd.eval()
+    sd.stats.copy_(torch.tensor([10.0, 4.0, -2.0, 1.0]))
+    log_m = torch.tensor([12.0, 10.0, 6.0])  # z = 1, 0, -2 on the flow's scale (sd 2)
+    log_p = torch.tensor([-1.0, -4.0, -2.0])  # z = 1, -2, 0
+    # 10 + 2 * (z_flow + z_stage) / sqrt(2)
+    want = 10.0 + 2.0 * torch.tensor([2.0, -2.0, -2.0]) / 2**0.5
+    torch.testing.assert_close(sd.combine(log_m, log_p, -30.0, 40.0), want)
+    torch.testing.assert_close(sd.combine(log_m, log_p, -30.0, 11.0), want.clamp(max=11.0))
+    with pytest.raises(ValueError, match="combine must be one of"):
+        StageDensity(stage=0, in_dim=6, combine="max")
+
+
 def test_before_any_training_batch_the_evidence_is_the_flows():
     sd = _tiny().eval()
     log_m = torch.tensor([1.0, 2.0])

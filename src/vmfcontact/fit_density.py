@@ -39,14 +39,14 @@ from vmfcontact.evaluate import _loader
 from vmfcontact.io import atomic_open
 from vmfcontact.nn.flow import NORMALIZATIONS
 from vmfcontact.nn.model import VmfContact
-from vmfcontact.nn.stage_density import StageDensity
+from vmfcontact.nn.stage_density import COMBINES, StageDensity
 
 __all__ = ["stage_rows", "fit_stage_density", "fit_density", "main"]
 
 TARGET = "vmfcontact.nn.stage_density.StageDensity"
 DEFAULTS: dict[str, Any] = dict(
     stage=2, latent_dim=None, num_blocks=4, hidden_dim=64, n_modes=20, family="autoregressive",
-    normalization="whiten", latent_noise=0.1,
+    normalization="whiten", latent_noise=0.1, combine="min",
 )  # fmt: skip
 
 
@@ -203,6 +203,8 @@ def _value(key: str, text: str) -> Any:
         return None if text.lower() in ("null", "none") else parse_int(text, key, minimum=1)
     if key == "latent_noise":
         return parse_float(text, key)
+    if key == "combine" and text not in COMBINES:
+        raise ValueError(f"combine must be one of {list(COMBINES)}, got {text!r}")
     if key == "normalization" and text not in NORMALIZATIONS:
         raise ValueError(f"normalization must be one of {list(NORMALIZATIONS)}, got {text!r}")
     return text

@@ -33,7 +33,9 @@ from torch import Tensor, nn
 from vmfcontact.nn.flow import DensityFlow, running_update_
 from vmfcontact.ops import gather_points, knn
 
-__all__ = ["StageDensity"]
+__all__ = ["StageDensity", "COMBINES"]
+
+COMBINES = ("min", "mean")
 
 
 class StageDensity(nn.Module):
@@ -45,6 +47,10 @@ class StageDensity(nn.Module):
             with its ``level_dims``, and checks a given one).
         latent_dim, num_blocks, hidden_dim, n_modes, family, normalization, latent_noise: the flow
             (:class:`DensityFlow`'s arguments).
+        combine: how eval mode joins the two evidences: ``min`` (the less familiar layer decides) or
+            ``mean`` (the mean of the two z-scores on the flow's scale, ``mean(log m) + (d_flow + d_stage) /
+            sqrt(2)`` with ``d`` each layer's offset from ``mean(log m)``: a contact unfamiliar to one layer
+            only is flagged half as strongly, and each layer's noise counts half).
     """
 
     def __init__(
@@ -58,11 +64,15 @@ class StageDensity(nn.Module):
         family: str = "autoregressive",
         normalization: str = "batch",
         latent_noise: float = 0.0,
+        combine: str = "min",
     ) -> None:
         super().__init__()
         if isinstance(stage, bool) or not isinstance(stage, int) or stage < 0:
             raise ValueError(f"stage must be an integer >= 0, got {stage!r}")
+        if combine not in COMBINES:
+            raise ValueError(f"combine must be one of {list(COMBINES)}, got {combine!r}")
         self.stage = stage
+        self.combine_rule = combine
         self._flow_args = dict(
             latent_dim=latent_dim,
             num_blocks=num_blocks,
@@ -113,7 +123,11 @@ class StageDensity(nn.Module):
             return log_evidence
         mean_m, var_m, mean_s, var_s = self.stats.unbind()
         mapped = mean_m + (log_prob - mean_s) * (var_m / var_s.clamp(min=1e-12)).sqrt()
-        combined = torch.minimum(log_evidence, mapped.clamp(lo, hi))
+        mapped = mapped.clamp(lo, hi)
+        if self.combine_rule == "min":
+            combined = torch.minimum(log_evidence, mapped)
+        else:  # the mean of the two z-scores, back on the flow's scale
+            combined = (mean_m + (log_evidence - mean_m + mapped - mean_m) / 2**0.5).clamp(lo, hi)
         return torch.where(self.stats.isnan().any(), log_evidence, combined)  # never trained: the flow's
 
     def _update(self, log_m: Tensor, log_p: Tensor) -> None:
