@@ -30,7 +30,9 @@ def test_eval_mode_takes_the_smaller_of_the_flow_and_the_mapped_stage_evidence()
 
 
 def test_combine_mean_averages_the_two_z_scores_on_the_flows_scale():
-    sd = StageDensity(stage=0, in_dim=6, latent_dim=None, num_blocks=2, hidden_dim=16, n_modes=3, combine="mean")
+    sd = StageDensity(
+        stage=0, in_dim=6, latent_dim=None, num_blocks=2, hidden_dim=16, n_modes=3, combine="mean"
+    )
     sd.eval()
     sd.stats.copy_(torch.tensor([10.0, 4.0, -2.0, 1.0]))
     log_m = torch.tensor([12.0, 10.0, 6.0])  # z = 1, 0, -2 on the flow's scale (sd 2)
