@@ -6,6 +6,10 @@
 # OOD test set; then 7500 steps (33 min with one torch thread): 52 min here. Results: results/cpu/README.md.
 # A small PointNeXt (2048 points above the table -> 256 contact candidates), Bayesian loss with the mean
 # trained by the cosine loss, the autoregressive flow, no reconstruction head.
+# Its flow's evidence flags no unfamiliar set (per-scene AUROC 0.41-0.51); a stage-2 density fitted afterwards,
+#   python -m vmfcontact.fit_density ckpt=results/cpu_runs/cpu/checkpoints/last.ckpt steps=2000 train_files=80
+# (~4 min), flags the EGAD meshes (0.83-0.90 per scene, two fit seeds) and not the blobs, which the likelihood
+# flags (-log kappa 0.88); results/cpu/README.md, "Stop 31".
 defaults:
   - /sim@data.generate.sim: default   # conf/sim/default.yaml, with the changes under data.generate.sim
   - override /encoder: pointnext
