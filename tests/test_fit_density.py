@@ -90,3 +90,5 @@ def test_bad_requests_are_refused_and_write_nothing(smoke_ckpt, smoke_data, tmp_
     assert_one_line_error(r, "does not exist")
     r = cli("vmfcontact.fit_density", f"ckpt={smoke_ckpt}", "normalization=layer")
     assert_one_line_error(r, "normalization")
+    r = cli("vmfcontact.fit_density", f"ckpt={smoke_ckpt}", "combine=max")
+    assert_one_line_error(r, "combine must be one of")

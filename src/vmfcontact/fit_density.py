@@ -2,7 +2,7 @@
 
     python -m vmfcontact.fit_density ckpt=RUN/checkpoints/last.ckpt [out=RUN/checkpoints/stage2.ckpt]
         [stage=2] [steps=3000] [train_files=160] [rows=2048] [lr=1e-3] [seed=0]
-        [normalization=whiten] [latent_noise=0.1] [latent_dim=null]
+        [normalization=whiten] [latent_noise=0.1] [latent_dim=null] [combine=min|mean]
     python -m vmfcontact.evaluate ckpt=RUN/checkpoints/stage2.ckpt out=RUN/stage2/eval.json
 
 A contact's evidence is then the less familiar of the flow's and the density of encoder stage ``stage`` at

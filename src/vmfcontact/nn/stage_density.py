@@ -11,9 +11,9 @@ Measured since (``results/cpu/README.md``, "Stop 23"): on two trained ``experime
 help. On one, whose flow already separated both sets, it lowered blobs 0.90 -> 0.86. On the other (a post-hoc
 fit) it lowered blobs 0.83 -> 0.54 and raised only one of two EGAD sets (0.57 -> 0.71). It is an option
 (``stage_flow=stage2``, off by default) to build on, not a recommendation.
-Stop 31: fitted afterwards (:mod:`vmfcontact.fit_density`) to the default ``experiment=cpu`` model, whose own
-flow flags neither set (0.41-0.51), it flags both EGAD sets (0.83-0.90 over two fit seeds) and leaves the blobs
-at chance: there the minimum costs nothing.
+Stop 31: fitted afterwards (:mod:`vmfcontact.fit_density`) to the default ``experiment=cpu`` model, whose
+own flow flags neither set (0.41-0.51), it flags both EGAD sets (0.83-0.90 over two fit seeds) and leaves the
+blobs at chance: there the minimum costs nothing.
 
 :class:`StageDensity` models the features of stage ``stage`` (``EncoderOutput.levels``), taken at each
 contact's nearest point of that stage, with its own flow (:class:`~vmfcontact.nn.flow.DensityFlow`, input
