@@ -8,7 +8,7 @@ from conftest import assert_one_line_error, cli
 from test_evaluate import _train
 
 from vmfcontact.checkpoint import load_checkpoint
-from vmfcontact.fit_density import fit_density, fit_stage_density, stage_rows
+from vmfcontact.fit_density import evidence_offset, fit_density, fit_stage_density, stage_rows
 from vmfcontact.nn.stage_density import StageDensity
 
 
@@ -44,9 +44,28 @@ def test_the_fitted_checkpoint_combines_the_two_evidences_by_the_less_familiar(f
         out = model(pts, nrm, use_folding=False)
     mapped = stats[0] + (out.stage_log_density - stats[2]) * (stats[1] / stats[3]).sqrt()
     lo, hi = model.flow.log_evidence_range
-    want = torch.minimum(flow_only.log_evidence, mapped.clamp(lo, hi))
+    offset = cfg["model"]["stage_flow"]["evidence_offset"]  # the certainty budget (quantile 0.05 by default)
+    assert offset == model.stage_flow.evidence_offset and offset != 0.0
+    want = (torch.minimum(flow_only.log_evidence, mapped.clamp(lo, hi)) + offset).clamp(lo, hi)
     torch.testing.assert_close(out.log_evidence, want)
-    assert (out.log_evidence <= flow_only.log_evidence + 1e-5).all()
+
+
+def test_evidence_offset_leaves_the_quantile_below_the_concentration():
+    """Against NumPy's quantile: after the shift, that fraction of rows has log m < log kappa."""
+    import numpy as np
+
+    g = torch.Generator().manual_seed(0)
+    log_m, log_kappa = 15.0 + 3.0 * torch.randn(4001, generator=g), 2.0 + torch.randn(4001, generator=g)
+    for q in (0.02, 0.05, 0.3):
+        off = evidence_offset(log_m, log_kappa, q)
+        assert off == pytest.approx(-np.quantile((log_m - log_kappa).double().numpy(), q))
+        below = float(((log_m + off) < log_kappa).double().mean())
+        assert abs(below - q) <= 1.0 / 4001
+    for bad in (0.0, 1.0, -0.1):
+        with pytest.raises(ValueError, match="quantile"):
+            evidence_offset(log_m, log_kappa, bad)
+    with pytest.raises(ValueError, match=r"\(R, C\)"):
+        evidence_offset(log_m, log_kappa[:-1], 0.05)
 
 
 def test_the_fit_raises_the_likelihood_of_training_contacts(smoke_ckpt, smoke_data):
@@ -60,8 +79,8 @@ def test_the_fit_raises_the_likelihood_of_training_contacts(smoke_ckpt, smoke_da
     )
     files = scene_files(smoke_data["id"])
     torch.manual_seed(0)
-    feats, log_m = stage_rows(model, density, files[:4], dict(cfg["data"]))
-    held = stage_rows(model, density, files[4:6], dict(cfg["data"]))
+    feats, log_m, _ = stage_rows(model, density, files[:4], dict(cfg["data"]))
+    held = stage_rows(model, density, files[4:6], dict(cfg["data"]))[:2]
     assert feats.shape[1] == model.encoder.level_dims[1] and log_m.shape == feats.shape[:1]
     history = fit_stage_density(density, feats, log_m, steps=150, rows=512, lr=3e-3, held_out=held)
     assert history[-1] < history[0] - 5.0, history
@@ -92,3 +111,9 @@ def test_bad_requests_are_refused_and_write_nothing(smoke_ckpt, smoke_data, tmp_
     assert_one_line_error(r, "normalization")
     r = cli("vmfcontact.fit_density", f"ckpt={smoke_ckpt}", "combine=max")
     assert_one_line_error(r, "combine must be one of")
+    with pytest.raises(ValueError, match="quantile"):
+        fit_density(smoke_ckpt, tmp_path / "b.ckpt", steps=1, quantile=1.5)
+    assert not (tmp_path / "b.ckpt").exists()
+    fit_density(smoke_ckpt, tmp_path / "c.ckpt", steps=1, train_files=2, stage=1, quantile=None)
+    _, _, cfg, _ = load_checkpoint(tmp_path / "c.ckpt")
+    assert cfg["model"]["stage_flow"]["evidence_offset"] == 0.0  # quantile=None: the flow's scale

@@ -45,6 +45,18 @@ def test_combine_mean_averages_the_two_z_scores_on_the_flows_scale():
         StageDensity(stage=0, in_dim=6, combine="max")
 
 
+def test_the_evidence_offset_shifts_the_combined_evidence_in_eval_mode_only():
+    sd = StageDensity(stage=0, in_dim=6, latent_dim=None, num_blocks=2, hidden_dim=16, n_modes=3,
+                      evidence_offset=-5.0)  # fmt: skip
+    sd.eval()
+    sd.stats.copy_(torch.tensor([10.0, 4.0, -2.0, 1.0]))
+    log_m, log_p = torch.full((3,), 12.0), torch.tensor([-2.0, -3.0, 0.0])  # min: [10, 8, 12]
+    torch.testing.assert_close(sd.combine(log_m, log_p, -30.0, 40.0), torch.tensor([5.0, 3.0, 7.0]))
+    torch.testing.assert_close(sd.combine(log_m, log_p, 4.0, 40.0), torch.tensor([5.0, 4.0, 7.0]))
+    sd.train()
+    torch.testing.assert_close(sd.combine(log_m, log_p, -30.0, 40.0), log_m)
+
+
 def test_before_any_training_batch_the_evidence_is_the_flows():
     sd = _tiny().eval()
     log_m = torch.tensor([1.0, 2.0])

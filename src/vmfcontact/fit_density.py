@@ -2,7 +2,7 @@
 
     python -m vmfcontact.fit_density ckpt=RUN/checkpoints/last.ckpt [out=RUN/checkpoints/stage2.ckpt]
         [stage=2] [steps=3000] [train_files=160] [rows=2048] [lr=1e-3] [seed=0]
-        [normalization=whiten] [latent_noise=0.1] [latent_dim=null] [combine=min|mean]
+        [normalization=whiten] [latent_noise=0.1] [latent_dim=null] [combine=min|mean] [quantile=0.05|none]
     python -m vmfcontact.evaluate ckpt=RUN/checkpoints/stage2.ckpt out=RUN/stage2/eval.json
 
 A contact's evidence is then the less familiar of the flow's and the density of encoder stage ``stage`` at
@@ -18,8 +18,11 @@ evaluation loader's point sampling), every contact's stage features and the flow
 statistics that map its log-density onto the flow's ``log m`` scale, from the contacts of the validation
 split's scenes (held out, as the test split is: a stage density fitted to some scenes gives held-out scenes of
 the same objects a much lower density, e.g. a median of -190 against -114 nats on the training scenes, and
-statistics of the training contacts would call every held-out contact unfamiliar). The input
-checkpoint is left as it is; ``out`` (default ``<ckpt folder>/stage<k>.ckpt``) is written atomically.
+statistics of the training contacts would call every held-out contact unfamiliar); last, the certainty
+budget: a constant added to ``log m`` so that a fraction ``quantile`` of those validation contacts have less
+evidence than their likelihood's concentration (:func:`evidence_offset`; ``quantile=none``: no shift).
+The input checkpoint is left as it is; ``out`` (default ``<ckpt folder>/stage<k>.ckpt``) is written
+atomically.
 """
 
 from __future__ import annotations
@@ -41,7 +44,7 @@ from vmfcontact.nn.flow import NORMALIZATIONS
 from vmfcontact.nn.model import VmfContact
 from vmfcontact.nn.stage_density import COMBINES, StageDensity
 
-__all__ = ["stage_rows", "fit_stage_density", "fit_density", "main"]
+__all__ = ["stage_rows", "fit_stage_density", "evidence_offset", "fit_density", "main"]
 
 TARGET = "vmfcontact.nn.stage_density.StageDensity"
 DEFAULTS: dict[str, Any] = dict(
@@ -53,20 +56,38 @@ DEFAULTS: dict[str, Any] = dict(
 @torch.no_grad()
 def stage_rows(
     model: VmfContact, density: StageDensity, files: list[Path], data_cfg: dict[str, Any], batch_size: int = 8
-) -> tuple[Tensor, Tensor]:
-    """Every contact of ``files``: the stage's features ``(R, C)`` and the flow's ``log m`` ``(R,)`` (eval
-    mode; the point subsets drawn from torch's global RNG, as in evaluation)."""
+) -> tuple[Tensor, Tensor, Tensor]:
+    """Every contact of ``files``: the stage's features ``(R, C)``, the flow's ``log m`` ``(R,)`` and the
+    likelihood's ``log kappa`` ``(R,)`` (eval mode; the point subsets drawn from torch's global RNG, as in
+    evaluation)."""
     captured: dict[str, Any] = {}
     hook = model.encoder.register_forward_hook(lambda m, a, o: captured.__setitem__("enc", o))
-    feats, log_m = [], []
+    feats, log_m, log_kappa = [], [], []
     try:
         for batch in _loader(files, data_cfg, batch_size):
             out = model(batch["points"], batch["normals"], use_folding=False)
             feats.append(density.features(captured["enc"].levels, out.contacts).flatten(0, 1))
             log_m.append(out.log_evidence.flatten())
+            log_kappa.append(out.kappa.log().flatten())
     finally:
         hook.remove()
-    return torch.cat(feats), torch.cat(log_m)
+    return torch.cat(feats), torch.cat(log_m), torch.cat(log_kappa)
+
+
+def evidence_offset(log_m: Tensor, log_kappa: Tensor, quantile: float) -> float:
+    """The shift of ``log m`` (nats) after which a fraction ``quantile`` of the rows ``(R,)`` have less
+    evidence than their likelihood's concentration (``m < kappa``).
+
+    Why: the total uncertainty is about ``1/kappa + 1/m`` (:attr:`GraspOutput.total_uncertainty`), so the
+    evidence counts in it (and in the posterior) only where ``m`` is comparable to ``kappa``. A density's
+    scale is arbitrary (NatPN's certainty budget ``log N``); this sets it on familiar, held-out contacts, as
+    an OOD threshold is set at a true-positive rate on in-distribution data: 95% of them (``quantile`` 0.05)
+    keep more evidence than concentration, an unfamiliar contact whose evidence falls below that is ruled by
+    the prior."""
+    if not 0.0 < quantile < 1.0:
+        raise ValueError(f"quantile must be in (0, 1), got {quantile}")
+    _check_rows(log_m[:, None], log_kappa)
+    return -float(torch.quantile((log_m - log_kappa).double(), quantile))
 
 
 def _check_rows(features: Tensor, log_m: Tensor) -> None:
@@ -135,13 +156,18 @@ def fit_density(
     lr: float = 1e-3,
     seed: int = 0,
     progress: bool = False,
+    quantile: float | None = 0.05,
     **density_args: Any,
 ) -> Path:
     """Fit a stage density to ``ckpt`` and write ``out`` (see the module docstring); returns ``out``.
 
-    density_args: :class:`StageDensity`'s (``stage``, ``latent_dim``, ``normalization``, ...; defaults
-    :data:`DEFAULTS`). A checkpoint without a flow (cosine / NLL loss) is refused, and so is ``out == ckpt``.
+    quantile: the certainty budget (:func:`evidence_offset` on the validation contacts' combined evidence);
+    None leaves the evidence on the flow's scale. density_args: :class:`StageDensity`'s (``stage``,
+    ``latent_dim``, ``normalization``, ...; defaults :data:`DEFAULTS`). A checkpoint without a flow (cosine /
+    NLL loss) is refused, and so is ``out == ckpt``.
     """
+    if quantile is not None and not 0.0 < quantile < 1.0:
+        raise ValueError(f"quantile must be in (0, 1) or None, got {quantile}")
     ckpt = Path(ckpt)
     out = Path(out) if out is not None else ckpt.with_name(f"stage{density_args.get('stage', 2)}.ckpt")
     if out.resolve() == ckpt.resolve():
@@ -167,18 +193,30 @@ def fit_density(
     if not files or not val:
         raise ValueError(f"checkpoint {ckpt}: its data needs training and validation scenes")
     torch.manual_seed(seed)
-    features, log_m = stage_rows(model, density, files, data_cfg)
-    held_out = stage_rows(model, density, val, data_cfg)
+    features, log_m, _ = stage_rows(model, density, files, data_cfg)
+    val_features, val_log_m, val_log_kappa = stage_rows(model, density, val, data_cfg)
     if progress:
         print(f"[vmfcontact.fit_density] {len(files)} training scenes, {len(features)} contacts, "
               f"{features.shape[1]} channels at stage {args['stage']}", flush=True)  # fmt: skip
-    fit_stage_density(density, features, log_m, steps, rows, lr, seed, progress, held_out)
+    fit_stage_density(density, features, log_m, steps, rows, lr, seed, progress, (val_features, val_log_m))
+    offset = 0.0
+    if quantile is not None:  # the certainty budget, on the validation contacts' combined evidence
+        with torch.no_grad():
+            val_log_p = torch.cat([density.flow.log_prob(c) for c in val_features.split(8192)])
+            combined = density.combine(val_log_m, val_log_p, *model.flow.log_evidence_range)
+        offset = evidence_offset(combined, val_log_kappa, quantile)
+        density.evidence_offset = offset
+    if progress:
+        print(
+            f"[vmfcontact.fit_density] evidence offset {offset:+.2f} nats (quantile {quantile})", flush=True
+        )
     raw = read_checkpoint(ckpt)
     state = {k: v for k, v in raw["state_dict"].items() if not k.startswith("model.stage_flow.")}
     state.update({f"model.stage_flow.{k}": v for k, v in density.state_dict().items()})
     raw["state_dict"] = state
     config = dict(raw["vmfcontact_config"])
-    config["model"] = {**config["model"], "stage_flow": {"_target_": TARGET, "in_dim": None, **args}}
+    stage_cfg = {"_target_": TARGET, "in_dim": None, **args, "evidence_offset": offset}
+    config["model"] = {**config["model"], "stage_flow": stage_cfg}
     raw["vmfcontact_config"] = config
     raw["vmfcontact_stage_fit"] = dict(
         source=str(ckpt),
@@ -189,6 +227,8 @@ def fit_density(
         lr=lr,
         seed=seed,
         statistics_files=len(val),
+        quantile=quantile,
+        evidence_offset=offset,
     )
     with atomic_open(out, "wb") as f:
         torch.save(raw, f)
@@ -211,7 +251,7 @@ def _value(key: str, text: str) -> Any:
 
 
 def main(argv: list[str] | None = None) -> Path:
-    run_keys = ("ckpt", "out", "steps", "train_files", "rows", "lr", "seed")
+    run_keys = ("ckpt", "out", "steps", "train_files", "rows", "lr", "seed", "quantile")
     a = parse_key_values(
         sys.argv[1:] if argv is None else argv,
         (*run_keys, *(k for k in DEFAULTS)),
@@ -231,6 +271,9 @@ def main(argv: list[str] | None = None) -> Path:
             lr=parse_float(a.get("lr", "1e-3"), "lr"),
             seed=parse_int(a.get("seed", "0"), "seed"),
             progress=True,
+            quantile=None
+            if a.get("quantile", "").lower() in ("null", "none")
+            else parse_float(a.get("quantile", "0.05"), "quantile"),
             **{k: _value(k, v) for k, v in a.items() if k in DEFAULTS},
         )
     except (OSError, ValueError) as e:

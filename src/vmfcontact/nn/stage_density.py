@@ -54,6 +54,9 @@ class StageDensity(nn.Module):
             ``mean`` (the mean of the two z-scores on the flow's scale, ``mean(log m) + (d_flow + d_stage) /
             sqrt(2)`` with ``d`` each layer's offset from ``mean(log m)``: a contact unfamiliar to one layer
             only is flagged half as strongly, and each layer's noise counts half).
+        evidence_offset: nats added to the combined ``log m`` in eval mode (a certainty budget, set after the
+            fit by :func:`vmfcontact.fit_density.evidence_offset`: where the evidence sits against the
+            likelihood's concentration decides how much the total uncertainty and the posterior heed it).
     """
 
     def __init__(
@@ -68,6 +71,7 @@ class StageDensity(nn.Module):
         normalization: str = "batch",
         latent_noise: float = 0.0,
         combine: str = "min",
+        evidence_offset: float = 0.0,
     ) -> None:
         super().__init__()
         if isinstance(stage, bool) or not isinstance(stage, int) or stage < 0:
@@ -76,6 +80,7 @@ class StageDensity(nn.Module):
             raise ValueError(f"combine must be one of {list(COMBINES)}, got {combine!r}")
         self.stage = stage
         self.combine_rule = combine
+        self.evidence_offset = float(evidence_offset)
         self._flow_args = dict(
             latent_dim=latent_dim,
             num_blocks=num_blocks,
@@ -120,7 +125,8 @@ class StageDensity(nn.Module):
         """``log m`` ``(B, N')`` from the flow's ``log_evidence`` and this stage's ``log_prob``.
 
         Training mode: the statistics are updated and ``log_evidence`` is returned. Eval mode: the minimum of
-        the two (module docstring), the mapped stage evidence clamped to ``[lo, hi]``."""
+        the two (module docstring; or their mean, ``combine``), the mapped stage evidence clamped to ``[lo,
+        hi]``, plus ``evidence_offset``, clamped again."""
         if self.training:
             self._update(log_evidence.detach().float(), log_prob.detach().float())
             return log_evidence
@@ -130,7 +136,8 @@ class StageDensity(nn.Module):
         if self.combine_rule == "min":
             combined = torch.minimum(log_evidence, mapped)
         else:  # the mean of the two z-scores, back on the flow's scale
-            combined = (mean_m + (log_evidence - mean_m + mapped - mean_m) / 2**0.5).clamp(lo, hi)
+            combined = mean_m + (log_evidence - mean_m + mapped - mean_m) / 2**0.5
+        combined = (combined + self.evidence_offset).clamp(lo, hi)
         return torch.where(self.stats.isnan().any(), log_evidence, combined)  # never trained: the flow's
 
     def _update(self, log_m: Tensor, log_p: Tensor) -> None:
