@@ -8,8 +8,9 @@
 # trained by the cosine loss, the autoregressive flow, no reconstruction head.
 # Its flow's evidence flags no unfamiliar set (per-scene AUROC 0.41-0.51); a stage-2 density fitted afterwards,
 #   python -m vmfcontact.fit_density ckpt=results/cpu_runs/cpu/checkpoints/last.ckpt steps=2000 train_files=80
-# (~4 min), flags the EGAD meshes (0.83-0.90 per scene, two fit seeds) and not the blobs, which the likelihood
-# flags (-log kappa 0.88); results/cpu/README.md, "Stop 31".
+# (~4-8 min), flags the EGAD meshes (0.83-0.90 per scene, two fit seeds) and not the blobs, which the likelihood
+# flags (-log kappa 0.88); with the certainty budget that fit sets (quantile=0.05), the total uncertainty flags
+# both (blobs 0.87 / 0.86, EGAD 0.84 / 0.85 on two sets each); results/cpu/README.md, "Stop 31".
 defaults:
   - /sim@data.generate.sim: default   # conf/sim/default.yaml, with the changes under data.generate.sim
   - override /encoder: pointnext
