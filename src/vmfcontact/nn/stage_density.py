@@ -21,7 +21,7 @@ detached: the encoder is not trained through it), and maps its log-density onto 
 ``log m`` by matching running means and standard deviations over the training contacts::
 
     log m_stage = mean(log m) + (log f_stage - mean(log f_stage)) * std(log m) / std(log f_stage)
-    log m       = min(log m_flow, log m_stage)            (eval mode)
+    log m       = min(log m_flow, log m_stage) + offset   (eval mode; offset: the certainty budget)
 
 so a contact is as familiar as its least familiar layer. In training mode the statistics are updated and the
 flow's own ``log m`` is returned unchanged: the Bayesian loss trains on the flow's evidence as the paper
