@@ -84,10 +84,19 @@ def evidence_offset(log_m: Tensor, log_kappa: Tensor, quantile: float) -> float:
     an OOD threshold is set at a true-positive rate on in-distribution data: 95% of them (``quantile`` 0.05)
     keep more evidence than concentration, an unfamiliar contact whose evidence falls below that is ruled by
     the prior."""
-    if not 0.0 < quantile < 1.0:
-        raise ValueError(f"quantile must be in (0, 1), got {quantile}")
+    _check_quantile(quantile)
     _check_rows(log_m[:, None], log_kappa)
     return -float(torch.quantile((log_m - log_kappa).double(), quantile))
+
+
+def _log_prob(flow: Any, features: Tensor, chunk: int = 8192) -> Tensor:
+    """The flow's log-density of ``features (R, C)``, ``(R,)`` nats, ``chunk`` rows at a time."""
+    return torch.cat([flow.log_prob(c) for c in features.split(chunk)])
+
+
+def _check_quantile(quantile: float) -> None:
+    if not 0.0 < quantile < 1.0:
+        raise ValueError(f"quantile must be in (0, 1), got {quantile}")
 
 
 def _check_rows(features: Tensor, log_m: Tensor) -> None:
@@ -140,7 +149,7 @@ def fit_stage_density(
     if held_out is not None:
         features, log_m = held_out
     with torch.no_grad():
-        log_p = torch.cat([flow.log_prob(c) for c in features.split(8192)])
+        log_p = _log_prob(flow, features)
         stats = torch.stack([log_m.mean(), log_m.var(correction=0), log_p.mean(), log_p.var(correction=0)])
     density.stats.copy_(stats)
     density.eval()
@@ -166,8 +175,8 @@ def fit_density(
     ``latent_dim``, ``normalization``, ...; defaults :data:`DEFAULTS`). A checkpoint without a flow (cosine /
     NLL loss) is refused, and so is ``out == ckpt``.
     """
-    if quantile is not None and not 0.0 < quantile < 1.0:
-        raise ValueError(f"quantile must be in (0, 1) or None, got {quantile}")
+    if quantile is not None:
+        _check_quantile(quantile)  # before the slow part
     ckpt = Path(ckpt)
     out = Path(out) if out is not None else ckpt.with_name(f"stage{density_args.get('stage', 2)}.ckpt")
     if out.resolve() == ckpt.resolve():
@@ -202,7 +211,7 @@ def fit_density(
     offset = 0.0
     if quantile is not None:  # the certainty budget, on the validation contacts' combined evidence
         with torch.no_grad():
-            val_log_p = torch.cat([density.flow.log_prob(c) for c in val_features.split(8192)])
+            val_log_p = _log_prob(density.flow, val_features)
             combined = density.combine(val_log_m, val_log_p, *model.flow.log_evidence_range)
         offset = evidence_offset(combined, val_log_kappa, quantile)
         density.evidence_offset = offset

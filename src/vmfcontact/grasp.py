@@ -383,10 +383,10 @@ def match_grasps(
         return GraspTargets(
             z.bool(), z.long(), contacts.new_zeros(b, m, 3), contacts.new_zeros(b, m, 3), z, z + _FAR
         )
-    k = 1 if max_angle_deg is None else candidates
-    d2, idx, _, ok = consistent_candidates(
-        contacts, gt_contacts, gt_baselines, gt_mask, radius, inward, max_angle_deg, k
-    )
+    d2, idx, _, ok = consistent_candidates(  # without the angle gate the nearest entry is the only candidate
+        contacts, gt_contacts, gt_baselines, gt_mask, radius, inward, max_angle_deg,
+        1 if max_angle_deg is None else candidates,
+    )  # fmt: skip
     k = idx.shape[-1]
     first = torch.where(ok, torch.arange(k, device=ok.device), k).min(-1).values  # k where none is ok
     matched = first < k

@@ -12,3 +12,5 @@ n_modes: 20
 family: autoregressive
 normalization: batch       # batch | whiten (python -m vmfcontact.fit_density fits one post hoc, whitened by default)
 latent_noise: 0.0
+combine: min               # min (the less familiar layer) | mean (of the two z-scores)
+evidence_offset: 0.0       # nats on log m in eval mode (fit_density sets it: the certainty budget)
