@@ -275,3 +275,48 @@ def test_the_stage_density_ablation_needs_a_model_with_one(smoke_ckpt):
     )
     assert r.returncode != 0
     assert "stage_density=false: the checkpoint has no stage density" in r.stderr, r.stderr[-1000:]
+
+
+def test_trial_grasps_match_attempts_on_fresh_copies_and_leave_the_pile_as_it_was(everyday):
+    """Each trial (save, attempt, restore) has the outcome the same grasp has on a freshly built copy of the
+    round's pile, and the pile ends where it started: so trials of many grasps are trials of one pile."""
+    from vmfcontact.grasp import Grasps
+    from vmfcontact.sim.clearing import attempt_grasp, open_round, trial_grasps
+    from vmfcontact.sim.labels import LabelConfig, label_grasps
+
+    cfg = _cfg()
+    scene, _, rng = open_round(everyday, cfg, seed=3, index=0)
+    try:
+        hand = SimHand(scene.client)
+        try:
+            acc, _ = label_grasps(scene, LabelConfig(pairs_per_object=8), rng, hand)
+        finally:
+            hand.remove()
+        assert len(acc) >= 3
+        good = acc[np.arange(3)]
+        # the same contacts with the baseline turned onto the approach's normal: not an antipodal pair
+        turned = np.cross(good.approaches, good.baselines)
+        bad = Grasps.from_arrays(good.contacts, turned, good.approaches, good.widths)
+        grasps = Grasps.from_arrays(
+            np.concatenate([good.contacts, bad.contacts]),
+            np.concatenate([good.baselines, bad.baselines]),
+            np.concatenate([good.approaches, bad.approaches]),
+            np.concatenate([good.widths, bad.widths]),
+        )
+        before = [p.getBasePositionAndOrientation(b, physicsClientId=scene.client) for b in scene.bodies]
+        outcomes = trial_grasps(scene, grasps, cfg)
+        after = [p.getBasePositionAndOrientation(b, physicsClientId=scene.client) for b in scene.bodies]
+        assert len(scene.bodies) == len(before)
+        np.testing.assert_allclose(np.array([a[0] for a in after]), np.array([b[0] for b in before]), atol=1e-9)
+        assert trial_grasps(scene, grasps, cfg) == outcomes  # the restored pile gives the same outcomes
+    finally:
+        scene.close()
+    fresh = []
+    for i in range(len(grasps)):
+        copy, _, _ = open_round(everyday, cfg, seed=3, index=0)
+        try:
+            fresh.append(attempt_grasp(copy, grasps[i], cfg)[0])
+        finally:
+            copy.close()
+    assert outcomes == fresh
+    assert "held" in outcomes and any(o != "held" for o in outcomes), outcomes

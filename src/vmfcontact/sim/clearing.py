@@ -39,6 +39,8 @@ __all__ = [
     "Observation",
     "GraspPolicy",
     "attempt_grasp",
+    "trial_grasps",
+    "open_round",
     "run_round",
     "run_clearing",
     "save_frames",
@@ -92,13 +94,14 @@ class GraspPolicy(Protocol):
 
 
 def attempt_grasp(
-    scene: SimScene, grasp: Grasps, cfg: ClearingConfig, record: bool = False
+    scene: SimScene, grasp: Grasps, cfg: ClearingConfig, record: bool = False, remove_held: bool = True
 ) -> tuple[str, int | None, np.ndarray | None]:
     """Execute ``grasp`` (length 1) in the scene: ``(outcome, object index or None, frame)``.
 
-    outcome: "held" (the object is lifted and held; it is then removed from the scene), "collision" (the
-    hand touches something while coming in; nothing moves), "dropped" (closed and lifted, nothing held).
-    frame: an RGB picture ``(H, W, 3)`` uint8 of the hand after the lift when ``record``.
+    outcome: "held" (the object is lifted and held; it is then removed from the scene unless not
+    ``remove_held``), "collision" (the hand touches something while coming in; nothing moves), "dropped"
+    (closed and lifted, nothing held). frame: an RGB picture ``(H, W, 3)`` uint8 of the hand after the lift
+    when ``record``.
     """
     cid = scene.client
     R, t = hand_pose_from_grasp_pose(grasp.poses[0])
@@ -122,6 +125,8 @@ def attempt_grasp(
     if held is None:
         return "dropped", None, frame
     k = scene.bodies.index(held)
+    if not remove_held:
+        return "held", scene.object_index[k], frame
     p.removeBody(held, physicsClientId=cid)
     scene.bodies.pop(k)
     return "held", scene.object_index.pop(k), frame
@@ -136,17 +141,44 @@ def _snapshot(scene: SimScene, width: int = 320, height: int = 240) -> np.ndarra
     return render_rgb(scene.client, pose, cam, scene.egl)
 
 
+def trial_grasps(scene: SimScene, grasps: Grasps, cfg: ClearingConfig) -> list[str]:
+    """The outcome of each of ``grasps`` (:func:`attempt_grasp`'s "held" | "dropped" | "collision") when it
+    is executed alone in the scene as it is now: the scene is saved before and restored after every trial
+    (pybullet ``saveState`` / ``restoreState``), so every outcome is one of the same pile. The scene is left
+    as it was."""
+    cid = scene.client
+    outcomes = []
+    for i in range(len(grasps)):
+        state = p.saveState(physicsClientId=cid)
+        try:
+            outcomes.append(attempt_grasp(scene, grasps[i], cfg, remove_held=False)[0])
+        finally:
+            p.restoreState(stateId=state, physicsClientId=cid)
+            p.removeState(state, physicsClientId=cid)
+    return outcomes
+
+
+def open_round(
+    objects: ObjectSet, cfg: ClearingConfig, seed: int, index: int
+) -> tuple[SimScene, np.random.Generator, np.random.Generator]:
+    """Round ``index``'s settled scene (the caller closes it) and its view and policy random streams: a
+    function of (seed, index) only (``SeedSequence([seed, index])``)."""
+    rng_scene, rng_view, rng_policy = (
+        np.random.default_rng(s) for s in np.random.SeedSequence([seed, index]).spawn(3)
+    )
+    sim = cfg.round_sim()
+    scene = build_scene(objects, sim.scene, rng_scene, egl=sim.camera.renderer != "tiny")
+    return scene, rng_view, rng_policy
+
+
 def run_round(
     policy: GraspPolicy, objects: ObjectSet, cfg: ClearingConfig, seed: int, index: int, record: bool = False
 ) -> dict[str, Any]:
     """One clearing round (see the module docstring); returns its record (and ``frames`` when ``record``)."""
     from .camera import quiet_stdout
 
-    rng_scene, rng_view, rng_policy = (
-        np.random.default_rng(s) for s in np.random.SeedSequence([seed, index]).spawn(3)
-    )
     sim = cfg.round_sim()
-    scene = build_scene(objects, sim.scene, rng_scene, egl=sim.camera.renderer != "tiny")
+    scene, rng_view, rng_policy = open_round(objects, cfg, seed, index)
     t0 = time.perf_counter()
     try:
         K = intrinsics(sim.camera)

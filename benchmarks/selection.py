@@ -1,0 +1,256 @@
+"""Which ranking picks the better grasp? A paired selection benchmark on the first view of fresh piles.
+
+For each of ``--scenes`` piles (clearing round r's pile for r < scenes, ``--seed``: the same piles, views and
+predictions as the first attempt of ``vmfcontact.clear``'s rounds), the model predicts once; then every grasp
+that any ranking below could pick (the ``--pool`` best by score plus each ranking's own ``--top-k``) is
+executed alone in that same pile (``vmfcontact.sim.clearing.trial_grasps``: the pile is restored after each).
+A ranking's success on a pile is the mean outcome of its top-k: the clear CLI draws one of them uniformly,
+so this is that draw's exact chance, without the draw's noise. Every ranking is scored on the same piles and
+the same predictions, so their difference is a paired one, with a far narrower interval than the
+difference of two clearing runs (whose rounds part ways after the first attempt).
+
+Rankings (``vmfcontact.grasp.Grasps``): ``score``; ``certainty`` (total, within the pool: the clear CLI's
+``sort=certainty``); ``expected`` (score x P(error < 15 deg)); ``kappa`` and ``evidence`` (each uncertainty
+alone, within the pool); ``score|certain`` (by score among the pool's grasps with at least its median
+certainty: a certainty threshold set per view).
+
+Also printed, per ranking key: its AUROC for telling held from failed grasps within a pile (mean over piles
+with both outcomes): what a key can add to the score at all.
+
+    .venv/bin/python benchmarks/selection.py --ckpt results/cpu_runs/cpu/checkpoints/last.ckpt \\
+        --objects everyday blobs --scenes 40 --out results/selection/cpu.json     # resumable
+
+Cost: ~55 grasps per pile at ~0.2 s each, ~15 s per pile on one core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+from torchmetrics.functional.classification import binary_auroc
+
+from vmfcontact import CONF_DIR
+from vmfcontact.grasp import Grasps
+from vmfcontact.io import atomic_write_json
+
+RANKINGS: dict[str, Callable[[Grasps, int], np.ndarray]] = {}
+
+
+def _ranking(name: str):
+    def register(f):
+        RANKINGS[name] = f
+        return f
+
+    return register
+
+
+def _pool(g: Grasps, pool: int) -> np.ndarray:
+    return g.order("score")[:pool]
+
+
+@_ranking("score")
+def _by_score(g: Grasps, pool: int) -> np.ndarray:
+    return g.order("score")
+
+
+@_ranking("certainty")
+def _by_certainty(g: Grasps, pool: int) -> np.ndarray:
+    idx = _pool(g, pool)
+    return idx[g[idx].order("certainty")]
+
+
+@_ranking("expected")
+def _by_expected(g: Grasps, pool: int) -> np.ndarray:
+    return g.order("expected")
+
+
+def _within_pool(key: Callable[[Grasps], np.ndarray]):
+    def rank(g: Grasps, pool: int) -> np.ndarray:
+        idx = _pool(g, pool)
+        return idx[np.argsort(-key(g[idx]), kind="stable")]
+
+    return rank
+
+
+RANKINGS["kappa"] = _within_pool(lambda g: g.kappa)
+RANKINGS["evidence"] = _within_pool(lambda g: g.log_evidence)
+
+
+@_ranking("score|certain")
+def _score_if_certain(g: Grasps, pool: int) -> np.ndarray:
+    idx = _pool(g, pool)
+    c = g.certainty[idx]
+    keep = idx[c >= np.median(c)]
+    return keep[g[keep].order("score")]
+
+
+KEYS: dict[str, Callable[[Grasps], np.ndarray]] = {
+    "score": lambda g: g.scores,
+    "certainty": lambda g: g.certainty,
+    "kappa": lambda g: g.kappa,
+    "evidence": lambda g: g.log_evidence,
+    "expected": lambda g: g.expected_success,
+}
+
+
+def pile_record(predictor, objects, cfg, seed: int, index: int, pool: int, top_k: int) -> dict:
+    """One pile: the first view's grasps that a ranking could pick, their keys and trial outcomes."""
+    from vmfcontact.sim.camera import intrinsics, quiet_stdout
+    from vmfcontact.sim.clearing import open_round, trial_grasps
+    from vmfcontact.sim.pipeline import observe
+
+    scene, rng_view, rng_policy = open_round(objects, cfg, seed, index)
+    try:
+        sim = cfg.round_sim()
+        cam_pose, pts, normals, _ = observe(scene, sim, intrinsics(sim.camera), rng_view, scene.egl)
+        if len(pts) < predictor.min_points:
+            return {"index": index, "grasps": 0}
+        g = predictor.predict(
+            pts,
+            normals,
+            viewpoint=cam_pose[:3, 3],
+            seed=int(rng_policy.integers(2**31)),  # the clear CLI's first prediction of this round
+            table_height=0.0,
+            collision_check=True,
+        )
+        if len(g) == 0:
+            return {"index": index, "grasps": 0}
+        needed = set(_pool(g, pool).tolist())
+        for rank in RANKINGS.values():
+            needed |= set(rank(g, pool)[:top_k].tolist())
+        idx = np.array(sorted(needed))
+        outcomes = trial_grasps(scene, g[idx], cfg)
+    finally:
+        with quiet_stdout():
+            scene.close()
+    sub = g[idx]
+    rec = {"index": index, "grasps": len(g), "candidates": idx.tolist(), "outcomes": outcomes}
+    rec["rank"] = {name: rank(g, pool)[:top_k].tolist() for name, rank in RANKINGS.items()}
+    rec["keys"] = {k: [None if not np.isfinite(v) else float(v) for v in f(sub)] for k, f in KEYS.items()}
+    return rec
+
+
+def rule_success(rec: dict, rule: str, top_k: int) -> float:
+    """A pile's chance of success under ``rule``: the mean outcome of its top-k (0 without a grasp)."""
+    if rec["grasps"] == 0:
+        return 0.0
+    held = dict(zip(rec["candidates"], (o == "held" for o in rec["outcomes"])))
+    top = rec["rank"][rule][:top_k]
+    return float(np.mean([held[i] for i in top])) if top else 0.0
+
+
+def bootstrap(x: np.ndarray, n: int = 4000, seed: int = 0) -> tuple[float, float]:
+    """95% percentile bootstrap interval of the mean of ``x`` (piles resampled)."""
+    rng = np.random.default_rng(seed)
+    means = x[rng.integers(len(x), size=(n, len(x)))].mean(1)
+    return float(np.quantile(means, 0.025)), float(np.quantile(means, 0.975))
+
+
+def within_pile_auroc(recs: list[dict], key: str) -> tuple[float, int]:
+    """Mean over piles (with both outcomes and finite keys) of the AUROC of ``key`` for held vs failed."""
+    vals = []
+    for r in recs:
+        if r["grasps"] == 0:
+            continue
+        y = np.array([o == "held" for o in r["outcomes"]])
+        s = np.array([np.nan if v is None else v for v in r["keys"][key]], dtype=float)
+        if y.all() or not y.any() or not np.isfinite(s).all():
+            continue
+        vals.append(float(binary_auroc(torch.as_tensor(s), torch.as_tensor(y).long())))
+    return (float(np.mean(vals)) if vals else float("nan")), len(vals)
+
+
+def report(results: dict, top_k: int) -> str:
+    lines = []
+    for objects, recs in results["piles"].items():
+        recs = sorted(recs.values(), key=lambda r: r["index"])
+        n = len(recs)
+        lines += [
+            f"### {objects}: {n} piles, first view; success = mean outcome of each ranking's top {top_k}",
+            "",
+            "| ranking | success % (95% CI) | minus score, pts (95% CI, paired) | best-1 success % |",
+            "|---|---|---|---|",
+        ]
+        base = np.array([rule_success(r, "score", top_k) for r in recs])
+        for rule in RANKINGS:
+            x = np.array([rule_success(r, rule, top_k) for r in recs])
+            if not np.isfinite(x).all():
+                continue
+            lo, hi = bootstrap(x)
+            d = x - base
+            dlo, dhi = bootstrap(d)
+            best = np.mean([rule_success(r, rule, 1) for r in recs])
+            diff = "" if rule == "score" else f"{100 * d.mean():+.1f} ({100 * dlo:+.1f} to {100 * dhi:+.1f})"
+            rate = f"{100 * x.mean():.1f} ({100 * lo:.0f}-{100 * hi:.0f})"
+            lines.append(f"| {rule} | {rate} | {diff} | {100 * best:.1f} |")
+        lines += ["", "| key | within-pile AUROC held vs failed | piles |", "|---|---|---|"]
+        for key in KEYS:
+            a, k = within_pile_auroc(recs, key)
+            lines.append(f"| {key} | {a:.3f} | {k} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--ckpt", required=True)
+    ap.add_argument("--objects", nargs="+", default=["everyday", "blobs"], help="conf/objects/<name>.yaml")
+    ap.add_argument("--scenes", type=int, default=40)
+    ap.add_argument("--seed", type=int, default=0, help="the clear CLI's seed: pile r is its round r")
+    ap.add_argument("--pool", type=int, default=50, help="the clear CLI's pool")
+    ap.add_argument("--top-k", type=int, default=10, help="the clear CLI's top_k")
+    ap.add_argument("--out", default=None, help="JSON with every pile's trials (resumed when it exists)")
+    args = ap.parse_args()
+    if args.scenes < 1 or args.pool < args.top_k or args.top_k < 1:
+        raise SystemExit("need --scenes >= 1 and --pool >= --top-k >= 1")
+
+    from omegaconf import OmegaConf
+
+    from vmfcontact.predict import GraspPredictor
+    from vmfcontact.sim.clearing import ClearingConfig
+    from vmfcontact.sim.objects import load_object_set
+    from vmfcontact.sim.pipeline import GenConfig
+
+    torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1")))
+    predictor = GraspPredictor.from_checkpoint(args.ckpt)
+    clear_cfg = OmegaConf.load(Path(CONF_DIR, "clear.yaml"))
+    sim = GenConfig.from_dict(OmegaConf.to_container(OmegaConf.load(Path(CONF_DIR, "sim/default.yaml"))))
+    cfg = ClearingConfig(
+        objects_per_round=int(clear_cfg.objects_per_round),
+        sim=sim,
+        gripper=predictor.gripper,
+        **OmegaConf.to_container(clear_cfg.protocol),
+    )
+    settings = {"ckpt": args.ckpt, "seed": args.seed, "pool": args.pool, "top_k": args.top_k}
+    results = {"settings": settings, "piles": {}}
+    if args.out and Path(args.out).exists():
+        old = json.loads(Path(args.out).read_text())
+        if old.get("settings") != settings:
+            raise SystemExit(f"{args.out} holds another run ({old.get('settings')}); give another --out")
+        results = old
+    for name in args.objects:
+        objects = load_object_set(
+            OmegaConf.to_container(OmegaConf.load(Path(CONF_DIR, f"objects/{name}.yaml")), resolve=True)
+        )
+        done = results["piles"].setdefault(name, {})
+        for r in range(args.scenes):
+            if str(r) in done:
+                continue
+            rec = pile_record(predictor, objects, cfg, args.seed, r, args.pool, args.top_k)
+            done[str(r)] = rec
+            held = sum(o == "held" for o in rec.get("outcomes", []))
+            print(f"  {name} pile {r}: {held}/{len(rec.get('outcomes', []))} trial grasps held", flush=True)
+            if args.out:
+                atomic_write_json(args.out, results)
+    subset = {k: {i: v for i, v in d.items() if int(i) < args.scenes} for k, d in results["piles"].items()}
+    print(report({**results, "piles": {k: subset[k] for k in args.objects}}, args.top_k))
+
+
+if __name__ == "__main__":
+    main()
