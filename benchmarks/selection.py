@@ -167,28 +167,32 @@ def within_pile_auroc(recs: list[dict], key: str) -> tuple[float, int]:
 
 
 def report(results: dict, top_k: int) -> str:
+    """Per object set: each ranking's success drawing among its best ``top_k`` (the clear CLI's rule), its
+    best 3 and its best 1, each beside its paired difference from the score ranking (bootstrap over piles);
+    then each key's within-pile AUROC."""
     lines = []
+    ks = sorted({top_k, min(3, top_k), 1}, reverse=True)
     for objects, recs in results["piles"].items():
         recs = sorted(recs.values(), key=lambda r: r["index"])
-        n = len(recs)
+        n = np.array([r["grasps"] for r in recs])
         lines += [
-            f"### {objects}: {n} piles, first view; success = mean outcome of each ranking's top {top_k}",
+            f"### {objects}: {len(recs)} piles, first view; grasps per pile after the collision check: "
+            f"median {np.median(n):.0f}, {100 * np.mean(n <= top_k):.0f}% of piles with <= {top_k}",
             "",
-            "| ranking | success % (95% CI) | minus score, pts (95% CI, paired) | best-1 success % |",
-            "|---|---|---|---|",
+            "| ranking | " + " | ".join(f"top {k} % (95% CI) | minus score (paired CI)" for k in ks) + " |",
+            "|---|" + "---|---|" * len(ks),
         ]
-        base = np.array([rule_success(r, "score", top_k) for r in recs])
         for rule in RANKINGS:
-            x = np.array([rule_success(r, rule, top_k) for r in recs])
-            if not np.isfinite(x).all():
-                continue
-            lo, hi = bootstrap(x)
-            d = x - base
-            dlo, dhi = bootstrap(d)
-            best = np.mean([rule_success(r, rule, 1) for r in recs])
-            diff = "" if rule == "score" else f"{100 * d.mean():+.1f} ({100 * dlo:+.1f} to {100 * dhi:+.1f})"
-            rate = f"{100 * x.mean():.1f} ({100 * lo:.0f}-{100 * hi:.0f})"
-            lines.append(f"| {rule} | {rate} | {diff} | {100 * best:.1f} |")
+            cells = []
+            for k in ks:
+                base = np.array([rule_success(r, "score", k) for r in recs])
+                x = np.array([rule_success(r, rule, k) for r in recs])
+                lo, hi = bootstrap(x)
+                dlo, dhi = bootstrap(x - base)
+                cells.append(f"{100 * x.mean():.1f} ({100 * lo:.0f}-{100 * hi:.0f})")
+                d = 100 * (x - base).mean()
+                cells.append("" if rule == "score" else f"{d:+.1f} ({100 * dlo:+.1f} to {100 * dhi:+.1f})")
+            lines.append(f"| {rule} | " + " | ".join(cells) + " |")
         lines += ["", "| key | within-pile AUROC held vs failed | piles |", "|---|---|---|"]
         for key in KEYS:
             a, k = within_pile_auroc(recs, key)

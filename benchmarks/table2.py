@@ -1,22 +1,26 @@
-"""The paper's Table II in simulation: grasp success and clearing rates of three conditions, ID and OOD.
+"""The paper's Table II in simulation: grasp success and clearing rates of the conditions, ID and OOD.
 
     python benchmarks/table2.py                                  # train (if needed) and run everything
-    python benchmarks/table2.py --rounds 20 --objects-per-round 5 --out results/table2
+    python benchmarks/table2.py --rounds 40 --objects-per-round 5 --out results/table2
 
 Conditions (as in the paper; PointNeXt + Bayesian loss, grasp drawn at random among the 10 best):
-  none         model trained without reconstruction, grasps ranked by score P(c)
-  recon        model trained with reconstruction, ranked by score
-  recon + unc  the same model, the 50 best-scoring grasps ranked by total uncertainty (posterior
-               concentration k', most certain first)
-  recon + unc, all   k' ranking over every grasp (no score pool): shows why the pool is needed
+  none                  model trained without reconstruction, grasps ranked by score P(c)
+  none + unc            the same model, the 50 best-scoring grasps ranked by total certainty (most certain
+                        first; the clear CLI's sort=certainty)
+  none + unc, stage 2   the same, with a stage-2 density fitted afterwards (``vmfcontact.fit_density``, its
+                        default certainty budget): the evidence that flags unfamiliar meshes
+  recon                 model trained with reconstruction, ranked by score
+  recon + unc           the recon model, ranked by total certainty within the 50 best-scoring grasps
+  recon + unc, stage 2  the same with its own fitted stage-2 density
 on an in-distribution object set (``everyday``, the training objects) and an out-of-distribution one
 (``blobs``), plus two reference policies that bound the benchmark: ``oracle`` (ground-truth grasps of the
 live scene) and ``random``. Every condition sees the same scenes (round r depends only on (seed, r)).
 
 The two models are trained by ``train.py experiment=table2 recon=false|true`` into ``<runs>/recon_<r>``
-unless their ``metrics.json`` exists (an interrupted training resumes from its last checkpoint); every
-clearing run writes ``<out>/clear_<condition>_<set>.json`` and is skipped when that file exists, so the
-script resumes where it stopped. The table goes to ``<out>/table.md`` and ``<out>/table.json``.
+unless their ``metrics.json`` exists (an interrupted training resumes from its last checkpoint); the stage-2
+densities go to ``<runs>/recon_<r>/checkpoints/stage2q.ckpt`` unless it exists; every clearing run writes
+``<out>/clear_<condition>_<set>.json`` and is skipped when that file exists, so the script resumes where it
+stopped. The table goes to ``<out>/table.md`` and ``<out>/table.json``.
 """
 
 from __future__ import annotations
@@ -30,16 +34,15 @@ from pathlib import Path
 from vmfcontact.metrics import wilson_interval
 
 ROOT = Path(__file__).resolve().parents[1]
-CONDITIONS = {  # name: (recon, clear.py overrides)
-    "none": ("false", ["sort=score"]),
-    "recon": ("true", ["sort=score"]),
-    "recon + unc": (
-        "true",
-        ["sort=certainty"],
-    ),  # k' ranks the 50 best-scoring grasps (conf/clear.yaml pool)
-    "recon + unc, pool 20": ("true", ["sort=certainty", "pool=20"]),  # closer to the score ranking
-    "recon + unc, all": ("true", ["sort=certainty", "pool=null"]),  # k' ranks every grasp (floor included)
+CONDITIONS = {  # name: (recon, with the stage-2 density, clear.py overrides)
+    "none": ("false", False, ["sort=score"]),
+    "none + unc": ("false", False, ["sort=certainty"]),  # the 50 best-scoring grasps (conf/clear.yaml pool)
+    "none + unc, stage 2": ("false", True, ["sort=certainty"]),
+    "recon": ("true", False, ["sort=score"]),
+    "recon + unc": ("true", False, ["sort=certainty"]),
+    "recon + unc, stage 2": ("true", True, ["sort=certainty"]),
 }
+FIT = ["steps=2000", "train_files=80"]  # fit_density's options (its default quantile: the certainty budget)
 SETS = {"ID": "everyday", "OOD": "blobs"}
 
 
@@ -59,6 +62,16 @@ def train(runs: Path, recon: str, extra: list[str], experiment: str = "table2") 
         print("[table2] " + " ".join(cmd[1:]), flush=True)
         subprocess.run(cmd, check=True, cwd=ROOT)
     return run_dir / "checkpoints" / "last.ckpt"
+
+
+def fit_stage2(ckpt: Path) -> Path:
+    """The checkpoint plus a stage-2 density (``vmfcontact.fit_density``), fitted unless it exists."""
+    out = ckpt.with_name("stage2q.ckpt")
+    if not out.exists():
+        cmd = [sys.executable, "-m", "vmfcontact.fit_density", f"ckpt={ckpt}", *FIT, f"out={out}"]
+        print("[table2] " + " ".join(cmd[1:]), flush=True)
+        subprocess.run(cmd, check=True, cwd=ROOT)
+    return out
 
 
 def clear(out: Path, name: str, objects: str, args: argparse.Namespace, policy: list[str]) -> dict:
@@ -133,10 +146,10 @@ def main() -> None:
 
     ckpts = {r: train(args.runs, r, args.train_override, args.experiment) for r in ("false", "true")}
     rows: dict[str, dict[str, dict]] = {}
-    for name, (recon, overrides) in CONDITIONS.items():
-        rows[name] = {
-            k: clear(args.out, name, s, args, [f"ckpt={ckpts[recon]}", *overrides]) for k, s in SETS.items()
-        }
+    for name, (recon, stage2, overrides) in CONDITIONS.items():
+        ckpt = fit_stage2(ckpts[recon]) if stage2 else ckpts[recon]
+        policy = [f"ckpt={ckpt}", *overrides]
+        rows[name] = {k: clear(args.out, name, s, args, policy) for k, s in SETS.items()}
     for ref in ("oracle", "random"):
         rows[f"({ref})"] = {k: clear(args.out, ref, s, args, [f"policy={ref}"]) for k, s in SETS.items()}
 
