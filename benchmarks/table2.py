@@ -7,11 +7,14 @@ Conditions (as in the paper; PointNeXt + Bayesian loss, grasp drawn at random am
   none                  model trained without reconstruction, grasps ranked by score P(c)
   none + unc            the same model, the 50 best-scoring grasps ranked by total certainty (most certain
                         first; the clear CLI's sort=certainty)
-  none + unc, stage 2   the same, with a stage-2 density fitted afterwards (``vmfcontact.fit_density``, its
-                        default certainty budget): the evidence that flags unfamiliar meshes
+  none, stage 2         the same model with a stage-2 density fitted afterwards (``vmfcontact.fit_density``,
+                        its default certainty budget: the evidence that flags unfamiliar meshes), by score
+                        (the posterior's directions change with the evidence)
+  none + unc, stage 2   that model ranked by total certainty
   recon                 model trained with reconstruction, ranked by score
   recon + unc           the recon model, ranked by total certainty within the 50 best-scoring grasps
-  recon + unc, stage 2  the same with its own fitted stage-2 density
+  recon, stage 2        the recon model with its own fitted stage-2 density, by score
+  recon + unc, stage 2  that model ranked by total certainty
 on an in-distribution object set (``everyday``, the training objects) and an out-of-distribution one
 (``blobs``), plus two reference policies that bound the benchmark: ``oracle`` (ground-truth grasps of the
 live scene) and ``random``. Every condition sees the same scenes (round r depends only on (seed, r)).
@@ -37,9 +40,11 @@ ROOT = Path(__file__).resolve().parents[1]
 CONDITIONS = {  # name: (recon, with the stage-2 density, clear.py overrides)
     "none": ("false", False, ["sort=score"]),
     "none + unc": ("false", False, ["sort=certainty"]),  # the 50 best-scoring grasps (conf/clear.yaml pool)
+    "none, stage 2": ("false", True, ["sort=score"]),  # its directions: the posterior's, with that evidence
     "none + unc, stage 2": ("false", True, ["sort=certainty"]),
     "recon": ("true", False, ["sort=score"]),
     "recon + unc": ("true", False, ["sort=certainty"]),
+    "recon, stage 2": ("true", True, ["sort=score"]),
     "recon + unc, stage 2": ("true", True, ["sort=certainty"]),
 }
 FIT = ["steps=2000", "train_files=80"]  # fit_density's options (its default quantile: the certainty budget)
