@@ -307,7 +307,8 @@ def test_trial_grasps_match_attempts_on_fresh_copies_and_leave_the_pile_as_it_wa
         outcomes = trial_grasps(scene, grasps, cfg)
         after = [p.getBasePositionAndOrientation(b, physicsClientId=scene.client) for b in scene.bodies]
         assert len(scene.bodies) == len(before)
-        np.testing.assert_allclose(np.array([a[0] for a in after]), np.array([b[0] for b in before]), atol=1e-9)
+        positions = lambda poses: np.array([pose[0] for pose in poses])  # noqa: E731
+        np.testing.assert_allclose(positions(after), positions(before), atol=1e-9)
         assert trial_grasps(scene, grasps, cfg) == outcomes  # the restored pile gives the same outcomes
     finally:
         scene.close()

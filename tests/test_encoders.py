@@ -41,13 +41,13 @@ def build(name: str, **extra):
     return instantiate(cfg)
 
 
-def test_every_encoder_has_a_tiny_and_a_paper_scale():
+def test_every_encoder_has_a_tiny_a_cpu_and_a_paper_scale():
     names = sorted(p.stem for p in CONF.glob("*.yaml"))
     scales = Path(CONF_DIR) / "encoder_scale"
     assert names == sorted(CLASSES)
     for name in names:
-        assert (scales / f"{name}_tiny.yaml").is_file()
-        assert (scales / f"{name}_paper.yaml").is_file()
+        for scale in ("tiny", "cpu", "paper"):
+            assert (scales / f"{name}_{scale}.yaml").is_file(), (name, scale)
 
 
 def test_an_encoder_without_a_tiny_form_is_a_composition_error(tmp_path):

@@ -39,6 +39,27 @@ def test_multirun_composes_exactly_the_18_cells(experiment):
     assert {c[2] for c in cells} == {False, True}
 
 
+def test_every_encoder_of_the_cpu_grid_builds_and_runs_at_its_scale():
+    """``experiment=ablation_small`` (the CPU recipe's widths, scale=cpu) builds each encoder of the grid
+    from its own conf/encoder_scale/<encoder>_cpu.yaml and runs it on the recipe's cloud: (B, N, 3) points ->
+    256 contacts with 48-d features. (The recipe once set PointNeXt's keys for every encoder: the PointNet++
+    and SPoTr cells of the grid failed at instantiation.)"""
+    import torch
+    from hydra.utils import instantiate
+
+    torch.set_num_threads(1)
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):
+        for encoder in ("pointnet2", "pointnext", "spotr"):
+            cfg = compose("train", overrides=["experiment=ablation_small", f"encoder={encoder}"])
+            torch.manual_seed(0)
+            net = instantiate(cfg.encoder).eval()
+            pts = torch.rand(1, cfg.data.num_points, 3) * 0.15
+            with torch.no_grad():
+                out = net(pts)
+            assert out.features.shape == (1, 256, 48), (encoder, out.features.shape)
+            assert torch.isfinite(out.features).all()
+
+
 def test_slurm_preset_uses_submitit_and_ddp():
     with initialize_config_dir(CONF_DIR, version_base="1.3"):
         cfg = compose("train", overrides=["experiment=ablation_slurm"], return_hydra_config=True)

@@ -16,32 +16,13 @@ defaults:
   - override /encoder: pointnext
   - override /loss: bayes
   - override /logger: csv
+  - override /scale: cpu              # conf/scale/cpu.yaml + conf/encoder_scale/<encoder>_cpu.yaml: the widths
   - _self_
 
 recon: false
 max_steps: 7500
 pretrain_steps: 2500
 run_test: true
-
-encoder:
-  num_contacts: 256
-  out_dim: 48
-  variant: s
-  width: 16
-  nsample: 16
-  expansion: 2
-  radius: 0.02
-  attention_args: {num_layers: 1, num_heads: 4}
-
-model:
-  heads:
-    hidden_dim: 64
-
-flow:
-  latent_dim: 8
-  num_blocks: 2
-  hidden_dim: 32
-  n_modes: 10
 
 optim:
   lr: 2.0e-3
@@ -50,8 +31,6 @@ optim:
 data:
   data_dir: data/cache/cpu_everyday${gripper.data_suffix}
   ood_dir: data/cache/cpu_blobs${gripper.data_suffix}
-  num_points: 2048
-  num_gt_points: 2048
   batch_size: 8
   num_workers: 0
   val_fraction: 0.05
