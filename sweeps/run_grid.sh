@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Train the 18-cell grid, evaluate every run, and build the Table I layout, in one go.
-#   bash sweeps/run_grid.sh ablation_small results/ablation_small   # this CPU's scale (~30 min on 2 cores)
+#   bash sweeps/run_grid.sh ablation_small results/ablation_small   # this CPU's scale (~1 hour on 2 cores)
 #   bash sweeps/run_grid.sh ablation_smoke /tmp/smoke_grid          # seconds a run
 # Arguments: experiment preset (src/vmfcontact/conf/experiment/), output directory (runs go to <out>_runs/).
 set -euo pipefail
