@@ -13,7 +13,8 @@ Rankings (``vmfcontact.grasp.Grasps``): ``score``; ``certainty`` (total, within 
 ``sort=certainty``); ``expected`` (score x P(error < 15 deg)); ``kappa`` and ``evidence`` (each uncertainty
 alone, within the pool); ``score|certain`` (by score among the pool's grasps with at least its median
 certainty: a certainty threshold set per view). The uncertainty rankings need a model with a flow (without
-one, their keys are NaN and they fall back to the score pool's order).
+one, certainty and evidence are NaN: those rankings keep the score pool's order and ``score|certain`` keeps
+no grasp).
 
 Also printed, per ranking key: its AUROC for telling held from failed grasps within a pile (mean over piles
 with both outcomes): what a key can add to the score at all.
