@@ -12,9 +12,8 @@ difference of two clearing runs (whose rounds part ways after the first attempt)
 Rankings (``vmfcontact.grasp.Grasps``): ``score``; ``certainty`` (total, within the pool: the clear CLI's
 ``sort=certainty``); ``expected`` (score x P(error < 15 deg)); ``kappa`` and ``evidence`` (each uncertainty
 alone, within the pool); ``score|certain`` (by score among the pool's grasps with at least its median
-certainty: a certainty threshold set per view). The uncertainty rankings need a model with a flow (without
-one, certainty and evidence are NaN: those rankings keep the score pool's order and ``score|certain`` keeps
-no grasp).
+certainty: a certainty threshold set per view). Without a flow the evidence is NaN (the ``evidence``
+ranking keeps the score pool's order) and the certainty is the likelihood's alone.
 
 Also printed, per ranking key: its AUROC for telling held from failed grasps within a pile (mean over piles
 with both outcomes): what a key can add to the score at all.
