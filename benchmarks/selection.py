@@ -40,38 +40,15 @@ from vmfcontact import CONF_DIR
 from vmfcontact.grasp import Grasps
 from vmfcontact.io import atomic_write_json
 
-RANKINGS: dict[str, Callable[[Grasps, int], np.ndarray]] = {}
-
-
-def _ranking(name: str):
-    def register(f):
-        RANKINGS[name] = f
-        return f
-
-    return register
-
 
 def _pool(g: Grasps, pool: int) -> np.ndarray:
+    """Indices of the ``pool`` best grasps by score, best first."""
     return g.order("score")[:pool]
 
 
-@_ranking("score")
-def _by_score(g: Grasps, pool: int) -> np.ndarray:
-    return g.order("score")
+def _within_pool(key: Callable[[Grasps], np.ndarray]) -> Callable[[Grasps, int], np.ndarray]:
+    """A ranking of the score pool by ``key`` (descending; ties keep the score order)."""
 
-
-@_ranking("certainty")
-def _by_certainty(g: Grasps, pool: int) -> np.ndarray:
-    idx = _pool(g, pool)
-    return idx[g[idx].order("certainty")]
-
-
-@_ranking("expected")
-def _by_expected(g: Grasps, pool: int) -> np.ndarray:
-    return g.order("expected")
-
-
-def _within_pool(key: Callable[[Grasps], np.ndarray]):
     def rank(g: Grasps, pool: int) -> np.ndarray:
         idx = _pool(g, pool)
         return idx[np.argsort(-key(g[idx]), kind="stable")]
@@ -79,16 +56,22 @@ def _within_pool(key: Callable[[Grasps], np.ndarray]):
     return rank
 
 
-RANKINGS["kappa"] = _within_pool(lambda g: g.kappa)
-RANKINGS["evidence"] = _within_pool(lambda g: g.log_evidence)
-
-
-@_ranking("score|certain")
 def _score_if_certain(g: Grasps, pool: int) -> np.ndarray:
     idx = _pool(g, pool)
     c = g.certainty[idx]
     keep = idx[c >= np.median(c)]
     return keep[g[keep].order("score")]
+
+
+# name: (grasps, pool) -> indices best first; score, certainty and expected as ModelPolicy ranks them
+RANKINGS: dict[str, Callable[[Grasps, int], np.ndarray]] = {
+    "score": lambda g, pool: g.order("score"),
+    "certainty": _within_pool(lambda g: g.certainty),
+    "expected": lambda g, pool: g.order("expected"),
+    "kappa": _within_pool(lambda g: g.kappa),
+    "evidence": _within_pool(lambda g: g.log_evidence),
+    "score|certain": _score_if_certain,
+}
 
 
 KEYS: dict[str, Callable[[Grasps], np.ndarray]] = {
@@ -102,25 +85,19 @@ KEYS: dict[str, Callable[[Grasps], np.ndarray]] = {
 
 def pile_record(predictor, objects, cfg, seed: int, index: int, pool: int, top_k: int) -> dict:
     """One pile: the first view's grasps that a ranking could pick, their keys and trial outcomes."""
+    from vmfcontact.clear import ModelPolicy
     from vmfcontact.sim.camera import intrinsics, quiet_stdout
-    from vmfcontact.sim.clearing import open_round, trial_grasps
+    from vmfcontact.sim.clearing import Observation, open_round, trial_grasps
     from vmfcontact.sim.pipeline import observe
 
     scene, rng_view, rng_policy = open_round(objects, cfg, seed, index)
     try:
         sim = cfg.round_sim()
-        cam_pose, pts, normals, _ = observe(scene, sim, intrinsics(sim.camera), rng_view, scene.egl)
-        if len(pts) < predictor.min_points:
-            return {"index": index, "grasps": 0}
-        g = predictor.predict(
-            pts,
-            normals,
-            viewpoint=cam_pose[:3, 3],
-            seed=int(rng_policy.integers(2**31)),  # the clear CLI's first prediction of this round
-            table_height=0.0,
-            collision_check=True,
-        )
-        if len(g) == 0:
+        cam_pose, pts, normals, ids = observe(scene, sim, intrinsics(sim.camera), rng_view, scene.egl)
+        obs = Observation(pts, normals, ids, cam_pose, scene)
+        # the clear CLI's first prediction of this round (every grasp: the rankings here take their pools)
+        g = ModelPolicy(predictor, "score").candidates(obs, rng_policy)
+        if g is None or len(g) == 0:
             return {"index": index, "grasps": 0}
         needed = set(_pool(g, pool).tolist())
         for rank in RANKINGS.values():

@@ -73,7 +73,9 @@ class ModelPolicy:
         if not self.collision_check:
             self.name += "[no collision check]"
 
-    def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None:
+    def candidates(self, obs: Observation, rng: np.random.Generator) -> Grasps | None:
+        """The view's grasps this policy ranks (None when the cloud is too small): the model's, collision-
+        checked, with score >= ``min_score``; with ``sort="certainty"`` only the ``pool`` best by score."""
         if len(obs.points) < self.predictor.min_points:
             return None
         grasps = self.predictor.predict(
@@ -87,6 +89,12 @@ class ModelPolicy:
         grasps = grasps.threshold(min_score=self.min_score)
         if self.sort == "certainty" and self.pool is not None:
             grasps = grasps.ranked("score")[: self.pool]
+        return grasps
+
+    def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None:
+        grasps = self.candidates(obs, rng)
+        if grasps is None:
+            return None
         pick = grasps.select(self.top_k, self.sort, rng)
         return pick if len(pick) else None
 
