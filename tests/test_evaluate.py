@@ -87,7 +87,10 @@ def test_bayes_model_has_every_field(runs, smoke_data):
     assert st["ood_detection"] == saved["ood_detection"]
     assert (runs["bayes"] / saved["plots"]["log_evidence"]).read_bytes()[:4] == b"\x89PNG"
     for k in ("al", "ep", "total"):  # the part of the random-to-oracle gap closed: at most 1
-        assert saved["test"][f"gap_{k}"] is None or saved["test"][f"gap_{k}"] <= 1.0 + 1e-9
+        gap, ci = saved["test"][f"gap_{k}"], saved["test"][f"gap_{k}_ci"]
+        assert gap is None or gap <= 1.0 + 1e-9
+        if gap is not None and None not in ci:  # its scene-bootstrap interval (2 test scenes here)
+            assert -1e-9 <= ci[1] - ci[0] and ci[1] <= 1.0 + 1e-9
     # per contact only contacts on object points count: fewer than all 2 scenes x N' candidates
     assert 0 < saved["ood_detection"]["per_contact"]["num_id"] <= 2 * 2000
     assert (runs["bayes"] / saved["plots"]["test"]).stat().st_size > 1000  # a real PNG

@@ -8,7 +8,13 @@ import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
 
-from vmfcontact.metrics import Sparsification, angular_error_deg, plot_sparsification, sparsification
+from vmfcontact.metrics import (
+    Sparsification,
+    angular_error_deg,
+    gap_interval,
+    plot_sparsification,
+    sparsification,
+)
 
 
 def numpy_reference(error, uncertainty, fractions):
@@ -173,3 +179,40 @@ def test_ddp_ranks_pool_their_samples(generator):
     want = float(sparsification(e, u)["ause"])
     assert out[0] == pytest.approx(want, rel=1e-12)
     assert out[1] == pytest.approx(want, rel=1e-12)
+
+
+def _clustered(num_scenes: int, per_scene: int, seed: int = 0):
+    """Errors with a shared per-scene part; the uncertainty sees each contact's own part only."""
+    g = torch.Generator().manual_seed(seed)
+    scene_part = torch.rand(num_scenes, generator=g).repeat_interleave(per_scene) * 40.0
+    own = torch.rand(num_scenes * per_scene, generator=g) * 20.0
+    scenes = torch.arange(num_scenes).repeat_interleave(per_scene)
+    return scene_part + own, own, scenes
+
+
+def test_gap_interval_of_the_oracle_and_of_a_constant_ranking_are_points():
+    e, _, scenes = _clustered(12, 30)
+    assert gap_interval(e, e, scenes, n_resamples=200) == pytest.approx((1.0, 1.0))
+    assert gap_interval(e, torch.zeros_like(e), scenes, n_resamples=200) == pytest.approx(
+        (0.0, 0.0), abs=1e-12
+    )
+
+
+def test_gap_interval_brackets_the_gap_and_is_wider_when_scenes_are_resampled_whole():
+    e, u, scenes = _clustered(16, 40)
+    gap = float(sparsification(e, u)["gap_closed"])
+    lo, hi = gap_interval(e, u, scenes, n_resamples=400)
+    assert lo < gap < hi
+    # the same pairs, each its own group: it ignores that a scene's errors move together, so it is narrower
+    lo1, hi1 = gap_interval(e, u, torch.arange(len(e)), n_resamples=400)
+    assert hi1 - lo1 < 0.7 * (hi - lo)
+    assert gap_interval(e, u, scenes, n_resamples=400) == (lo, hi)  # the seed fixes the draws
+
+
+def test_gap_interval_bad_input():
+    e, u, scenes = _clustered(4, 5)
+    with pytest.raises(ValueError, match="equal length"):
+        gap_interval(e, u[:-1], scenes)
+    assert all(np.isnan(gap_interval(e, u, torch.zeros_like(scenes))))  # one scene: no interval
+    e[0], u[1] = float("nan"), float("inf")  # non-finite pairs are dropped, as in Sparsification
+    assert np.isfinite(gap_interval(e, u, scenes, n_resamples=100)).all()

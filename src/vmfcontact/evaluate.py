@@ -9,7 +9,9 @@ module's own metric code, :class:`vmfcontact.lit.module.EvalMetrics`): ``one_min
 ``angle_deg`` of the predicted baseline (``GraspOutput.direction``) on contacts matched to a ground-truth
 grasp (``objective.targets``), AUSC/AUSE in degrees ranked by aleatoric (``-kappa``), epistemic
 (``-log_evidence``) and total (``GraspOutput.total_uncertainty``) uncertainty, with ``gap_<kind>``: the part
-of the random-to-oracle AUSC gap each ranking closes (1 = oracle, 0 = random), ``score_ap``, ``width_mae``
+of the random-to-oracle AUSC gap each ranking closes (1 = oracle, 0 = random) and ``gap_<kind>_ci`` its 95%
+interval, scenes resampled (:func:`vmfcontact.metrics.gap_interval`: on a test split of a dozen scenes it
+is about +-0.15 wide, so one gap says little about a second split), ``score_ap``, ``width_mae``
 (m) and the mean ``log_evidence``.
 
 ``ood_detection``: AUROC and AUPR of uncertainty scores separating OOD (positive) from test objects, per
@@ -47,11 +49,11 @@ from torch.utils.data import DataLoader
 from vmfcontact.checkpoint import load_checkpoint
 from vmfcontact.cli import parse_key_values
 from vmfcontact.data.datamodule import SceneDataModule, scene_loader
-from vmfcontact.distributions.posterior import UNCERTAINTIES
+from vmfcontact.distributions.posterior import SHORT_NAMES, UNCERTAINTIES
 from vmfcontact.gripper import gripper_from_config
 from vmfcontact.io import atomic_write_json
 from vmfcontact.lit.module import EvalMetrics
-from vmfcontact.metrics import plot_sparsification
+from vmfcontact.metrics import angular_error_deg, gap_interval, plot_sparsification
 from vmfcontact.metrics.ood import GROUPINGS, ContactScores, detect, ood_detection, plot_score_histogram
 from vmfcontact.nn.model import VmfContact
 from vmfcontact.objective import GraspObjective
@@ -100,6 +102,7 @@ def evaluate_split(
     metrics = EvalMetrics.for_model(model, None, sync=False)
     scores = ContactScores()
     num_matched = 0
+    pairs: dict[str, list[Tensor]] = {}  # matched contacts' error, scene and uncertainties, for the intervals
     start, num_batches = time.monotonic(), len(loader)
     every = max(1, num_batches // 10)
     for i, batch in enumerate(loader, 1):
@@ -107,6 +110,16 @@ def evaluate_split(
         t = objective.targets(out, batch)
         metrics.update(out, t, objective.score_target(t))
         num_matched += int(t.matched.sum())
+        m = t.matched
+        # the intervals resample scenes (a scene's views share its objects); files without one count alone
+        scene = batch.get("scene_index")
+        if scene is None or bool((scene < 0).any()):
+            scene = scores.num_scenes + torch.arange(m.shape[0])
+        scene = scene.view(-1, 1).expand_as(m)
+        rows = {"error": angular_error_deg(out.direction[m], t.baseline[m]), "scene": scene[m]}
+        rows.update({k: UNCERTAINTIES[k](out)[m] for k in UNCERTAINTIES if with_flow or k != "epistemic"})
+        for k, v in rows.items():
+            pairs.setdefault(k, []).append(v.detach())
         names = [n for n in OOD_SCORES if with_flow or n != "epistemic"]
         scores.add(
             {n: OOD_SCORES[n](out) for n in names}, torch.gather(batch["point_object_ids"], 1, out.index)
@@ -120,6 +133,12 @@ def evaluate_split(
     vals, curves = metrics.compute()
     res: dict[str, float | None] = {k: _finite_or_none(vals.get(k)) for k in METRIC_KEYS}
     res["num_scenes"], res["num_matched"] = scores.num_scenes, num_matched
+    cat = {k: torch.cat(v) for k, v in pairs.items()}
+    for kind, short in SHORT_NAMES.items():
+        res[f"gap_{short}_ci"] = None
+        if kind in cat and res.get(f"gap_{short}") is not None:
+            lo, hi = gap_interval(cat["error"], cat[kind], cat["scene"])
+            res[f"gap_{short}_ci"] = [_finite_or_none(lo), _finite_or_none(hi)]
     return res, curves, scores
 
 

@@ -481,6 +481,16 @@ def clearing_check(
     return rows
 
 
+def _cell(metrics: dict[str, Any], key: str) -> str:
+    """A metric's table cell: ``/`` where undefined; with its 95% interval where there is one (the gaps)."""
+    v, ci = metrics.get(key), metrics.get(f"{key}_ci")
+    if v is None:
+        return "/"
+    if ci is None or None in ci:
+        return f"{v:.4g}"
+    return f"{v:.3g} ({ci[0]:.2f} to {ci[1]:.2f})"
+
+
 def summary(result: dict[str, Any], out_dir: Path) -> str:
     """A printed table of the final metrics and where the run's files are."""
     keys = [
@@ -509,7 +519,7 @@ def summary(result: dict[str, Any], out_dir: Path) -> str:
     lines.append("|---|" + "---|" * len(splits))
     for k in keys:
         if any(k in result[s] for s in splits):
-            cells = [("/" if result[s].get(k) is None else f"{result[s][k]:.4g}") for s in splits]
+            cells = [_cell(result[s], k) for s in splits]
             lines.append(f"| {k} | " + " | ".join(cells) + " |")
     lines += [
         "",

@@ -37,6 +37,7 @@ model:
     max_width: ${gripper.max_width}  # m: the gripper's opening
     kappa_range: [0.01, 500.0]
     max_offset: 0.0        # m; > 0 enables the contact-offset head
+    concentration_sees_prior: false  # the concentration head also sees cos(mu_c, -normal) (see ContactHeads)
   prior_concentration: 1.0 # k0 of the prior vMF(-n, k0)
   exact_posterior: true    # false: the paper's (non-unit) posterior mean
 

@@ -5,6 +5,7 @@ from vmfcontact.metrics.sparsification import (
     Sparsification,
     angular_error_deg,
     default_fractions,
+    gap_interval,
     plot_sparsification,
     sparsification,
 )
@@ -15,5 +16,6 @@ __all__ = [
     "default_fractions",
     "angular_error_deg",
     "plot_sparsification",
+    "gap_interval",
     "wilson_interval",
 ]

@@ -24,6 +24,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from torch import Tensor
 from torchmetrics import Metric
@@ -37,6 +38,7 @@ __all__ = [
     "default_fractions",
     "angular_error_deg",
     "plot_sparsification",
+    "gap_interval",
 ]
 
 
@@ -129,6 +131,55 @@ def sparsification(
         "curve": curve,
         "oracle": oracle,
     }
+
+
+def gap_interval(
+    error: Tensor,
+    uncertainty: Tensor,
+    groups: Tensor,
+    confidence: float = 0.95,
+    n_resamples: int = 1000,
+    seed: int = 0,
+    fractions: Tensor | None = None,
+) -> tuple[float, float]:
+    """Percentile bootstrap interval of :func:`sparsification`'s ``gap_closed``, resampling whole groups.
+
+    error, uncertainty, groups: 1-D, equal length; groups: an integer id per sample, e.g. its scene. Samples
+    of one scene share its objects and view, so they are not independent: the interval draws scenes with
+    replacement (``scipy.stats.bootstrap`` over the group ids) and keeps each drawn scene's samples together.
+    Non-finite pairs are dropped. Returns ``(low, high)``; NaN where fewer than 2 groups remain or a resample
+    leaves the gap undefined (all its errors equal).
+    """
+    from scipy.stats import bootstrap
+
+    e, u, g = (torch.as_tensor(x).detach().flatten() for x in (error, uncertainty, groups))
+    if not (e.shape == u.shape == g.shape):
+        raise ValueError(
+            f"error, uncertainty and groups must be 1-D of equal length, got {tuple(e.shape)}, "
+            f"{tuple(u.shape)} and {tuple(g.shape)}"
+        )
+    ok = torch.isfinite(e) & torch.isfinite(u)  # as Sparsification.update: non-finite pairs are dropped
+    e, u, g = e[ok].to(torch.float64), u[ok].to(torch.float64), g[ok]
+    ids, inverse = torch.unique(g, return_inverse=True)
+    if len(ids) < 2:
+        return math.nan, math.nan
+    members = [torch.nonzero(inverse == i).flatten() for i in range(len(ids))]
+
+    def gap(drawn) -> float:
+        rows = torch.cat([members[int(i)] for i in drawn])
+        return float(sparsification(e[rows], u[rows], fractions)["gap_closed"])
+
+    res = bootstrap(
+        (torch.arange(len(ids)).numpy(),),
+        gap,
+        n_resamples=n_resamples,
+        confidence_level=confidence,
+        method="percentile",
+        vectorized=False,
+        rng=np.random.default_rng(seed),
+    )
+    ci = res.confidence_interval
+    return float(ci.low), float(ci.high)
 
 
 class Sparsification(Metric):

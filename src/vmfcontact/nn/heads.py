@@ -51,6 +51,10 @@ class ContactHeads(nn.Module):
         detach_concentration: the concentration head sees detached features, so its loss (NLL / Bayesian)
             shapes neither the mean nor the encoder (set by ``checkpoint.build_model`` from
             ``loss.mean_loss``).
+        concentration_sees_prior: the concentration head also sees ``mu_c . mu_0``, the cosine between the
+            (detached) predicted mean and the prior direction (the negated surface normal; ``forward``'s
+            ``prior_direction``): how far the prediction strays from the surface's own guess, a strong
+            sign of a wrong baseline that the features carry only implicitly.
     """
 
     def __init__(
@@ -62,6 +66,7 @@ class ContactHeads(nn.Module):
         kappa_range: tuple[float, float] = (0.01, 500.0),
         max_offset: float = 0.0,
         detach_concentration: bool = False,
+        concentration_sees_prior: bool = False,
     ) -> None:
         super().__init__()
         lo, hi = kappa_range
@@ -70,16 +75,28 @@ class ContactHeads(nn.Module):
         self.log_kappa_lo, self.log_kappa_hi = math.log(lo), math.log(hi)
         self.max_width, self.max_offset, self.num_bins = max_width, max_offset, num_bins
         self.detach_concentration = bool(detach_concentration)
+        self.concentration_sees_prior = bool(concentration_sees_prior)
         self.direction = _mlp(in_dim, hidden_dim, 3)  # the mean
-        self.concentration = _mlp(in_dim, hidden_dim, 1)
+        self.concentration = _mlp(in_dim + self.concentration_sees_prior, hidden_dim, 1)
         self.approach = _mlp(in_dim, hidden_dim, num_bins)
         self.width = _mlp(in_dim, hidden_dim, 1)
         self.score = _mlp(in_dim, hidden_dim, 1)
         self.offset = _mlp(in_dim, hidden_dim, 3) if max_offset > 0 else None
 
-    def forward(self, features: Tensor) -> HeadOutput:
+    def forward(self, features: Tensor, prior_direction: Tensor | None = None) -> HeadOutput:
+        """features ``(B, N', C)``; prior_direction ``(B, N', 3)`` unit (needed with
+        ``concentration_sees_prior``, ignored otherwise)."""
         mean = F.normalize(self.direction(features), dim=-1, eps=1e-6)
-        k = self.concentration(features.detach() if self.detach_concentration else features).squeeze(-1)
+        inputs = features.detach() if self.detach_concentration else features
+        if self.concentration_sees_prior:
+            if prior_direction is None or prior_direction.shape != mean.shape:
+                got = None if prior_direction is None else tuple(prior_direction.shape)
+                raise ValueError(
+                    f"concentration_sees_prior: prior_direction must be {tuple(mean.shape)}, got {got}"
+                )
+            agreement = (mean.detach() * prior_direction).sum(-1, keepdim=True)
+            inputs = torch.cat([inputs, agreement.to(inputs.dtype)], dim=-1)
+        k = self.concentration(inputs).squeeze(-1)
         log_kappa = self.log_kappa_lo + (self.log_kappa_hi - self.log_kappa_lo) * torch.sigmoid(k)
         offset = None if self.offset is None else self.max_offset * torch.tanh(self.offset(features))
         return HeadOutput(

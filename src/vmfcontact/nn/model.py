@@ -175,13 +175,13 @@ class VmfContact(nn.Module):
     ) -> GraspOutput:
         given = not callable(normals)
         feats = to_float32(enc.features)
-        h = self.heads(feats)
-        contacts = enc.xyz if h.offset is None else enc.xyz + h.offset
         if given:
             at_contacts = to_float32(torch.gather(normals, 1, enc.index.unsqueeze(-1).expand(-1, -1, 3)))
         else:
             at_contacts = normals(enc.index).to(xyz)
         prior_dir = -torch.nn.functional.normalize(at_contacts, dim=-1, eps=1e-6)
+        h = self.heads(feats, prior_dir)
+        contacts = enc.xyz if h.offset is None else enc.xyz + h.offset
         bins = approach_bins(h.mean, self.heads.num_bins)
         best = h.approach_scores.argmax(-1)
         approach = torch.gather(bins, 2, best[..., None, None].expand(-1, -1, 1, 3)).squeeze(2)
