@@ -11,7 +11,7 @@ grasp (``objective.targets``), AUSC/AUSE in degrees ranked by aleatoric (``-kapp
 (``-log_evidence``) and total (``GraspOutput.total_uncertainty``) uncertainty, with ``gap_<kind>``: the part
 of the random-to-oracle AUSC gap each ranking closes (1 = oracle, 0 = random) and ``gap_<kind>_ci`` its 95%
 interval, scenes resampled (:func:`vmfcontact.metrics.gap_interval`: on a test split of a dozen scenes it
-is about +-0.15 wide, so one gap says little about a second split), ``score_ap``, ``width_mae``
+is 0.25-0.35 wide, so one split's gap says little about another's), ``score_ap``, ``width_mae``
 (m) and the mean ``log_evidence``.
 
 ``ood_detection``: AUROC and AUPR of uncertainty scores separating OOD (positive) from test objects, per

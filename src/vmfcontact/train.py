@@ -386,6 +386,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         evaluated = final_evaluation(ckpt_dir / "last.ckpt", out_dir, trainer.logger)
         # the metrics this model has (validation's: no epistemic ones without a flow) and the set sizes
         keys = set(result.get("val") or evaluated["test"]) | {"num_scenes", "num_matched"}
+        keys |= {f"{k}_ci" for k in keys}  # the gaps' scene-bootstrap intervals (evaluation only)
         for split in ("test", "ood"):
             if evaluated.get(split) is not None:
                 result[split] = {k: v for k, v in evaluated[split].items() if k in keys}

@@ -3,14 +3,15 @@
 #   python train.py experiment=cpu
 # 240 everyday pile scenes (2-5 objects) x 2 noisy 640x480 views, generated into data/cache/ on the fly
 # (the clear CLI's default camera; 19 min with 2 workers, labelling dominates), and 24 blobs scenes as the
-# OOD test set; then 7500 steps (33 min with one torch thread): 52 min here. Results: results/cpu/README.md.
-# A small PointNeXt (2048 points above the table -> 256 contact candidates), Bayesian loss with the mean
-# trained by the cosine loss, the autoregressive flow, no reconstruction head.
-# Its flow's evidence flags no unfamiliar set (per-scene AUROC 0.41-0.51); a stage-2 density fitted afterwards,
-#   python -m vmfcontact.fit_density ckpt=results/cpu_runs/cpu/checkpoints/last.ckpt steps=2000 train_files=80
-# (~4-8 min), flags the EGAD meshes (0.83-0.90 per scene, two fit seeds) and not the blobs, which the likelihood
-# flags (-log kappa 0.88); with the certainty budget that fit sets (quantile=0.05), the total uncertainty flags
-# both (blobs 0.87 / 0.86, EGAD 0.84 / 0.85 on two sets each); results/cpu/README.md, "Stop 31".
+# OOD test set; then 7500 steps (15-33 min with one torch thread, as busy as the other core is). Results:
+# results/cpu/README.md.
+# A small PointNeXt (2048 points above the table -> 256 contact candidates), Bayesian loss with the paper's
+# joint mean and concentration, a concentration head that sees the mean's agreement with the prior, the
+# autoregressive flow, no reconstruction head. Seed 1: of seeds 0 and 1 the better validation gap (0.54 vs
+# 0.47 aleatoric); the committed checkpoint (results/cpu_runs/cpu) is this run. Test error 15.9 deg (seed 0:
+# 16.4), aleatoric gap closed 0.55 (0.56); the total uncertainty flags blobs (0.88 per scene; seed 0 0.86)
+# and EGAD meshes (0.90; seed 0 0.77) without a stage density. results/cpu/README.md, "Stop 33".
+# The stop-32 recipe (the mean by the cosine loss alone): experiment=table2 recon=false.
 defaults:
   - /sim@data.generate.sim: default   # conf/sim/default.yaml, with the changes under data.generate.sim
   - override /encoder: pointnext
@@ -20,9 +21,20 @@ defaults:
   - _self_
 
 recon: false
+seed: 1
 max_steps: 7500
 pretrain_steps: 2500
 run_test: true
+
+# the paper's joint loss (mean and concentration trained together; see GraspObjective), the concentration
+# capped at 100 and seeing the mean's agreement with the prior (ContactHeads.concentration_sees_prior)
+loss:
+  mean_loss: joint
+
+model:
+  heads:
+    kappa_range: [0.01, 100.0]
+    concentration_sees_prior: true
 
 optim:
   lr: 2.0e-3
