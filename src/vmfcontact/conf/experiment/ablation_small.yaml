@@ -9,9 +9,9 @@ defaults:
 max_steps: 600
 pretrain_steps: 200
 
-# the stop-32 recipe its committed results were made with (results/ablation_small): the mean trained by the cosine
-# loss alone, kappa up to 500, a concentration head blind to the prior, seed 0. experiment=cpu has since
-# moved on.
+# the stop-32 recipe its committed results were made with (results/ablation_small): the mean trained by
+# the cosine loss alone, kappa up to 500, a concentration head blind to the prior, seed 0. experiment=cpu
+# has since moved on.
 seed: 0
 loss:
   mean_loss: cosine

@@ -7,10 +7,10 @@
 # results/cpu/README.md.
 # A small PointNeXt (2048 points above the table -> 256 contact candidates), Bayesian loss with the paper's
 # joint mean and concentration, a concentration head that sees the mean's agreement with the prior, the
-# autoregressive flow, no reconstruction head. Seed 1: of seeds 0 and 1 the better validation gap (0.54 vs
-# 0.47 aleatoric); the committed checkpoint (results/cpu_runs/cpu) is this run. Test error 15.9 deg (seed 0:
-# 16.4), aleatoric gap closed 0.55 (0.56); the total uncertainty flags blobs (0.88 per scene; seed 0 0.86)
-# and EGAD meshes (0.90; seed 0 0.77) without a stage density. results/cpu/README.md, "Stop 33".
+# autoregressive flow, no reconstruction head. Seed 1: of seeds 0-2 the best validation gap (0.54; 0.47,
+# 0.51); the committed checkpoint (results/cpu_runs/cpu) is this run. Test error 15.9 deg (seeds 0, 2: 16.4,
+# 15.8), aleatoric gap closed 0.55 (0.56, 0.54); the total uncertainty flags blobs (0.88 per scene; 0.86,
+# 0.87) and EGAD meshes (0.90; 0.77, 0.81) without a stage density. results/cpu/README.md, "Stop 33".
 # The stop-32 recipe (the mean by the cosine loss alone): experiment=table2 recon=false.
 defaults:
   - /sim@data.generate.sim: default   # conf/sim/default.yaml, with the changes under data.generate.sim
