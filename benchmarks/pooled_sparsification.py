@@ -21,8 +21,8 @@ import torch
 from vmfcontact.checkpoint import load_checkpoint
 from vmfcontact.data.datamodule import SceneDataModule, scene_files
 from vmfcontact.distributions.posterior import UNCERTAINTIES
-from vmfcontact.evaluate import _loader
-from vmfcontact.metrics import angular_error_deg, gap_interval, sparsification
+from vmfcontact.evaluate import _loader, matched_pairs, scene_ids
+from vmfcontact.metrics import gap_interval, sparsification
 
 torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1")))
 
@@ -36,16 +36,9 @@ def matched(
     torch.manual_seed(0)
     for batch in _loader(files, data_cfg, 8):
         out = model(batch["points"], batch["normals"], use_folding=False)
-        t = objective.targets(out, batch)
-        m = t.matched
-        new = {
-            "error": angular_error_deg(out.direction[m], t.baseline[m]),
-            "scene": (scene_offset + batch["scene_index"]).view(-1, 1).expand_as(m)[m],
-        }
-        new.update(
-            {k: f(out)[m] for k, f in UNCERTAINTIES.items() if k != "epistemic" or out.evidence is not None}
-        )
-        for k, v in new.items():
+        unc = {k: f(out) for k, f in UNCERTAINTIES.items() if k != "epistemic" or out.evidence is not None}
+        pairs = matched_pairs(out, objective.targets(out, batch), unc, scene_offset + scene_ids(batch))
+        for k, v in pairs.items():
             rows.setdefault(k, []).append(v)
     return {k: torch.cat(v) for k, v in rows.items()}
 

@@ -89,8 +89,9 @@ def test_bayes_model_has_every_field(runs, smoke_data):
     for k in ("al", "ep", "total"):  # the part of the random-to-oracle gap closed: at most 1
         gap, ci = saved["test"][f"gap_{k}"], saved["test"][f"gap_{k}_ci"]
         assert gap is None or gap <= 1.0 + 1e-9
-        if gap is not None and None not in ci:  # its scene-bootstrap interval (2 test scenes here)
-            assert -1e-9 <= ci[1] - ci[0] and ci[1] <= 1.0 + 1e-9
+        assert (ci is None) == (gap is None), k  # a gap has its scene-bootstrap interval (2 test scenes here)
+        if gap is not None:
+            assert None not in ci and ci[0] <= ci[1] <= 1.0 + 1e-9, (k, ci)
     # per contact only contacts on object points count: fewer than all 2 scenes x N' candidates
     assert 0 < saved["ood_detection"]["per_contact"]["num_id"] <= 2 * 2000
     assert (runs["bayes"] / saved["plots"]["test"]).stat().st_size > 1000  # a real PNG

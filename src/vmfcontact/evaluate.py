@@ -60,6 +60,8 @@ from vmfcontact.objective import GraspObjective
 
 __all__ = [
     "evaluate_split",
+    "matched_pairs",
+    "scene_ids",
     "ood_detection",
     "ood_summary",
     "evaluate",
@@ -86,6 +88,29 @@ def _finite_or_none(v: Any) -> Any:
 
 
 @torch.no_grad()
+def scene_ids(batch: dict[str, Tensor], first: int = 0) -> Tensor:
+    """``(B,)`` each cloud's scene index (a scene's views share it, and its objects); where the files carry
+    none, ``first, first + 1, ...`` (each cloud its own scene)."""
+    scene = batch.get("scene_index")
+    if scene is None or bool((scene < 0).any()):
+        return first + torch.arange(batch["points"].shape[0])
+    return scene
+
+
+def matched_pairs(
+    out: Any, targets: Any, uncertainties: dict[str, Tensor], scenes: Tensor
+) -> dict[str, Tensor]:
+    """The matched contacts of a batch, 1-D each: ``error`` (degrees, of ``out.direction``), ``scene`` (from
+    ``scenes`` ``(B,)``) and every ``uncertainties`` entry ``(B, N')``; what the gaps' intervals resample."""
+    m = targets.matched
+    rows = {
+        "error": angular_error_deg(out.direction[m], targets.baseline[m]),
+        "scene": scenes.view(-1, 1).expand_as(m)[m],
+    }
+    rows.update({k: v[m] for k, v in uncertainties.items()})
+    return {k: v.detach() for k, v in rows.items()}
+
+
 def evaluate_split(
     model: VmfContact, objective: GraspObjective, loader: DataLoader, progress: str | None = None
 ) -> tuple[dict[str, float | None], dict[str, dict[str, Tensor]], ContactScores]:
@@ -110,20 +135,11 @@ def evaluate_split(
         t = objective.targets(out, batch)
         metrics.update(out, t, objective.score_target(t))
         num_matched += int(t.matched.sum())
-        m = t.matched
-        # the intervals resample scenes (a scene's views share its objects); files without one count alone
-        scene = batch.get("scene_index")
-        if scene is None or bool((scene < 0).any()):
-            scene = scores.num_scenes + torch.arange(m.shape[0])
-        scene = scene.view(-1, 1).expand_as(m)
-        rows = {"error": angular_error_deg(out.direction[m], t.baseline[m]), "scene": scene[m]}
-        rows.update({k: UNCERTAINTIES[k](out)[m] for k in UNCERTAINTIES if with_flow or k != "epistemic"})
-        for k, v in rows.items():
-            pairs.setdefault(k, []).append(v.detach())
         names = [n for n in OOD_SCORES if with_flow or n != "epistemic"]
-        scores.add(
-            {n: OOD_SCORES[n](out) for n in names}, torch.gather(batch["point_object_ids"], 1, out.index)
-        )
+        unc = {n: OOD_SCORES[n](out) for n in names}
+        for k, v in matched_pairs(out, t, unc, scene_ids(batch, scores.num_scenes)).items():
+            pairs.setdefault(k, []).append(v)
+        scores.add(unc, torch.gather(batch["point_object_ids"], 1, out.index))
         if progress is not None and (i % every == 0 or i == num_batches):
             print(
                 f"[vmfcontact.evaluate] {progress}: {scores.num_scenes}/{len(loader.dataset)} scenes, "
