@@ -12,6 +12,7 @@ from vmfcontact.metrics import (
     Sparsification,
     angular_error_deg,
     gap_interval,
+    max_mean_angle_deg,
     plot_sparsification,
     sparsification,
 )
@@ -216,3 +217,28 @@ def test_gap_interval_bad_input():
     assert all(np.isnan(gap_interval(e, u, torch.zeros_like(scenes))))  # one scene: no interval
     e[0], u[1] = float("nan"), float("inf")  # non-finite pairs are dropped, as in Sparsification
     assert np.isfinite(gap_interval(e, u, scenes, n_resamples=100)).all()
+
+
+@pytest.mark.parametrize("c", [0.0, 0.01, 0.083, 0.132, 0.3, 0.5, 0.6, 1.0, 1.7, 2.0])
+def test_max_mean_angle_is_the_concave_envelope_found_by_linear_programming(c):
+    """Brute force: maximise E[t] over distributions on a fine grid of angles subject to E[1 - cos t] = c."""
+    from scipy.optimize import linprog
+    from scipy.spatial import ConvexHull
+
+    t = np.linspace(0.0, np.pi, 20001)
+    pts = np.c_[1.0 - np.cos(t), t]
+    v = pts[ConvexHull(pts).vertices]  # the maximum sits on the hull: an LP over its vertices
+    res = linprog(-v[:, 1], A_eq=np.vstack([v[:, 0], np.ones(len(v))]), b_eq=[c, 1.0], bounds=(0, None))
+    assert res.status == 0
+    assert max_mean_angle_deg(c) == pytest.approx(np.degrees(-res.fun), abs=1e-3)
+
+
+def test_max_mean_angle_bounds_sampled_errors_and_is_reached_by_equal_ones(generator):
+    angles = (
+        torch.rand(5000, generator=generator, dtype=torch.float64) ** 3 * np.pi
+    )  # mostly small, a few large
+    c = float((1.0 - torch.cos(angles)).mean())
+    assert float(torch.rad2deg(angles).mean()) <= max_mean_angle_deg(c)
+    assert max_mean_angle_deg(1.0 - np.cos(np.radians(20.0))) == pytest.approx(20.0)
+    with pytest.raises(ValueError, match=r"\[0, 2\]"):
+        max_mean_angle_deg(-0.1)

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from conftest import assert_one_line_error, cli
 
-from vmfcontact.table import PAPER_TABLE_I, build_table, main, write_table
+from vmfcontact.table import PAPER_TABLE_I, build_table, main, paper_gap_bounds, write_table
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -221,3 +221,23 @@ def test_bad_runs_dir_is_named(tmp_path):
     assert t["rows"] == []
     assert len(t["missing"]) == 18
     assert t["failed"] == []
+
+
+def test_paper_gap_bounds_follow_from_the_table_and_bound_the_gap_fraction():
+    """The bound is (R - AUSC) / (R - oracle) at the largest random AUSC the row's mean 1 - cos allows."""
+    from vmfcontact.metrics import max_mean_angle_deg
+
+    bounds = paper_gap_bounds()
+    assert set(bounds) == {k for k, v in PAPER_TABLE_I.items() if v[1] is not None}  # every row with a kappa
+    c, a, ae, e, ee = PAPER_TABLE_I[("pointnext", True, "bayes")]
+    b = bounds[("pointnext", True, "bayes")]
+    r = 0.95 * max_mean_angle_deg(c)
+    assert b["ausc_random_max"] == pytest.approx(r)
+    assert b["gap_al_max"] == pytest.approx((r - a) / (r - (a - ae)))
+    assert b["gap_ep_max"] == pytest.approx((r - e) / (r - (e - ee)))
+    # the random AUSC that would give the epistemic ranking a gap of 0.4 does give 0.4
+    rf = b["ausc_random_for_floor_ep"]
+    assert (rf - e) / (rf - (e - ee)) == pytest.approx(0.4)
+    assert bounds[("pointnext", True, "nll")]["gap_ep_max"] is None
+    # what the paper's figures say under this reading: every epistemic ranking is worse than random
+    assert all(v["gap_ep_max"] < 0 for v in bounds.values() if v["gap_ep_max"] is not None)

@@ -29,6 +29,7 @@ from vmfcontact.io import atomic_write_text
 
 __all__ = [
     "PAPER_TABLE_I",
+    "paper_gap_bounds",
     "COLUMNS",
     "RunRow",
     "find_run_dirs",
@@ -96,6 +97,39 @@ PAPER_TABLE_I: dict[tuple[str, bool, str], tuple[float | None, ...]] = {
     ("spotr", True, "bayes"): (0.097, 21.02, 3.0, 28.45, 10.52),
 }
 NA, MISSING = "/", "—"
+
+
+def paper_gap_bounds(floor_ep: float = 0.4) -> dict[tuple[str, bool, str], dict[str, float | None]]:
+    """What :data:`PAPER_TABLE_I` implies for the gap fraction (``metrics.sparsification``'s ``gap_closed``).
+
+    Read the table as this project does (AUSC/AUSE in degrees over the authors' fractions 0-0.95, ``1 - cos``
+    the mean over the same errors). The oracle's AUSC is ``AUSC - AUSE``; the random ranking's is 0.95 x the
+    mean angle, which :func:`~vmfcontact.metrics.max_mean_angle_deg` bounds from the mean ``1 - cos``; the
+    gap fraction ``(R - AUSC) / (R - oracle)`` grows with R, so that bound bounds it. Per row with a
+    concentration: ``ausc_random_max``, ``oracle_al`` / ``oracle_ep``, ``gap_al_max`` / ``gap_ep_max``
+    (None where "/"), and ``ausc_random_for_floor_ep``: the random AUSC the row's epistemic gap would need to
+    reach ``floor_ep``.
+    """
+    from vmfcontact.metrics import default_fractions, max_mean_angle_deg
+
+    fractions = default_fractions()
+    span = float(fractions[-1] - fractions[0])
+    out: dict[tuple[str, bool, str], dict[str, float | None]] = {}
+    for cell, (one_minus_cos, ausc_al, ause_al, ausc_ep, ause_ep) in PAPER_TABLE_I.items():
+        if ausc_al is None or ause_al is None or one_minus_cos is None:
+            continue
+        r_max = span * max_mean_angle_deg(one_minus_cos)
+        row: dict[str, float | None] = {"ausc_random_max": r_max, "oracle_al": ausc_al - ause_al}
+        row["gap_al_max"] = (r_max - ausc_al) / (r_max - (ausc_al - ause_al))
+        row["oracle_ep"] = row["gap_ep_max"] = row["ausc_random_for_floor_ep"] = None
+        if ausc_ep is not None and ause_ep is not None:
+            oracle = ausc_ep - ause_ep
+            row["oracle_ep"] = oracle
+            row["gap_ep_max"] = (r_max - ausc_ep) / (r_max - oracle)
+            # (R - A) / (R - O) = p  <=>  R = (A - p O) / (1 - p)
+            row["ausc_random_for_floor_ep"] = (ausc_ep - floor_ep * oracle) / (1.0 - floor_ep)
+        out[cell] = row
+    return out
 
 
 @dataclass

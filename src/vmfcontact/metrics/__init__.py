@@ -6,6 +6,7 @@ from vmfcontact.metrics.sparsification import (
     angular_error_deg,
     default_fractions,
     gap_interval,
+    max_mean_angle_deg,
     plot_sparsification,
     sparsification,
 )
@@ -17,5 +18,6 @@ __all__ = [
     "angular_error_deg",
     "plot_sparsification",
     "gap_interval",
+    "max_mean_angle_deg",
     "wilson_interval",
 ]

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from scipy.optimize import brentq
 from torch import Tensor
 from torchmetrics import Metric
 from torchmetrics.utilities import dim_zero_cat
@@ -39,6 +40,7 @@ __all__ = [
     "angular_error_deg",
     "plot_sparsification",
     "gap_interval",
+    "max_mean_angle_deg",
 ]
 
 
@@ -55,6 +57,26 @@ def angular_error_deg(a: Tensor, b: Tensor) -> Tensor:
     """
     cross = torch.linalg.cross(a, b, dim=-1).norm(dim=-1)
     return torch.rad2deg(torch.atan2(cross, (a * b).sum(-1)))
+
+
+def max_mean_angle_deg(mean_one_minus_cos: float) -> float:
+    """The largest mean angular error (degrees) of any set of errors whose mean ``1 - cos`` is given.
+
+    Tables often quote the mean ``1 - cos`` while sparsification curves are in degrees; this bounds the one by
+    the other. Over all distributions of the angle t on [0, pi] with ``E[1 - cos t] = c`` (c in [0, 2]), the
+    maximum of ``E[t]`` is the concave envelope of ``t(g) = acos(1 - g)`` at ``g = c``: ``acos(1 - c)`` itself
+    (all errors equal) up to the point g* where the chord to (2, pi) touches the curve, and that chord above
+    it (some errors at 180 degrees). g* ~ 0.5 (t* ~ 67 degrees).
+    """
+    c = float(mean_one_minus_cos)
+    if not 0.0 <= c <= 2.0:
+        raise ValueError(f"mean 1 - cos must lie in [0, 2], got {mean_one_minus_cos!r}")
+    # the chord from (2, pi) is tangent where t'(g*) = 1 / sin t* = (pi - t*) / (1 + cos t*)
+    t_star = brentq(lambda t: (1.0 + math.cos(t)) - math.sin(t) * (math.pi - t), 0.1, math.pi / 2)
+    g_star = 1.0 - math.cos(t_star)
+    if c <= g_star:
+        return math.degrees(math.acos(1.0 - c))
+    return math.degrees(t_star + (c - g_star) * (math.pi - t_star) / (2.0 - g_star))
 
 
 def _check_fractions(fractions: Tensor) -> Tensor:
