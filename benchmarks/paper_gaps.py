@@ -5,11 +5,11 @@
 The paper's Table I gives, per encoder and loss, the mean ``1 - cos`` of the baseline and AUSC/AUSE of the
 aleatoric (AL) and epistemic (EP) rankings, but not the random ranking's AUSC that the gap fraction
 (``vmfcontact.metrics.sparsification``'s ``gap_closed``) needs. Its AUSC and AUSE give the oracle's AUSC
-(AUSC - AUSE; the AL and EP rows agree on it to 0.2 deg or better), and its mean ``1 - cos`` bounds the mean
-angular error (``metrics.max_mean_angle_deg``), hence the random AUSC (0.95 x the mean, the authors' fractions
-0-0.95). The gap fraction grows with the random AUSC, so the table bounds each ranking's gap fraction from
-above (``vmfcontact.table.paper_gap_bounds``). The reading assumed: AUSC/AUSE in degrees, over the same
-matched contacts as ``1 - cos``.
+(AUSC - AUSE; the AL and EP columns of a row agree on it within 0.25 deg, PointNet++ within 1.2), and its
+mean ``1 - cos`` bounds the mean angular error (``metrics.max_mean_angle_deg``), hence the random AUSC (0.95 x
+the mean, the authors' fractions 0-0.95). The gap fraction grows with the random AUSC, so the table bounds
+each ranking's gap fraction from above (``vmfcontact.table.paper_gap_bounds``). The reading assumed:
+AUSC/AUSE in degrees, over the same matched contacts as ``1 - cos``.
 
 Printed per row: the bound on the random AUSC, the oracle, the upper bounds on the AL and EP gap fractions,
 and the random AUSC (deg) the EP ranking would need to close 0.4 of its gap. Below, the same columns for each

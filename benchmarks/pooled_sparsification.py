@@ -7,7 +7,9 @@ On the test split alone (``vmfcontact.evaluate``'s ``gap_<kind>``) an epistemic 
 every contact is of a familiar object. Pooled with an OOD set's matched contacts (larger errors on blobs), a
 ranking that knows novelty should close more of the gap. Prints, per OOD set, the gap each uncertainty
 closes on the pooled contacts with its 95% scene-bootstrap interval (``metrics.gap_interval``; a scene of
-either set is drawn whole), side by side with the test split alone.
+either set is drawn whole), side by side with the test split alone and the set alone. A fresh folder of
+training objects (``vmfcontact.generate`` with the training set's objects and another seed) in place of an
+OOD set gives the in-distribution gaps on more scenes than the test split holds.
 """
 
 from __future__ import annotations
@@ -73,6 +75,7 @@ def main() -> None:
         ood = matched(model, objective, scene_files(d), dc, offset)
         pooled = {k: torch.cat([test[k], ood[k]]) for k in test}
         print(row(f"test + {Path(d).name}", pooled, kinds))
+        print(row(f"{Path(d).name} alone", ood, kinds))
 
 
 if __name__ == "__main__":
