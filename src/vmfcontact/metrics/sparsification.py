@@ -66,7 +66,7 @@ def max_mean_angle_deg(mean_one_minus_cos: float) -> float:
     the other. Over all distributions of the angle t on [0, pi] with ``E[1 - cos t] = c`` (c in [0, 2]), the
     maximum of ``E[t]`` is the concave envelope of ``t(g) = acos(1 - g)`` at ``g = c``: ``acos(1 - c)`` itself
     (all errors equal) up to the point g* where the chord to (2, pi) touches the curve, and that chord above
-    it (some errors at 180 degrees). g* ~ 0.5 (t* ~ 67 degrees).
+    it (some errors at 180 degrees). g* = 0.311 (t* = 46.4 degrees).
     """
     c = float(mean_one_minus_cos)
     if not 0.0 <= c <= 2.0:
