@@ -234,9 +234,8 @@ def test_max_mean_angle_is_the_concave_envelope_found_by_linear_programming(c):
 
 
 def test_max_mean_angle_bounds_sampled_errors_and_is_reached_by_equal_ones(generator):
-    angles = (
-        torch.rand(5000, generator=generator, dtype=torch.float64) ** 3 * np.pi
-    )  # mostly small, a few large
+    # mostly small angles, a few large ones
+    angles = torch.rand(5000, generator=generator, dtype=torch.float64) ** 3 * np.pi
     c = float((1.0 - torch.cos(angles)).mean())
     assert float(torch.rad2deg(angles).mean()) <= max_mean_angle_deg(c)
     assert max_mean_angle_deg(1.0 - np.cos(np.radians(20.0))) == pytest.approx(20.0)

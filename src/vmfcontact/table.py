@@ -110,7 +110,7 @@ def paper_gap_bounds(floor_ep: float = 0.4) -> dict[tuple[str, bool, str], dict[
     (None where "/"), and ``ausc_random_for_floor_ep``: the random AUSC the row's epistemic gap would need to
     reach ``floor_ep``.
     """
-    from vmfcontact.metrics import default_fractions, max_mean_angle_deg
+    from vmfcontact.metrics import default_fractions, max_mean_angle_deg  # torch: only when asked
 
     fractions = default_fractions()
     span = float(fractions[-1] - fractions[0])
