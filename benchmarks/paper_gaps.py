@@ -23,7 +23,7 @@ import json
 from pathlib import Path
 
 from vmfcontact.metrics import max_mean_angle_deg
-from vmfcontact.table import PAPER_TABLE_I, paper_gap_bounds
+from vmfcontact.table import PAPER_TABLE_I, paper_gap_bounds, random_ausc_for_gap
 
 
 def _f(x: float | None, digits: int = 2, prefix: str = "") -> str:
@@ -56,10 +56,10 @@ def main(argv: list[str] | None = None) -> None:
             continue
         t = json.loads(path.read_text())["test"]
         oracle = t["ausc_al"] - t["ause_al"]
-        random = 0.95 * t["angle_deg"]
+        random = random_ausc_for_gap(t["ausc_al"], oracle, t["gap_al"])  # exact: the gap was computed from it
         need = None
         if t.get("ausc_ep") is not None:
-            need = (t["ausc_ep"] - args.floor_ep * oracle) / (1 - args.floor_ep)
+            need = random_ausc_for_gap(t["ausc_ep"], t["ausc_ep"] - t["ause_ep"], args.floor_ep)
         print(
             f"| {run} | test split | {t['one_minus_cos']:.3f} | {t['angle_deg']:.1f} | {random:.2f} |"
             f" {oracle:.2f} | {_f(t.get('gap_al'))} | {_f(t.get('gap_ep'))} | {_f(need, 1)} |"

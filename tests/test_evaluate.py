@@ -4,6 +4,7 @@ import json
 import math
 
 import pytest
+import torch
 from conftest import assert_one_line_error, cli
 from test_train import FAST, compose_cfg, data_overrides
 
@@ -171,6 +172,23 @@ def test_evaluation_prints_its_progress(runs, tmp_path, capsys):
     lines = [x for x in capsys.readouterr().out.splitlines() if x.startswith("[vmfcontact.evaluate] test:")]
     assert lines
     assert f" {res['test']['num_scenes']}/{res['test']['num_scenes']} scenes" in lines[-1]
+
+
+def test_evaluation_builds_no_autograd_graph(runs, tmp_path, monkeypatch):
+    """Every forward pass of an evaluation runs with gradients off (no graph kept per batch)."""
+    import vmfcontact.evaluate as ev
+
+    grad_on: list[bool] = []
+    real = ev.load_checkpoint
+
+    def load_and_watch(*args, **kwargs):
+        model, *rest = real(*args, **kwargs)
+        model.register_forward_hook(lambda *_: grad_on.append(torch.is_grad_enabled()))
+        return (model, *rest)
+
+    monkeypatch.setattr(ev, "load_checkpoint", load_and_watch)
+    evaluate(run_dir=runs["bayes"], out=tmp_path / "g.json")
+    assert grad_on and not any(grad_on)
 
 
 def test_bad_inputs_name_the_path(runs, tmp_path):

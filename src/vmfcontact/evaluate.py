@@ -62,6 +62,7 @@ __all__ = [
     "evaluate_split",
     "matched_pairs",
     "scene_ids",
+    "uncertainty_scores",
     "ood_detection",
     "ood_summary",
     "evaluate",
@@ -87,7 +88,6 @@ def _finite_or_none(v: Any) -> Any:
     return None if isinstance(v, float) and not math.isfinite(v) else v
 
 
-@torch.no_grad()
 def scene_ids(batch: dict[str, Tensor], first: int = 0) -> Tensor:
     """``(B,)`` each cloud's scene index (a scene's views share it, and its objects); where the files carry
     none, ``first, first + 1, ...`` (each cloud its own scene)."""
@@ -111,6 +111,12 @@ def matched_pairs(
     return {k: v.detach() for k, v in rows.items()}
 
 
+def uncertainty_scores(out: Any, with_flow: bool) -> dict[str, Tensor]:
+    """:data:`OOD_SCORES` of a model output, each ``(B, N')``; ``epistemic`` only ``with_flow``."""
+    return {n: f(out) for n, f in OOD_SCORES.items() if with_flow or n != "epistemic"}
+
+
+@torch.no_grad()
 def evaluate_split(
     model: VmfContact, objective: GraspObjective, loader: DataLoader, progress: str | None = None
 ) -> tuple[dict[str, float | None], dict[str, dict[str, Tensor]], ContactScores]:
@@ -135,8 +141,7 @@ def evaluate_split(
         t = objective.targets(out, batch)
         metrics.update(out, t, objective.score_target(t))
         num_matched += int(t.matched.sum())
-        names = [n for n in OOD_SCORES if with_flow or n != "epistemic"]
-        unc = {n: OOD_SCORES[n](out) for n in names}
+        unc = uncertainty_scores(out, with_flow)
         for k, v in matched_pairs(out, t, unc, scene_ids(batch, scores.num_scenes)).items():
             pairs.setdefault(k, []).append(v)
         scores.add(unc, torch.gather(batch["point_object_ids"], 1, out.index))

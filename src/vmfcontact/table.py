@@ -30,6 +30,7 @@ from vmfcontact.io import atomic_write_text
 __all__ = [
     "PAPER_TABLE_I",
     "paper_gap_bounds",
+    "random_ausc_for_gap",
     "COLUMNS",
     "RunRow",
     "find_run_dirs",
@@ -99,6 +100,12 @@ PAPER_TABLE_I: dict[tuple[str, bool, str], tuple[float | None, ...]] = {
 NA, MISSING = "/", "—"
 
 
+def random_ausc_for_gap(ausc: float, oracle: float, gap: float) -> float:
+    """The random ranking's AUSC at which a ranking with this ``ausc`` closes ``gap`` of its gap to the
+    ``oracle``'s AUSC: ``(R - ausc) / (R - oracle) = gap`` solved for R (same unit as the AUSCs; gap < 1)."""
+    return (ausc - gap * oracle) / (1.0 - gap)
+
+
 def paper_gap_bounds(floor_ep: float = 0.4) -> dict[tuple[str, bool, str], dict[str, float | None]]:
     """What :data:`PAPER_TABLE_I` implies for the gap fraction (``metrics.sparsification``'s ``gap_closed``).
 
@@ -108,7 +115,7 @@ def paper_gap_bounds(floor_ep: float = 0.4) -> dict[tuple[str, bool, str], dict[
     gap fraction ``(R - AUSC) / (R - oracle)`` grows with R, so that bound bounds it. Per row with a
     concentration: ``ausc_random_max``, ``oracle_al`` / ``oracle_ep``, ``gap_al_max`` / ``gap_ep_max``
     (None where "/"), and ``ausc_random_for_floor_ep``: the random AUSC the row's epistemic gap would need to
-    reach ``floor_ep``.
+    reach ``floor_ep`` (:func:`random_ausc_for_gap`).
     """
     from vmfcontact.metrics import default_fractions, max_mean_angle_deg  # torch: only when asked
 
@@ -119,15 +126,14 @@ def paper_gap_bounds(floor_ep: float = 0.4) -> dict[tuple[str, bool, str], dict[
         if ausc_al is None or ause_al is None or one_minus_cos is None:
             continue
         r_max = span * max_mean_angle_deg(one_minus_cos)
-        row: dict[str, float | None] = {"ausc_random_max": r_max, "oracle_al": ausc_al - ause_al}
-        row["gap_al_max"] = (r_max - ausc_al) / (r_max - (ausc_al - ause_al))
-        row["oracle_ep"] = row["gap_ep_max"] = row["ausc_random_for_floor_ep"] = None
+        row: dict[str, float | None] = {"ausc_random_max": r_max}
+        for kind, ausc, ause in (("al", ausc_al, ause_al), ("ep", ausc_ep, ause_ep)):
+            oracle = None if ausc is None or ause is None else ausc - ause
+            row[f"oracle_{kind}"] = oracle
+            row[f"gap_{kind}_max"] = None if oracle is None else (r_max - ausc) / (r_max - oracle)
+        row["ausc_random_for_floor_ep"] = None
         if ausc_ep is not None and ause_ep is not None:
-            oracle = ausc_ep - ause_ep
-            row["oracle_ep"] = oracle
-            row["gap_ep_max"] = (r_max - ausc_ep) / (r_max - oracle)
-            # (R - A) / (R - O) = p  <=>  R = (A - p O) / (1 - p)
-            row["ausc_random_for_floor_ep"] = (ausc_ep - floor_ep * oracle) / (1.0 - floor_ep)
+            row["ausc_random_for_floor_ep"] = random_ausc_for_gap(ausc_ep, ausc_ep - ause_ep, floor_ep)
         out[cell] = row
     return out
 

@@ -19,6 +19,7 @@ Conventions made explicit here:
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -59,6 +60,13 @@ def angular_error_deg(a: Tensor, b: Tensor) -> Tensor:
     return torch.rad2deg(torch.atan2(cross, (a * b).sum(-1)))
 
 
+@functools.cache
+def _envelope_tangent() -> float:
+    """t* (radians): the chord from (2, pi) is tangent to ``acos(1 - g)`` where
+    ``t'(g*) = 1 / sin t* = (pi - t*) / (1 + cos t*)``; solved once."""
+    return brentq(lambda t: (1.0 + math.cos(t)) - math.sin(t) * (math.pi - t), 0.1, math.pi / 2)
+
+
 def max_mean_angle_deg(mean_one_minus_cos: float) -> float:
     """The largest mean angular error (degrees) of any set of errors whose mean ``1 - cos`` is given.
 
@@ -71,8 +79,7 @@ def max_mean_angle_deg(mean_one_minus_cos: float) -> float:
     c = float(mean_one_minus_cos)
     if not 0.0 <= c <= 2.0:
         raise ValueError(f"mean 1 - cos must lie in [0, 2], got {mean_one_minus_cos!r}")
-    # the chord from (2, pi) is tangent where t'(g*) = 1 / sin t* = (pi - t*) / (1 + cos t*)
-    t_star = brentq(lambda t: (1.0 + math.cos(t)) - math.sin(t) * (math.pi - t), 0.1, math.pi / 2)
+    t_star = _envelope_tangent()
     g_star = 1.0 - math.cos(t_star)
     if c <= g_star:
         return math.degrees(math.acos(1.0 - c))
