@@ -118,7 +118,8 @@ def _fps_cuda_graph(xyz: Tensor, m: int, start: int) -> Tensor:
             _fps_torch(static, m, start)
         torch.cuda.current_stream(xyz.device).wait_stream(side)
         graph = torch.cuda.CUDAGraph()
-        with torch.cuda.graph(graph):
+        # thread_local: CUDA calls of other threads (a data loader pinning memory) do not void the capture
+        with torch.cuda.graph(graph, capture_error_mode="thread_local"):
             out = _fps_torch(static, m, start)
         entry = _GRAPHS[key] = (graph, static, out)
         while len(_GRAPHS) > _MAX_GRAPHS:

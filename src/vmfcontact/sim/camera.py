@@ -14,8 +14,9 @@ import sys
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as p
 from scipy.ndimage import zoom
+
+from .bullet import p
 
 
 @dataclass

@@ -23,11 +23,11 @@ from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
-import pybullet as p
 
 from ..grasp import Grasps
 from ..gripper import FRANKA, Gripper
 from ..io import atomic_path
+from .bullet import p
 from .camera import intrinsics, look_at, render_rgb
 from .gripper import SimHand, grasp_and_lift, hand_pose_from_grasp_pose
 from .objects import ObjectSet

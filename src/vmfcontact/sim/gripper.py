@@ -16,11 +16,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pybullet as p
 from scipy.spatial.transform import Rotation
 
 from ..grasp import hand_pose, hand_pose_from_grasp_pose
 from ..gripper import FRANKA, Gripper, GripperError
+from .bullet import p
 
 __all__ = [
     "SimHand",

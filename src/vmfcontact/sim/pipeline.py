@@ -12,13 +12,13 @@ from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 import numpy as np
-import pybullet as p
 
 from .. import __version__
 from ..data.scene import SceneData
 from ..geometry.normals import estimate_normals
 from ..geometry.support import correct_depth_scale, fit_support_plane
 from ..gripper import FRANKA, Gripper
+from .bullet import p
 from .camera import CameraConfig, back_project, dex_noise, intrinsics, render, sample_pose
 from .labels import LabelConfig, ground_truth_points, label_grasps
 from .objects import ObjectSet

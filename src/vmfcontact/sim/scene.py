@@ -11,9 +11,9 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import pybullet as p
 from scipy.spatial.transform import Rotation
 
+from .bullet import p
 from .mesh import Mesh, write_obj
 from .objects import ObjectSet
 
