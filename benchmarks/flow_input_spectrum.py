@@ -27,7 +27,7 @@ from torch import Tensor
 
 from vmfcontact.checkpoint import load_checkpoint
 from vmfcontact.data.datamodule import SceneDataModule
-from vmfcontact.evaluate import _loader
+from vmfcontact.evaluate import evaluation_loader
 
 torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1")))
 
@@ -44,7 +44,7 @@ def flow_latents(ckpt: str, split: str, objects_only: bool, max_files: int | Non
     files = dm.splits[split][:max_files]
     torch.manual_seed(0)
     rows = []
-    for batch in _loader(files, dc, 8):
+    for batch in evaluation_loader(files, dc, 8):
         out = model(batch["points"], batch["normals"], use_folding=False)
         keep = torch.gather(batch["point_object_ids"], 1, out.index) >= 0 if objects_only else None
         feats = out.features[keep] if keep is not None else out.features.reshape(-1, out.features.shape[-1])

@@ -23,7 +23,7 @@ import torch
 from vmfcontact.checkpoint import load_checkpoint
 from vmfcontact.data.datamodule import SceneDataModule, scene_files
 from vmfcontact.distributions.posterior import UNCERTAINTIES
-from vmfcontact.evaluate import _loader, matched_pairs, scene_ids, uncertainty_scores
+from vmfcontact.evaluate import evaluation_loader, matched_pairs, scene_ids, uncertainty_scores
 from vmfcontact.metrics import gap_interval, sparsification
 
 torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1")))
@@ -36,7 +36,7 @@ def matched(
     """Matched contacts' error (degrees), scene id (+ ``scene_offset``) and every uncertainty score."""
     rows: dict[str, list[torch.Tensor]] = {}
     torch.manual_seed(0)
-    for batch in _loader(files, data_cfg, 8):
+    for batch in evaluation_loader(files, data_cfg, 8):
         out = model(batch["points"], batch["normals"], use_folding=False)
         unc = uncertainty_scores(out, model.flow is not None)
         pairs = matched_pairs(out, objective.targets(out, batch), unc, scene_offset + scene_ids(batch))

@@ -53,7 +53,7 @@ from torch import Tensor
 from vmfcontact.checkpoint import load_checkpoint
 from vmfcontact.data.datamodule import SceneDataModule
 from vmfcontact.distributions import vmf
-from vmfcontact.evaluate import _loader
+from vmfcontact.evaluate import evaluation_loader
 from vmfcontact.geometry.descriptors import local_shape_descriptor
 from vmfcontact.grasp import consistent_candidates
 from vmfcontact.metrics import angular_error_deg, sparsification
@@ -80,7 +80,7 @@ def collect(
     torch.manual_seed(seed)
     layers: dict[str, list[Tensor]] = {}
     scores = ContactScores()
-    for batch in _loader(files, data_cfg, 8):
+    for batch in evaluation_loader(files, data_cfg, 8):
         out = model(batch["points"], batch["normals"], use_folding=False)
         t = objective.targets(out, batch)
         ids = torch.gather(batch["point_object_ids"], 1, out.index)

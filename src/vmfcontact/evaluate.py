@@ -62,6 +62,7 @@ __all__ = [
     "evaluate_split",
     "matched_pairs",
     "scene_ids",
+    "evaluation_loader",
     "uncertainty_scores",
     "ood_detection",
     "ood_summary",
@@ -188,7 +189,7 @@ def _set_names(dirs: list[Path]) -> list[str]:
     return names
 
 
-def _loader(files: list[Path], data_cfg: dict[str, Any], batch_size: int) -> DataLoader:
+def evaluation_loader(files: list[Path], data_cfg: dict[str, Any], batch_size: int) -> DataLoader:
     """The evaluation loader of ``files`` with the checkpoint's point counts (:func:`scene_loader`, as the
     DataModule's test loaders; torch's global RNG draws the point subsets)."""
     return scene_loader(
@@ -301,7 +302,7 @@ def evaluate(
         # the point subsets of each cloud: a set's numbers do not depend on the others
         torch.manual_seed(seed)
         vals_by[split], curves, scores[split] = evaluate_split(
-            model, objective, _loader(files, data_cfg, bs), progress=split
+            model, objective, evaluation_loader(files, data_cfg, bs), progress=split
         )
         if curves and len(curves["al"]["curve"]) and not torch.isnan(curves["al"]["curve"]).all():
             tag = "ood" if split == (names[0] if names else None) else split

@@ -38,7 +38,7 @@ from torch import Tensor
 from vmfcontact.checkpoint import load_checkpoint, read_checkpoint
 from vmfcontact.cli import check_output_path, parse_float, parse_int, parse_key_values
 from vmfcontact.data.datamodule import SceneDataModule
-from vmfcontact.evaluate import _loader
+from vmfcontact.evaluate import evaluation_loader
 from vmfcontact.io import atomic_open
 from vmfcontact.nn.flow import NORMALIZATIONS
 from vmfcontact.nn.model import VmfContact
@@ -64,7 +64,7 @@ def stage_rows(
     hook = model.encoder.register_forward_hook(lambda m, a, o: captured.__setitem__("enc", o))
     feats, log_m, log_kappa = [], [], []
     try:
-        for batch in _loader(files, data_cfg, batch_size):
+        for batch in evaluation_loader(files, data_cfg, batch_size):
             out = model(batch["points"], batch["normals"], use_folding=False)
             feats.append(density.features(captured["enc"].levels, out.contacts).flatten(0, 1))
             log_m.append(out.log_evidence.flatten())
