@@ -5,6 +5,7 @@
     python benchmarks/gpu_check.py memory    # train step (fwd + loss + bwd + AdamW) time and peak memory per
                                              # encoder at B = 8
     python benchmarks/gpu_check.py fps       # the CUDA FPS equals the reference; loop vs CUDA graph
+    python benchmarks/gpu_check.py syncs     # host syncs of a forward and a train step, as CUDA counts them
 
 Times: median of 10 after 3 warm-ups (train steps: 3 after 1), synchronised on CUDA.
 ``--device cpu --points 2048 --batch 2 --scale tiny`` runs the same code on a CPU at small sizes (the dry run
@@ -159,9 +160,48 @@ def fps(args: argparse.Namespace, tmp: Path) -> None:
     print(line, flush=True)
 
 
+def syncs(args: argparse.Namespace, tmp: Path) -> None:
+    """Host syncs of one PointNeXt forward and one train step as CUDA reports them
+    (``torch.cuda.set_sync_debug_mode``), after a warm-up that captures the FPS graphs."""
+    import warnings
+
+    from vmfcontact.lit import VmfContactModule
+
+    if args.device != "cuda":
+        print("syncs    skipped on cpu (tests/test_syncs.py counts them on the meta device)", flush=True)
+        return
+    module = VmfContactModule(*_model("pointnext", args.scale, tmp)).cuda().train()
+    batch = _batch(args.batch, args.points, "cuda")
+
+    def step():
+        loss, _, _, _ = module.step_loss(batch, step=0)
+        loss.backward()
+
+    def counted(fn) -> int:
+        fn()  # warm-up
+        torch.cuda.synchronize()
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            torch.cuda.set_sync_debug_mode("warn")
+            try:
+                fn()
+            finally:
+                torch.cuda.set_sync_debug_mode(0)
+        return sum("synchroniz" in str(w.message) for w in caught)
+
+    with torch.no_grad():
+        fwd = counted(lambda: module.model(batch["points"], batch["normals"]))
+    train = counted(step)
+    print(
+        f"syncs    pointnext B={args.batch} N={args.points}: forward {fwd}, train step (fwd + loss + bwd) "
+        f"{train} host syncs (meta-device counts: 1 and 1)",
+        flush=True,
+    )
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("what", choices=("latency", "memory", "fps"))
+    parser.add_argument("what", choices=("latency", "memory", "fps", "syncs"))
     parser.add_argument("--device", default="cuda", choices=("cuda", "cpu"))
     parser.add_argument("--points", type=int, default=20000, help="points per cloud (N)")
     parser.add_argument("--batch", type=int, default=8, help="clouds per train step / FPS call (B)")
@@ -172,7 +212,7 @@ def main(argv: list[str] | None = None) -> None:
     import tempfile
 
     with tempfile.TemporaryDirectory() as d:
-        {"latency": latency, "memory": memory, "fps": fps}[args.what](args, Path(d))
+        {"latency": latency, "memory": memory, "fps": fps, "syncs": syncs}[args.what](args, Path(d))
 
 
 if __name__ == "__main__":

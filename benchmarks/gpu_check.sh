@@ -54,4 +54,5 @@ check fp16 60 "${GPU[@]}" trainer.precision=16-mixed encoder=pointnet2 loss=baye
 bench fps 40
 bench latency 60
 bench memory 120
+bench syncs 40
 echo "done     in $SECONDS s (logs in $LOGS)"

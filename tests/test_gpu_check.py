@@ -36,6 +36,7 @@ def test_gpu_check_fps_line_on_cpu():
     line = _printed("fps")
     assert line.startswith("fps ") and "== reference (2 clouds): [True, True]" in line
     assert float(re.search(r"loop ([\d.]+) ms", line).group(1)) > 0
+    assert _printed("syncs").startswith("syncs    skipped on cpu")  # CUDA's sync debug mode has no CPU twin
 
 
 def test_gpu_check_latency_and_memory_lines_on_cpu():
