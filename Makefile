@@ -7,7 +7,7 @@ setup:
 	bash scripts/setup.sh
 
 ## demo: set up, then run the main job on a small CPU default: generate a small dataset, train a small
-## PointNeXt + Bayesian + reconstruction model, evaluate it (in-distribution and OOD), print the metrics
+## PointNeXt with the Bayesian loss, evaluate it (in-distribution and OOD), print the metrics, clear 4 bins
 demo: setup
 	$(PY) -m vmfcontact.selfcheck
 	$(PY) train.py experiment=demo

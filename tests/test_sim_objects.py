@@ -117,3 +117,26 @@ def test_ray_cast_matches_pybullet_and_samples_lie_on_surface():
 def test_user_directory_set_loads_when_present():
     s = load_object_set({"name": "pile_test", "source": "dir", "path": str(SHARED / "pile" / "test")})
     assert len(s) >= 30
+
+
+def _labelled_fraction(directory) -> float:
+    """Of the objects seen in the scenes' clouds, the fraction with at least one grasp label."""
+    seen = labelled = 0
+    for f in sorted(Path(directory).glob("*.npz")):
+        z = np.load(f)
+        ids = set(np.unique(z["point_object_ids"]).tolist()) - {-1}
+        seen += len(ids)
+        labelled += len(ids & set(np.unique(z["grasp_object_ids"]).tolist()))
+    return labelled / seen
+
+
+@pytest.mark.skipif(not (SHARED / "egad").is_dir(), reason="optional user mesh directory absent")
+def test_egad_at_its_configured_scale_is_graspable_by_the_default_hand(tmp_path):
+    """A label statistic on real generated piles: most EGAD objects get grasp labels from the Franka hand.
+    At the former scale (0.0008, 8 cm) this was 13% on 12 scenes; at 0.0006, 87%."""
+    from vmfcontact.data.datamodule import ensure_dataset
+
+    cfg = OmegaConf.to_container(OmegaConf.load(CONF / "egad.yaml"), resolve=False)
+    cfg["path"] = str(SHARED / "egad")
+    d = ensure_dataset(tmp_path / "egad", 4, cfg, seed=7, sim="small")
+    assert _labelled_fraction(d) >= 0.6
