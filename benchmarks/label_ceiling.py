@@ -57,7 +57,7 @@ def trial(data, objects, cfg: ClearingConfig, c, b, a, w) -> str:
     sim = restore_scene(data, objects)
     try:
         g = Grasps.from_arrays(c[None], b[None], a[None], np.array([w]), depth=cfg.gripper.depth)
-        outcome, _, _ = attempt_grasp(sim, g, cfg)
+        outcome = attempt_grasp(sim, g, cfg).outcome
     finally:
         sim.close()
     return outcome

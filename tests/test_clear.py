@@ -321,3 +321,32 @@ def test_trial_grasps_match_attempts_on_fresh_copies_and_leave_the_pile_as_it_wa
             copy.close()
     assert outcomes == fresh
     assert "held" in outcomes and any(o != "held" for o in outcomes), outcomes
+
+
+def test_a_collision_names_what_the_hand_hit(everyday):
+    """``attempt_grasp(...).hit``: a hand shut on a labelled contact runs into that object; the same grasp
+    with its contact inside the floor runs into the floor (-1)."""
+    from vmfcontact.grasp import Grasps
+    from vmfcontact.sim.clearing import attempt_grasp, open_round
+    from vmfcontact.sim.labels import LabelConfig, label_grasps
+
+    cfg = _cfg()
+    scene, _, rng = open_round(everyday, cfg, seed=3, index=0)
+    try:
+        hand = SimHand(scene.client)
+        try:
+            acc, _ = label_grasps(scene, LabelConfig(pairs_per_object=8), rng, hand)
+        finally:
+            hand.remove()
+        g = acc[np.flatnonzero(acc.widths > 0.03)[:1]]
+        assert len(g) == 1
+        target = scene.object_index[int(g.object_ids[0])]
+        shut = attempt_grasp(scene, Grasps.from_arrays(g.contacts, g.baselines, g.approaches, [0.0]), cfg)
+        assert shut.outcome == "collision" and target in shut.hit, shut
+        floor = g.contacts * [1.0, 1.0, 0.0] - [0.0, 0.0, 0.003]  # the contact 3 mm into the 1 cm floor slab
+        under = attempt_grasp(scene, Grasps.from_arrays(floor, g.baselines, g.approaches, g.widths), cfg)
+        assert under.outcome == "collision" and -1 in under.hit, under
+        # last, since a held object leaves the pile: a labelled grasp comes in without touching anything
+        assert attempt_grasp(scene, g, cfg).hit == ()
+    finally:
+        scene.close()

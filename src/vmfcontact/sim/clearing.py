@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass, field, replace
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
@@ -39,6 +39,7 @@ __all__ = [
     "Observation",
     "GraspPolicy",
     "attempt_grasp",
+    "GraspAttempt",
     "trial_grasps",
     "open_round",
     "run_round",
@@ -93,10 +94,21 @@ class GraspPolicy(Protocol):
     def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None: ...
 
 
+class GraspAttempt(NamedTuple):
+    """What :func:`attempt_grasp` saw: ``outcome``, the held ``object`` (its index in the object set, or
+    None), ``frame`` (an RGB picture or None) and, for a collision, ``hit``: what the hand touched on the way
+    in, object-set indices with -1 for the floor (and walls)."""
+
+    outcome: str
+    object: int | None
+    frame: np.ndarray | None
+    hit: tuple[int, ...] = ()
+
+
 def attempt_grasp(
     scene: SimScene, grasp: Grasps, cfg: ClearingConfig, record: bool = False, remove_held: bool = True
-) -> tuple[str, int | None, np.ndarray | None]:
-    """Execute ``grasp`` (length 1) in the scene: ``(outcome, object index or None, frame)``.
+) -> GraspAttempt:
+    """Execute ``grasp`` (length 1) in the scene (see :class:`GraspAttempt` for what comes back).
 
     outcome: "held" (the object is lifted and held; it is then removed from the scene unless not
     ``remove_held``), "collision" (the hand touches something while coming in; nothing moves), "dropped"
@@ -113,23 +125,26 @@ def attempt_grasp(
     try:
         for back in np.linspace(cfg.approach_clearance, 0.0, 6):  # the way in, checked at 1 cm steps
             hand.set_pose(R, t - back * R[:, 2], pre)
-            if hand.collides(hand.overlapping(everything)):
+            near = hand.overlapping(everything)
+            if hand.collides(near):
                 if record:
                     frame = _snapshot(scene)
-                return "collision", None, frame
+                index = dict(zip(scene.bodies, scene.object_index))
+                hit = tuple(sorted({index.get(b, -1) for b in near if hand.collides([b])}))
+                return GraspAttempt("collision", None, frame, hit)
         held = grasp_and_lift(cid, hand, R, t, pre, list(scene.bodies), cfg.lift)
         if record:
             frame = _snapshot(scene)
     finally:
         hand.remove()
     if held is None:
-        return "dropped", None, frame
+        return GraspAttempt("dropped", None, frame)
     k = scene.bodies.index(held)
     if not remove_held:
-        return "held", scene.object_index[k], frame
+        return GraspAttempt("held", scene.object_index[k], frame)
     p.removeBody(held, physicsClientId=cid)
     scene.bodies.pop(k)
-    return "held", scene.object_index.pop(k), frame
+    return GraspAttempt("held", scene.object_index.pop(k), frame)
 
 
 def _snapshot(scene: SimScene, width: int = 320, height: int = 240) -> np.ndarray:
@@ -200,13 +215,18 @@ def run_round(
             if grasp is None:
                 end = "no_proposal"
                 break
-            outcome, obj, frame = attempt_grasp(scene, grasp, cfg, record)
+            # the object under the grasp's contact: its nearest observed point's
+            near = int(ids[np.argmin(np.linalg.norm(pts - grasp.contacts[0], axis=1))])
+            target = names(scene.object_index[near]) if near >= 0 else "floor"
+            outcome, obj, frame, hit = attempt_grasp(scene, grasp, cfg, record)
             if frame is not None:
                 frames.append(frame)
             attempts.append(
                 {
                     "outcome": outcome,
                     "object": None if obj is None else names(obj),
+                    "target": target,
+                    "hit": [names(i) if i >= 0 else "floor" for i in hit],
                     "score": float(grasp.scores[0]),
                     "certainty": _float_or_none(grasp.certainty[0]),
                     "contact": [round(float(v), 5) for v in grasp.contacts[0]],
