@@ -277,21 +277,33 @@ def test_the_stage_density_ablation_needs_a_model_with_one(smoke_ckpt):
     assert "stage_density=false: the checkpoint has no stage density" in r.stderr, r.stderr[-1000:]
 
 
-def test_trial_grasps_match_attempts_on_fresh_copies_and_leave_the_pile_as_it_was(everyday):
-    """Each trial (save, attempt, restore) has the outcome the same grasp has on a freshly built copy of the
-    round's pile, and the pile ends where it started: so trials of many grasps are trials of one pile."""
-    from vmfcontact.grasp import Grasps
-    from vmfcontact.sim.clearing import attempt_grasp, open_round, trial_grasps
+def _labelled_round(objects, cfg):
+    """Round 0 of seed 3 (the caller closes the scene) and its collision-free labelled grasps."""
+    from vmfcontact.sim.clearing import open_round
     from vmfcontact.sim.labels import LabelConfig, label_grasps
 
-    cfg = _cfg()
-    scene, _, rng = open_round(everyday, cfg, seed=3, index=0)
+    scene, _, rng = open_round(objects, cfg, seed=3, index=0)
     try:
         hand = SimHand(scene.client)
         try:
             acc, _ = label_grasps(scene, LabelConfig(pairs_per_object=8), rng, hand)
         finally:
             hand.remove()
+    except BaseException:
+        scene.close()
+        raise
+    return scene, acc
+
+
+def test_trial_grasps_match_attempts_on_fresh_copies_and_leave_the_pile_as_it_was(everyday):
+    """Each trial (save, attempt, restore) has the outcome the same grasp has on a freshly built copy of the
+    round's pile, and the pile ends where it started: so trials of many grasps are trials of one pile."""
+    from vmfcontact.grasp import Grasps
+    from vmfcontact.sim.clearing import attempt_grasp, open_round, trial_grasps
+
+    cfg = _cfg()
+    scene, acc = _labelled_round(everyday, cfg)
+    try:
         assert len(acc) >= 3
         good = acc[np.arange(3)]
         # the same contacts with the baseline turned onto the approach's normal: not an antipodal pair
@@ -327,17 +339,11 @@ def test_a_collision_names_what_the_hand_hit(everyday):
     """``attempt_grasp(...).hit``: a hand shut on a labelled contact runs into that object; the same grasp
     with its contact inside the floor runs into the floor (-1)."""
     from vmfcontact.grasp import Grasps
-    from vmfcontact.sim.clearing import attempt_grasp, open_round
-    from vmfcontact.sim.labels import LabelConfig, label_grasps
+    from vmfcontact.sim.clearing import attempt_grasp
 
     cfg = _cfg()
-    scene, _, rng = open_round(everyday, cfg, seed=3, index=0)
+    scene, acc = _labelled_round(everyday, cfg)
     try:
-        hand = SimHand(scene.client)
-        try:
-            acc, _ = label_grasps(scene, LabelConfig(pairs_per_object=8), rng, hand)
-        finally:
-            hand.remove()
         g = acc[np.flatnonzero(acc.widths > 0.03)[:1]]
         assert len(g) == 1
         target = scene.object_index[int(g.object_ids[0])]
