@@ -83,7 +83,7 @@ def main() -> None:
     torch.set_num_threads(1)
 
     objects = load_object_set(
-        OmegaConf.to_container(OmegaConf.load(Path(CONF_DIR, f"objects/{args.objects}.yaml")))
+        OmegaConf.to_container(OmegaConf.load(Path(CONF_DIR, f"objects/{args.objects}.yaml")), resolve=True)
     )
     sim = GenConfig.from_dict(OmegaConf.to_container(OmegaConf.load(Path(CONF_DIR, "sim/default.yaml"))))
     sim.scene.min_objects = sim.scene.max_objects = 5
