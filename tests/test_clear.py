@@ -260,6 +260,25 @@ def test_model_policy_ranks_certainty_within_the_score_pool(smoke_ckpt, smoke_da
         ModelPolicy(pred, "certainty", top_k=10, pool=5)
 
 
+def test_the_oracle_checks_its_grasps_at_the_opening_the_protocol_executes():
+    from omegaconf import OmegaConf
+
+    from vmfcontact.clear import make_policy
+
+    cfg = OmegaConf.to_container(OmegaConf.load(Path(CONF_DIR, "clear.yaml")))
+    cfg["sim"] = OmegaConf.to_container(OmegaConf.load(Path(CONF_DIR, "sim/default.yaml")))
+    assert cfg["protocol"]["pregrasp_clearance"] is None and ClearingConfig().pregrasp_clearance is None
+    assert cfg["sim"]["labels"]["pregrasp_clearance"] == 0.02  # the training labels' check
+    cfg["sim"]["labels"]["collision_margin"] = 0.006
+    oracle = make_policy({**cfg, "policy": "oracle"})
+    assert oracle.labels.pregrasp_clearance is None  # fully open, as the hand comes in
+    assert oracle.labels.pairs_per_object == 16 and oracle.labels.collision_margin == 0.006  # the rest: sim's
+    cfg["protocol"]["pregrasp_clearance"] = 0.03
+    assert make_policy({**cfg, "policy": "oracle"}).labels.pregrasp_clearance == 0.03
+    with pytest.raises(ValueError, match="sim.labels"):
+        make_policy({**cfg, "policy": "oracle", "sim": {**cfg["sim"], "labels": {"bogus": 1}}})
+
+
 def test_the_stage_density_ablation_needs_a_model_with_one(smoke_ckpt):
     from vmfcontact.clear import make_policy
 

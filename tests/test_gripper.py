@@ -398,3 +398,15 @@ def test_the_labels_widest_pair_is_the_grippers_opening_unless_narrower():
     assert label_max_width(LabelConfig(max_width=0.05), ROBOTIQ) == 0.05
     with pytest.raises(GripperError, match="labels.max_width=0.09 m is wider than gripper franka's opening"):
         label_max_width(LabelConfig(max_width=0.09), FRANKA)
+
+
+def test_the_pregrasp_opening_is_the_full_opening_or_the_width_plus_the_clearance():
+    g = FRANKA
+    w = np.array([[0.01, 0.05], [0.07, 0.08]])
+    np.testing.assert_array_equal(g.pregrasp_opening(w), np.full((2, 2), g.max_width))  # VGN: fully open
+    np.testing.assert_allclose(g.pregrasp_opening(w, 0.02), [[0.03, 0.07], [0.08, 0.08]])
+    np.testing.assert_allclose(g.pregrasp_opening(w, 0.0), w)
+    assert g.pregrasp_opening(0.03, 0.02).shape == ()
+    for bad in (-0.01, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="pregrasp_clearance"):
+            g.pregrasp_opening(w, bad)

@@ -379,18 +379,34 @@ def test_collision_check_keeps_only_grasps_whose_swept_hand_is_free(predictor, s
     every = predictor.predict(scene.points, scene.normals, seed=1, table_height=0.0)
     free = predictor.predict(scene.points, scene.normals, seed=1, table_height=0.0, collision_check=True)
     assert len(free) < len(every)  # the floor and neighbours rule some grasps out
+    assert predictor.pregrasp_clearance == 0.02  # the hand checked opened to width + 2 cm, as the labels
     opening = np.minimum(free.widths + 0.02, 0.08)
     hit = swept_hand_collisions_reference(
         scene.points, free.poses, opening, clearance=predictor.clearance, margin=predictor.collision_margin
     )
     assert not hit.any()
+    predictor.pregrasp_clearance = None  # the hand checked fully open instead
+    try:
+        wide = predictor.predict(scene.points, scene.normals, seed=1, table_height=0.0, collision_check=True)
+    finally:
+        predictor.pregrasp_clearance = 0.02
+    hit = swept_hand_collisions_reference(
+        scene.points, wide.poses, np.full(len(wide), 0.08), clearance=predictor.clearance,
+        margin=predictor.collision_margin,
+    )  # fmt: skip
+    assert not hit.any()
+    assert {tuple(p.ravel()) for p in wide.poses} != {tuple(p.ravel()) for p in free.poses}
     # kept grasps are the same contacts (scores, widths, baselines unchanged), each with one of its best bins
     pos = {int(i): k for k, i in enumerate(every.point_index)}
     k = np.array([pos[int(i)] for i in free.point_index])
     np.testing.assert_array_equal(free.scores, every.scores[k])
     np.testing.assert_array_equal(free.baselines, every.baselines[k])
     np.testing.assert_allclose(np.einsum("ij,ij->i", free.approaches, free.baselines), 0.0, atol=1e-6)
-    assert (free.approaches[:, 2] <= 1e-6).all()  # from above or the side, as every bin
+    # from above or the side, as every bin of the grasp's own baseline; where |b_z| > 0.999 every
+    # perpendicular is near-horizontal and the bins' frame is fixed in x (grasp.approach_frame): within 3 deg
+    for g in (free, every):
+        vertical = np.abs(g.baselines[:, 2]) > 0.999
+        assert (g.approaches[~vertical, 2] <= 1e-5).all() and (g.approaches[vertical, 2] <= 0.05).all()
 
 
 def test_the_model_sees_only_points_above_the_table(predictor, scene):

@@ -106,8 +106,9 @@ class OraclePolicy:
     name = "oracle"
 
     def __init__(self, top_k: int = 10, labels: LabelConfig | None = None, gripper: Gripper = FRANKA) -> None:
-        """labels: the sampler's options; default: the training labels' (collision margin and the way in
-        checked), 16 collision-free pairs per object (it only needs the best few). gripper: the hand."""
+        """labels: the sampler's options (the clear CLI passes :func:`oracle_labels`: checked at the
+        protocol's opening); default: :class:`LabelConfig`'s with 16 collision-free pairs per object.
+        gripper: the hand."""
         self.top_k, self.gripper = int(top_k), gripper
         self.labels = labels or LabelConfig(pairs_per_object=16)
 
@@ -144,6 +145,19 @@ class RandomPolicy:
         return Grasps.from_arrays(c[None], b[None], a[None], w, depth=self.gripper.depth)
 
 
+def oracle_labels(cfg: dict[str, Any]) -> LabelConfig:
+    """The oracle's label options in a clear config: ``sim.labels`` (margin, the way in) with the hand
+    checked at the opening the protocol executes (``protocol.pregrasp_clearance``; None: fully open) and
+    16 collision-free pairs per object (it only needs the best few)."""
+    from vmfcontact.sim.clearing import ClearingConfig
+    from vmfcontact.sim.pipeline import GenConfig
+
+    labels = GenConfig.from_dict(cfg["sim"]).labels if cfg.get("sim") else LabelConfig()
+    protocol = cfg.get("protocol") or {}
+    opening = protocol.get("pregrasp_clearance", ClearingConfig.pregrasp_clearance)
+    return replace(labels, pairs_per_object=16, pregrasp_clearance=opening)
+
+
 def make_policy(cfg: dict[str, Any]):
     """The grasp policy a clear config describes; its ``gripper`` attribute is the hand that executes it."""
     name = cfg["policy"]
@@ -151,7 +165,7 @@ def make_policy(cfg: dict[str, Any]):
         raise ValueError(f"policy must be one of {POLICIES}, got {name!r}")
     gripper = gripper_from_config(cfg["gripper"], "gripper") if cfg.get("gripper") else None
     if name == "oracle":
-        return OraclePolicy(cfg["top_k"], gripper=gripper or FRANKA)
+        return OraclePolicy(cfg["top_k"], labels=oracle_labels(cfg), gripper=gripper or FRANKA)
     if name == "random":
         return RandomPolicy(gripper or FRANKA)
     from vmfcontact.predict import GraspPredictor
@@ -167,6 +181,7 @@ def make_policy(cfg: dict[str, Any]):
         collision_margin=float(cfg.get("collision_margin", 0.004)),
         gripper=gripper,
         override_gripper=bool(cfg.get("override_gripper", False)),
+        pregrasp_clearance=cfg.get("collision_pregrasp_clearance", 0.02),
     )
     if not cfg.get("stage_density", True):  # the ablation: the flow's evidence alone
         if getattr(predictor.model, "stage_flow", None) is None:

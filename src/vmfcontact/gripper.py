@@ -155,6 +155,17 @@ class Gripper:
         }
         return {k: v for k, v in self.to_dict().items() if k not in skip}
 
+    def pregrasp_opening(self, widths: Any, clearance: float | None = None) -> np.ndarray:
+        """The opening (m) the hand takes on its way in to grasps of ``widths`` m (any shape): the full
+        ``max_width`` when ``clearance`` is None (the VGN protocol, and the default of labels and clearing),
+        else ``widths + clearance``, at most ``max_width``. Same shape as ``widths``, float64."""
+        w = np.asarray(widths, dtype=np.float64)
+        if clearance is None:
+            return np.full_like(w, self.max_width)
+        if not np.isfinite(clearance) or clearance < 0:
+            raise ValueError(f"pregrasp_clearance must be a finite number >= 0 m or None, got {clearance!r}")
+        return np.minimum(w + float(clearance), self.max_width)
+
     def boxes(
         self, openings: np.ndarray, clearance: float = 0.0, margin: float = 0.0
     ) -> tuple[np.ndarray, np.ndarray]:

@@ -54,6 +54,7 @@ from vmfcontact.grasp import (
     RANKING_ALIASES,
     RANKINGS,
     Grasps,
+    approach_bins,
     contact_grasp_to_pose,
     match_to_ground_truth,
     ranking,
@@ -63,8 +64,6 @@ from vmfcontact.gripper import FRANKA, Gripper, check_same_gripper, gripper_from
 __all__ = ["Grasps", "GraspPredictor", "load_cloud", "match_to_ground_truth", "main", "CLOUD_EXTENSIONS"]
 
 CLOUD_EXTENSIONS = (".ply", ".pcd", ".npy", ".npz")
-# m: the hand opens to width + this (clipped to the hand's opening) before closing, as in clearing
-PREGRASP_CLEARANCE = 0.02
 
 
 def _as_cloud(x: Any, name: str) -> np.ndarray:
@@ -81,6 +80,15 @@ def _as_cloud(x: Any, name: str) -> np.ndarray:
             "drop them first (invalid depth pixels)"
         )
     return a.astype(np.float64)
+
+
+def _grasp_bins(out: Any) -> torch.Tensor:
+    """The approach bins ``(N', T, 3)`` of the first cloud's grasps, built on each grasp's own baseline
+    (``out.direction``, the posterior mean where there is one). The model scores bins built on its
+    likelihood mean (``out.approach_bins``); the same bin index on the grasp's baseline keeps every approach
+    perpendicular to the baseline and pointing down or sideways, which the likelihood mean's bins,
+    orthogonalised against a posterior direction that differs from it, do not (near-vertical baselines)."""
+    return approach_bins(out.direction[0], out.approach_scores.shape[-1])
 
 
 class GraspPredictor:
@@ -101,6 +109,11 @@ class GraspPredictor:
             (everyday piles).
         gripper: the hand (its depth places the poses, its boxes the collision test); from a checkpoint:
             the one it was trained for.
+        pregrasp_clearance: the hand's opening in the collision test
+            (:meth:`vmfcontact.gripper.Gripper.pregrasp_opening`): the grasp's width plus this (m; the
+            training labels' check), or the full opening (None). The clearing protocol opens the hand fully;
+            checking it so anyway cost success there (87.8% vs 93.5% on everyday piles: fewer grasps pass a
+            full-width check of a noisy cloud, and what passes is worse).
     """
 
     def __init__(
@@ -115,6 +128,7 @@ class GraspPredictor:
         approach_candidates: int = 3,
         collision_margin: float = 0.004,
         gripper: Gripper = FRANKA,
+        pregrasp_clearance: float | None = 0.02,
     ) -> None:
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
@@ -123,6 +137,8 @@ class GraspPredictor:
         self.clearance, self.approach_candidates = float(clearance), int(approach_candidates)
         self.collision_margin = float(collision_margin)
         self.gripper = gripper
+        gripper.pregrasp_opening(0.0, pregrasp_clearance)  # a bad value fails here, not at the first grasp
+        self.pregrasp_clearance = pregrasp_clearance
         self.config: dict[str, Any] = {}
 
     @classmethod
@@ -238,13 +254,13 @@ class GraspPredictor:
         """For each contact, the first of its best approach bins whose swept hand is free of the cloud."""
         k = max(1, min(self.approach_candidates, out.approach_scores.shape[-1]))
         order = out.approach_scores[0].argsort(-1, descending=True)[:, :k]  # (G, k)
-        bins = torch.gather(out.approach_bins[0], 1, order[..., None].expand(-1, -1, 3))  # (G, k, 3)
+        bins = torch.gather(_grasp_bins(out), 1, order[..., None].expand(-1, -1, 3))  # (G, k, 3)
         g = len(grasps)
         c = torch.as_tensor(grasps.contacts, dtype=torch.float64)[:, None].expand(g, k, 3)
         b = torch.as_tensor(grasps.baselines, dtype=torch.float64)[:, None].expand(g, k, 3)
         w = torch.as_tensor(grasps.widths, dtype=torch.float64)[:, None].expand(g, k)
         poses = contact_grasp_to_pose(c, b, bins.double().cpu(), w, self.gripper.depth)  # (G, k, 4, 4)
-        opening = grasps.widths + PREGRASP_CLEARANCE  # clipped to the hand's opening by the collision test
+        opening = self.gripper.pregrasp_opening(grasps.widths, self.pregrasp_clearance)
         hit = swept_hand_collisions(
             cloud,
             poses.reshape(-1, 4, 4).numpy(),
@@ -265,7 +281,9 @@ class GraspPredictor:
     def _to_grasps(self, out: Any, center: np.ndarray, pick: np.ndarray) -> Grasps:
         c = torch.as_tensor(center, dtype=out.contacts.dtype, device=out.contacts.device)
         contacts = out.contacts[0] + c
-        baseline, approach, width = out.direction[0], out.approach[0], out.width[0]
+        baseline, width = out.direction[0], out.width[0]
+        best = out.approach_scores[0].argmax(-1)
+        approach = _grasp_bins(out)[torch.arange(len(best), device=best.device), best]  # (N', 3)
         poses = contact_grasp_to_pose(contacts, baseline, approach, width, self.gripper.depth)
         nan = torch.full_like(width, float("nan"))
         as_np = lambda t: t.detach().cpu().double().numpy()  # noqa: E731

@@ -21,6 +21,7 @@ top_k: 10                     # the grasp is drawn at random among the top_k bes
 pool: 50                      # sort=certainty ranks only the `pool` best-scoring grasps (null: all; see ModelPolicy)
 collision_check: true         # drop model grasps whose swept hand hits the observed cloud (false: the paper's protocol)
 collision_margin: 0.004       # m: the hand's boxes grown by this in that check (the labels' collision margin)
+collision_pregrasp_clearance: 0.02  # m: that check opens the hand to width + this (the labels'); null: fully, as the protocol opens it (87.8 vs 93.5% success, everyday piles)
 min_score: 0.0                # model grasps below this score are not proposed (the paper only ranks; e.g. 0.5)
 seed: 0                       # round r depends only on (seed, r)
 device: cpu
@@ -32,7 +33,7 @@ protocol:                     # vmfcontact.sim.clearing.ClearingConfig
   max_consecutive_failures: 2
   lift: 0.1                   # m
   approach_clearance: 0.05    # m: the hand comes in along the approach from this far back
-  pregrasp_clearance: 0.02    # m: opening before closing = min(width + this, the gripper's opening)
+  pregrasp_clearance: null    # the hand opens fully on its way in (VGN); a number (m): min(width + it, full opening)
   max_attempts: 50
 
 hydra:

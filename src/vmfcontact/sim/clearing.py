@@ -2,8 +2,9 @@
 
 A round: ``objects_per_round`` objects are dropped in a pile (or placed packed) in a fresh pybullet client;
 then, until the workspace is empty, the policy proposes no grasp, or two attempts in a row fail: one noisy
-single view -> the policy's grasp -> the hand comes in along the approach from ``approach_clearance`` m
-back (any contact on the way in is a failed attempt: "collision"), closes, lifts by ``lift`` m; success when
+single view -> the policy's grasp -> the hand, fully open (``pregrasp_clearance``: None; a number opens it to
+the grasp's width plus that), comes in along the approach from ``approach_clearance`` m back (any contact
+on the way in is a failed attempt: "collision"), closes, lifts by ``lift`` m; success when
 an object is lifted and held between both fingers ("held", the object is removed), else "dropped". The
 remaining objects settle; objects that leave the workspace are removed (not counted as cleared).
 
@@ -58,7 +59,8 @@ class ClearingConfig:
     max_consecutive_failures: int = 2
     lift: float = 0.1
     approach_clearance: float = 0.05  # the hand comes in along the approach from this far back
-    pregrasp_clearance: float = 0.02  # opening before closing = min(width + clearance, max opening)
+    # opening on the way in: the full opening (None, VGN), or min(width + clearance, full opening)
+    pregrasp_clearance: float | None = None
     max_attempts: int = 50  # a safety cap per round (the protocol ends rounds long before)
     sim: GenConfig = field(default_factory=GenConfig)
     gripper: Gripper = FRANKA
@@ -118,7 +120,7 @@ def attempt_grasp(
     cid = scene.client
     R, t = hand_pose_from_grasp_pose(grasp.poses[0])
     w = float(grasp.widths[0])
-    pre = min(w + cfg.pregrasp_clearance, cfg.gripper.max_width)
+    pre = float(cfg.gripper.pregrasp_opening(w, cfg.pregrasp_clearance))
     everything = set(scene.bodies) | set(scene.statics)
     hand = SimHand(cid, dynamic=True, visual=record, gripper=cfg.gripper)
     frame = None

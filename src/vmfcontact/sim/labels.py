@@ -9,8 +9,9 @@ surface normals lie within the friction cone (half-angle ``friction_angle``) of 
 gets ``num_approaches`` approach directions at rotations about the baseline spanning 0-180 degrees in
 the project's one approach convention (``vmfcontact.grasp.approach_frame``: from horizontal through
 straight down, the half-turn the model's approach bins cover), and every one is checked for collisions
-of the hand, opened to the pre-grasp width, against the whole scene (pybullet ``getClosestPoints`` after
-an AABB broad phase), with a safety margin and along the way in (``collision_margin``,
+of the hand, opened to the grasp's width plus ``pregrasp_clearance`` (or fully, None), against
+the whole scene (pybullet ``getClosestPoints`` after an AABB broad phase), with a safety margin and along
+the way in (``collision_margin``,
 ``approach_clearance``): a grasp executed a few millimetres off its label, as a learner predicts it at a
 nearby observed point, must not touch the floor or a neighbour either. Both contacts of a collision-free
 grasp are stored, the second with the baseline flipped. Pairs are checked in random order until
@@ -48,7 +49,10 @@ class LabelConfig:
     friction_angle: float = float(np.pi / 8)  # friction cone half-angle (mu ~ 0.4)
     min_width: float = 0.002
     max_width: float | None = None  # widest pair kept; None: the gripper's opening (never wider)
-    pregrasp_clearance: float = 0.02  # pre-grasp opening = min(width + clearance, the gripper's opening)
+    # the opening the hand is checked at: min(width + clearance, full opening), or fully open (None; the
+    # clearing oracle checks its grasps so, as the protocol executes them). Training labels: width + 2 cm
+    # (a model trained on fully open labels was worse: 19.0 vs 15.9 deg test error, 82 vs 94% success)
+    pregrasp_clearance: float | None = 0.02
     # the open hand keeps this far from everything (robust to a few mm of error)
     collision_margin: float = 0.004
     # the way in is checked too: the hand from this far back along the approach
@@ -129,7 +133,7 @@ def label_grasps(
         ):
             if kept >= cfg.pairs_per_object:
                 break
-            pre = min(w + cfg.pregrasp_clearance, gripper.max_width)
+            pre = float(gripper.pregrasp_opening(w, cfg.pregrasp_clearance))
             free = False
             for th in (np.arange(cfg.num_approaches) + rng.random()) * np.pi / cfg.num_approaches:
                 a = np.cos(th) * side[i] + np.sin(th) * down[i]

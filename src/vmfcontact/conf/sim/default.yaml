@@ -41,7 +41,7 @@ labels:
   friction_angle: 0.39269908169872414  # pi/8
   min_width: 0.002
   max_width: null          # m: widest pair kept; null: the gripper's opening (conf/gripper)
-  pregrasp_clearance: 0.02
+  pregrasp_clearance: 0.02  # m: the hand is checked opened to width + this (null: fully; the oracle's, as clearing opens it)
   collision_margin: 0.004   # m: the open hand keeps this far from everything
   approach_clearance: 0.05  # m: the way in (from this far back along the approach) is checked too
   gt_points: 20000
