@@ -19,6 +19,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from vmfcontact.clear import stale_reason
 from vmfcontact.metrics import wilson_interval
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -26,23 +27,28 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def run(out: Path, policy: str, objects: str, layout: str, args: argparse.Namespace) -> dict:
     path = out / f"clear_{policy}_{objects}_{layout}.json"
-    if not path.exists():
-        how = [f"ckpt={args.ckpt}"] if policy == "model" else [f"policy={policy}"]
-        if args.gripper:  # the scripted policies' hand; for the model a check against its checkpoint's
-            how.append(f"gripper={args.gripper}")
-        cmd = [
-            sys.executable,
-            "-m",
-            "vmfcontact.clear",
-            *how,
-            f"objects={objects}",
-            f"layout={layout}",
-            f"rounds={args.rounds}",
-            f"seed={args.seed}",
-            f"out={path}",
-            "progress=false",
-            *args.extra,
-        ]
+    how = [f"ckpt={args.ckpt}"] if policy == "model" else [f"policy={policy}"]
+    if args.gripper:  # the scripted policies' hand; for the model a check against its checkpoint's
+        how.append(f"gripper={args.gripper}")
+    overrides = [
+        *how,
+        f"objects={objects}",
+        f"layout={layout}",
+        f"rounds={args.rounds}",
+        f"seed={args.seed}",
+        f"out={path}",
+        "progress=false",
+        *args.extra,
+    ]
+    if path.exists():  # reused only when it is what the command would run now
+        why = stale_reason(json.loads(path.read_text()), overrides)
+        if why:
+            raise SystemExit(
+                f"[clearing] {path} was run with {why}: move it away or choose another --out (nothing "
+                "was changed)"
+            )
+    else:
+        cmd = [sys.executable, "-m", "vmfcontact.clear", *overrides]
         print("[clearing] " + " ".join(cmd[1:]), flush=True)
         subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
     return json.loads(path.read_text())

@@ -34,6 +34,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from vmfcontact.clear import stale_reason
 from vmfcontact.metrics import wilson_interval
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -83,22 +84,24 @@ def clear(out: Path, name: str, objects: str, args: argparse.Namespace, policy: 
     """One clearing run (skipped when its JSON exists), with the clear CLI's default camera: that of the
     table2 training data (experiment=table2 has experiment=cpu's data, conf/sim/default.yaml)."""
     path = out / f"clear_{name.replace(' + ', '_').replace(', ', '_').replace(' ', '_')}_{objects}.json"
-    if not path.exists():
-        cmd = [
-            sys.executable,
-            "-m",
-            "vmfcontact.clear",
-            *policy,
-            f"objects={objects}",
-            f"layout={args.layout}",
-            f"rounds={args.rounds}",
-            f"objects_per_round={args.objects_per_round}",
-            f"seed={args.seed}",
-            f"top_k={args.top_k}",
-            f"min_score={args.min_score}",
-            f"out={path}",
-            "progress=false",
-        ]
+    overrides = [
+        *policy,
+        f"objects={objects}",
+        f"layout={args.layout}",
+        f"rounds={args.rounds}",
+        f"objects_per_round={args.objects_per_round}",
+        f"seed={args.seed}",
+        f"top_k={args.top_k}",
+        f"min_score={args.min_score}",
+        f"out={path}",
+        "progress=false",
+    ]
+    if path.exists():  # reused only when it is what the command would run now
+        why = stale_reason(json.loads(path.read_text()), overrides)
+        if why:
+            raise SystemExit(f"[table2] {path} was run with {why}: move it away or choose another --out")
+    else:
+        cmd = [sys.executable, "-m", "vmfcontact.clear", *overrides]
         print("[table2] " + " ".join(cmd[1:]), flush=True)
         subprocess.run(cmd, check=True, cwd=ROOT)
     return json.loads(path.read_text())

@@ -375,3 +375,42 @@ def test_a_collision_names_what_the_hand_hit(everyday):
         assert attempt_grasp(scene, g, cfg).hit == ()
     finally:
         scene.close()
+
+
+def _stored(pregrasp_clearance, **options) -> dict:
+    """A clear result as the JSON records it (its protocol and options; the counts of a small run)."""
+    protocol = {"max_consecutive_failures": 2, "lift": 0.1, "approach_clearance": 0.05, "max_attempts": 50}
+    return {
+        "policy": "oracle", "objects": "everyday", "layout": "pile", "attempts": 10, "successes": 9,
+        "placed": 10, "cleared": 9, "outcomes": {"held": 9, "dropped": 1, "collision": 0},
+        "config": {**protocol, "pregrasp_clearance": pregrasp_clearance}, "options": options,
+    }  # fmt: skip
+
+
+def test_a_stored_run_is_reused_only_when_it_is_what_the_command_runs_now(tmp_path):
+    from vmfcontact.clear import stale_reason
+
+    now = ["policy=oracle", "objects=everyday"]
+    assert stale_reason(_stored(None, collision_margin=0.004), now) is None  # today's protocol
+    why = stale_reason(_stored(0.02), now)
+    assert "protocol.pregrasp_clearance=0.02" in why and "None" in why
+    assert stale_reason(_stored(0.02), [*now, "protocol.pregrasp_clearance=0.02"]) is None
+    assert "collision_margin=0.004" in stale_reason(
+        _stored(None, collision_margin=0.004), [*now, "collision_margin=0.006"]
+    )
+    older = _stored(None)
+    del older["config"]["pregrasp_clearance"]
+    assert "before the option" in stale_reason(older, now)
+
+    # the benchmark: a stale file stops it with the reason and stays as it was; a current one is reused
+    path = tmp_path / "clear_oracle_everyday_pile.json"
+    path.write_text(json.dumps(_stored(0.02)))
+    before = path.read_bytes()
+    cmd = [sys.executable, "benchmarks/clearing.py", "--settings", "everyday:pile", "--policies", "oracle"]
+    r = subprocess.run([*cmd, "--out", str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode != 0 and "protocol.pregrasp_clearance=0.02" in r.stderr
+    assert path.read_bytes() == before and not (tmp_path / "table.md").exists()
+    path.write_text(json.dumps(_stored(None)))
+    r = subprocess.run([*cmd, "--out", str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert "| everyday | pile | oracle | 90.0 (60-98) |" in (tmp_path / "table.md").read_text()  # no new run

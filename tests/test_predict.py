@@ -402,11 +402,7 @@ def test_collision_check_keeps_only_grasps_whose_swept_hand_is_free(predictor, s
     np.testing.assert_array_equal(free.scores, every.scores[k])
     np.testing.assert_array_equal(free.baselines, every.baselines[k])
     np.testing.assert_allclose(np.einsum("ij,ij->i", free.approaches, free.baselines), 0.0, atol=1e-6)
-    # from above or the side, as every bin of the grasp's own baseline; where |b_z| > 0.999 every
-    # perpendicular is near-horizontal and the bins' frame is fixed in x (grasp.approach_frame): within 3 deg
-    for g in (free, every):
-        vertical = np.abs(g.baselines[:, 2]) > 0.999
-        assert (g.approaches[~vertical, 2] <= 1e-5).all() and (g.approaches[vertical, 2] <= 0.05).all()
+    assert (free.approaches[:, 2] <= 1e-6).all()  # from above or the side, as every bin
 
 
 def test_the_model_sees_only_points_above_the_table(predictor, scene):

@@ -16,6 +16,7 @@ in :mod:`vmfcontact.sim.clearing`; the policies (model, oracle, random) are here
 from __future__ import annotations
 
 import warnings
+from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
@@ -33,9 +34,17 @@ from vmfcontact.sim.labels import LabelConfig, label_grasps
 if TYPE_CHECKING:
     from vmfcontact.predict import GraspPredictor
 
-__all__ = ["run", "main", "POLICIES", "ModelPolicy", "OraclePolicy", "RandomPolicy", "make_policy"]
+__all__ = [
+    "run", "main", "POLICIES", "OPTIONS_RECORDED", "ModelPolicy", "OraclePolicy", "RandomPolicy",
+    "make_policy", "oracle_labels", "stale_reason",
+]  # fmt: skip
 
 POLICIES = ("model", "oracle", "random")
+# the clear options a result records beside its protocol (``options`` in the JSON)
+OPTIONS_RECORDED = (
+    "sort", "top_k", "pool", "min_score", "collision_check", "collision_margin",
+    "collision_pregrasp_clearance", "stage_density",
+)  # fmt: skip
 
 
 class ModelPolicy:
@@ -244,12 +253,35 @@ def run(cfg: dict[str, Any]) -> dict[str, Any]:
     res["ckpt"] = cfg.get("ckpt") if cfg["policy"] == "model" else None
     res["sort"] = cfg["sort"] if cfg["policy"] == "model" else None
     res["gripper"] = gripper.name
+    res["options"] = {k: cfg.get(k) for k in OPTIONS_RECORDED}
     if cfg.get("frames") and frames:
         res["frames"] = save_frames(frames, cfg["frames"])
     if cfg.get("out"):
         atomic_write_json(cfg["out"], res, indent=2)
     print(table([res]))
     return res
+
+
+def stale_reason(result: Mapping[str, Any], overrides: Sequence[str]) -> str | None:
+    """Why a stored clear result (its JSON) is not what ``python -m vmfcontact.clear <overrides>`` runs now:
+    the first ``protocol.<key>`` it records differently (or not at all: it predates the option), or the first
+    of :data:`OPTIONS_RECORDED` it records differently; None when they agree. Benchmarks that resume from
+    stored runs reuse only those that agree."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):
+        cfg = OmegaConf.to_container(compose("clear", overrides=list(overrides)), resolve=True)
+    stored = result.get("config") or {}
+    for key, value in cfg["protocol"].items():
+        if key not in stored:
+            return f"no protocol.{key} recorded (a run from before the option)"
+        if stored[key] != value:
+            return f"protocol.{key}={stored[key]!r}, where the run would now use {value!r}"
+    for key, value in (result.get("options") or {}).items():
+        if key in cfg and cfg[key] != value:
+            return f"{key}={value!r}, where the run would now use {cfg[key]!r}"
+    return None
 
 
 def _pct(k: int, n: int) -> str:

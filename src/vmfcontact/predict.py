@@ -54,7 +54,6 @@ from vmfcontact.grasp import (
     RANKING_ALIASES,
     RANKINGS,
     Grasps,
-    approach_bins,
     contact_grasp_to_pose,
     match_to_ground_truth,
     ranking,
@@ -80,15 +79,6 @@ def _as_cloud(x: Any, name: str) -> np.ndarray:
             "drop them first (invalid depth pixels)"
         )
     return a.astype(np.float64)
-
-
-def _grasp_bins(out: Any) -> torch.Tensor:
-    """The approach bins ``(N', T, 3)`` of the first cloud's grasps, built on each grasp's own baseline
-    (``out.direction``, the posterior mean where there is one). The model scores bins built on its
-    likelihood mean (``out.approach_bins``); the same bin index on the grasp's baseline keeps every approach
-    perpendicular to the baseline and pointing down or sideways, which the likelihood mean's bins,
-    orthogonalised against a posterior direction that differs from it, do not (near-vertical baselines)."""
-    return approach_bins(out.direction[0], out.approach_scores.shape[-1])
 
 
 class GraspPredictor:
@@ -254,7 +244,7 @@ class GraspPredictor:
         """For each contact, the first of its best approach bins whose swept hand is free of the cloud."""
         k = max(1, min(self.approach_candidates, out.approach_scores.shape[-1]))
         order = out.approach_scores[0].argsort(-1, descending=True)[:, :k]  # (G, k)
-        bins = torch.gather(_grasp_bins(out), 1, order[..., None].expand(-1, -1, 3))  # (G, k, 3)
+        bins = torch.gather(out.approach_bins[0], 1, order[..., None].expand(-1, -1, 3))  # (G, k, 3)
         g = len(grasps)
         c = torch.as_tensor(grasps.contacts, dtype=torch.float64)[:, None].expand(g, k, 3)
         b = torch.as_tensor(grasps.baselines, dtype=torch.float64)[:, None].expand(g, k, 3)
@@ -281,9 +271,7 @@ class GraspPredictor:
     def _to_grasps(self, out: Any, center: np.ndarray, pick: np.ndarray) -> Grasps:
         c = torch.as_tensor(center, dtype=out.contacts.dtype, device=out.contacts.device)
         contacts = out.contacts[0] + c
-        baseline, width = out.direction[0], out.width[0]
-        best = out.approach_scores[0].argmax(-1)
-        approach = _grasp_bins(out)[torch.arange(len(best), device=best.device), best]  # (N', 3)
+        baseline, approach, width = out.direction[0], out.approach[0], out.width[0]
         poses = contact_grasp_to_pose(contacts, baseline, approach, width, self.gripper.depth)
         nan = torch.full_like(width, float("nan"))
         as_np = lambda t: t.detach().cpu().double().numpy()  # noqa: E731
