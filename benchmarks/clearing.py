@@ -7,19 +7,17 @@
 Every run is ``python -m vmfcontact.clear`` with its defaults (640x480 noisy view, collision check on,
 grasp drawn among the 10 best by score) and ``rounds`` x 5 objects, seed 0: round r is the same scene for
 every policy. Each run writes ``<out>/clear_<policy>_<objects>_<layout>.json`` and is skipped when that
-file exists (the script resumes); the table (success and clearing rates with 95% Wilson intervals) goes
+file exists and was run with the same protocol and options (the script resumes; one that was not stops it,
+naming the difference); the table (success and clearing rates with 95% Wilson intervals) goes
 to ``<out>/table.md``.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import subprocess
-import sys
 from pathlib import Path
 
-from vmfcontact.clear import stale_reason
+from vmfcontact.clear import stored_or_run
 from vmfcontact.metrics import wilson_interval
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,18 +38,7 @@ def run(out: Path, policy: str, objects: str, layout: str, args: argparse.Namesp
         "progress=false",
         *args.extra,
     ]
-    if path.exists():  # reused only when it is what the command would run now
-        why = stale_reason(json.loads(path.read_text()), overrides)
-        if why:
-            raise SystemExit(
-                f"[clearing] {path} was run with {why}: move it away or choose another --out (nothing "
-                "was changed)"
-            )
-    else:
-        cmd = [sys.executable, "-m", "vmfcontact.clear", *overrides]
-        print("[clearing] " + " ".join(cmd[1:]), flush=True)
-        subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
-    return json.loads(path.read_text())
+    return stored_or_run(path, overrides, "clearing", cwd=ROOT)  # a stored run only when it is current
 
 
 def rate(k: int, n: int) -> str:

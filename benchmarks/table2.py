@@ -23,7 +23,8 @@ The two models are trained by ``train.py experiment=table2 recon=false|true`` in
 unless their ``metrics.json`` exists (an interrupted training resumes from its last checkpoint); the stage-2
 densities go to ``<runs>/recon_<r>/checkpoints/stage2q.ckpt`` unless it exists; every clearing run writes
 ``<out>/clear_<condition>_<set>.json`` and is skipped when that file exists, so the script resumes where it
-stopped. The table goes to ``<out>/table.md`` and ``<out>/table.json``.
+stopped (a stored run of another protocol or options stops it instead,
+naming the difference). The table goes to ``<out>/table.md`` and ``<out>/table.json``.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from vmfcontact.clear import stale_reason
+from vmfcontact.clear import stored_or_run
 from vmfcontact.metrics import wilson_interval
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -81,8 +82,8 @@ def fit_stage2(ckpt: Path) -> Path:
 
 
 def clear(out: Path, name: str, objects: str, args: argparse.Namespace, policy: list[str]) -> dict:
-    """One clearing run (skipped when its JSON exists), with the clear CLI's default camera: that of the
-    table2 training data (experiment=table2 has experiment=cpu's data, conf/sim/default.yaml)."""
+    """One clearing run (its stored JSON when that is current), with the clear CLI's default camera: that of
+    the table2 training data (experiment=table2 has experiment=cpu's data, conf/sim/default.yaml)."""
     path = out / f"clear_{name.replace(' + ', '_').replace(', ', '_').replace(' ', '_')}_{objects}.json"
     overrides = [
         *policy,
@@ -96,15 +97,7 @@ def clear(out: Path, name: str, objects: str, args: argparse.Namespace, policy: 
         f"out={path}",
         "progress=false",
     ]
-    if path.exists():  # reused only when it is what the command would run now
-        why = stale_reason(json.loads(path.read_text()), overrides)
-        if why:
-            raise SystemExit(f"[table2] {path} was run with {why}: move it away or choose another --out")
-    else:
-        cmd = [sys.executable, "-m", "vmfcontact.clear", *overrides]
-        print("[table2] " + " ".join(cmd[1:]), flush=True)
-        subprocess.run(cmd, check=True, cwd=ROOT)
-    return json.loads(path.read_text())
+    return stored_or_run(path, overrides, "table2", cwd=ROOT)  # a stored run only when it is current
 
 
 def _pct(r: dict, key: str) -> str:

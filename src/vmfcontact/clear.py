@@ -15,6 +15,7 @@ in :mod:`vmfcontact.sim.clearing`; the policies (model, oracle, random) are here
 
 from __future__ import annotations
 
+import os
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
@@ -36,7 +37,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "run", "main", "POLICIES", "OPTIONS_RECORDED", "ModelPolicy", "OraclePolicy", "RandomPolicy",
-    "make_policy", "oracle_labels", "stale_reason",
+    "make_policy", "oracle_labels", "stale_reason", "stored_or_run",
 ]  # fmt: skip
 
 POLICIES = ("model", "oracle", "random")
@@ -282,6 +283,36 @@ def stale_reason(result: Mapping[str, Any], overrides: Sequence[str]) -> str | N
         if key in cfg and cfg[key] != value:
             return f"{key}={value!r}, where the run would now use {cfg[key]!r}"
     return None
+
+
+def stored_or_run(
+    path: str | os.PathLike,
+    overrides: Sequence[str],
+    tag: str = "clear",
+    cwd: str | os.PathLike | None = None,
+) -> dict[str, Any]:
+    """The clear result at ``path`` (``out=path`` is among ``overrides``): the stored JSON when it is what
+    ``python -m vmfcontact.clear <overrides>`` runs now, else that command run in a subprocess (from
+    ``cwd``; its stdout dropped). A stored result it does not match (:func:`stale_reason`) stops the caller
+    with ``SystemExit`` naming the difference, and stays as it was."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    path = Path(path)
+    if path.exists():
+        why = stale_reason(json.loads(path.read_text()), overrides)
+        if why:
+            raise SystemExit(
+                f"[{tag}] {path} was run with {why}: move it away or choose another --out (nothing was "
+                "changed)"
+            )
+    else:
+        cmd = [sys.executable, "-m", "vmfcontact.clear", *overrides]
+        print(f"[{tag}] " + " ".join(cmd[1:]), flush=True)
+        subprocess.run(cmd, check=True, cwd=cwd, stdout=subprocess.DEVNULL)
+    return json.loads(path.read_text())
 
 
 def _pct(k: int, n: int) -> str:

@@ -157,7 +157,7 @@ class Gripper:
 
     def pregrasp_opening(self, widths: Any, clearance: float | None = None) -> np.ndarray:
         """The opening (m) the hand takes on its way in to grasps of ``widths`` m (any shape): the full
-        ``max_width`` when ``clearance`` is None (the VGN protocol, and the default of labels and clearing),
+        ``max_width`` when ``clearance`` is None (the VGN protocol and the clearing default),
         else ``widths + clearance``, at most ``max_width``. Same shape as ``widths``, float64."""
         w = np.asarray(widths, dtype=np.float64)
         if clearance is None:

@@ -51,8 +51,8 @@ class LabelConfig:
     max_width: float | None = None  # widest pair kept; None: the gripper's opening (never wider)
     # the opening the hand is checked at: min(width + clearance, full opening), or fully open (None; the
     # clearing oracle checks its grasps so, as the protocol executes them). Training labels: width + 2 cm;
-    # experiment=cpu trained on fully open labels cleared as well but erred 1-1.5 deg more on the same test
-    # labels, and its uncertainty flagged household objects less (results/cpu/README.md, "Stop 36")
+    # experiment=cpu trained on fully open labels succeeded less on household piles (54.5 vs 71.8%), erred
+    # 1-1.5 deg more on the same test labels and flagged household objects less (results/cpu/README.md)
     pregrasp_clearance: float | None = 0.02
     # the open hand keeps this far from everything (robust to a few mm of error)
     collision_margin: float = 0.004
