@@ -15,6 +15,12 @@ the approach, closes, lifts; the scene is rebuilt for every trial). Success = th
 Rows: matching radius x normal consistency (the largest angle between the matched baseline and the
 candidate's inward normal; "off" is the paper), plus the ground-truth grasps at their own contacts.
 "positives" is the fraction of candidates matched (the score head's positive rate).
+
+``--check`` executes only the targets whose swept hand is free of the observed cloud, as the clear CLI's
+model policy filters its grasps (``GraspPredictor``'s collision check: the hand opened to width + 2 cm,
+boxes grown by 4 mm, swept 5 cm back along the approach): the ceiling of a perfect learner behind the same
+filter. The clearing protocol opens the hand fully, so without it ground-truth labels (checked at width +
+2 cm) can collide on the way in.
 """
 
 from __future__ import annotations
@@ -29,7 +35,8 @@ from omegaconf import OmegaConf
 
 from vmfcontact import CONF_DIR
 from vmfcontact.data.targets import match_grasps
-from vmfcontact.grasp import Grasps
+from vmfcontact.geometry.collision import swept_hand_collisions
+from vmfcontact.grasp import Grasps, contact_grasp_to_pose
 from vmfcontact.gripper import load_gripper
 from vmfcontact.metrics import wilson_interval
 from vmfcontact.ops import farthest_point_sample
@@ -49,6 +56,15 @@ def candidates(
     pick = rng.choice(above, num_points, replace=len(above) < num_points)
     xyz = torch.as_tensor(scene.points[pick], dtype=torch.float32)[None]
     return pick[farthest_point_sample(xyz, contacts)[0].numpy()]
+
+
+def free_of_cloud(points: np.ndarray, c, b, a, w, gripper) -> np.ndarray:
+    """``(G,)`` bool: whether each target's hand (contacts ``c``, baselines ``b``, approaches ``a``, each
+    ``(G, 3)``; widths ``w`` ``(G,)`` m) passes the predictor's swept-hand check against ``points``."""
+    as_t = lambda x: torch.as_tensor(np.asarray(x), dtype=torch.float64)  # noqa: E731
+    poses = contact_grasp_to_pose(as_t(c), as_t(b), as_t(a), as_t(w), gripper.depth).numpy()
+    opening = gripper.pregrasp_opening(w, 0.02)
+    return ~swept_hand_collisions(points, poses, opening, clearance=0.05, margin=0.004, hand=gripper)
 
 
 def trial(data, objects, cfg: ClearingConfig, c, b, a, w) -> str:
@@ -76,6 +92,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--gripper", default="franka", help="conf/gripper option: labels and execution")
     ap.add_argument("--noise", default="dex", choices=["dex", "none"], help="depth noise of the views")
+    ap.add_argument("--check", action="store_true", help="execute only targets the swept-hand check passes")
     ap.add_argument(
         "--options", default="all", help="'all' or e.g. '0.005:none,0.01:45' (radius m : angle deg)"
     )
@@ -118,6 +135,9 @@ def main() -> None:
             t = match_grasps(c, *gt, mask, radius=opt[0], inward=inward, max_angle_deg=opt[1])
             m = np.flatnonzero(t.matched[0].numpy())
             rows[opt]["positives"] += len(m) / args.contacts
+            if args.check and len(m):
+                tb, ta, tw = (x[0, m].numpy() for x in (t.baseline, t.approach, t.width))
+                m = m[free_of_cloud(data.points, c[0, m].numpy(), tb, ta, tw, gripper)]
             for j in rng.permutation(m)[: args.trials]:
                 rows[opt][
                     trial(
@@ -130,7 +150,15 @@ def main() -> None:
                         float(t.width[0, j]),
                     )
                 ] += 1
-        for j in rng.permutation(len(data.grasp_widths))[: args.trials]:
+        every = np.arange(len(data.grasp_widths))
+        if args.check:
+            every = every[
+                free_of_cloud(
+                    data.points, data.grasp_contacts, data.grasp_baselines, data.grasp_approaches,
+                    data.grasp_widths, gripper,
+                )
+            ]  # fmt: skip
+        for j in rng.permutation(every)[: args.trials]:
             truth[
                 trial(
                     data,
@@ -149,7 +177,7 @@ def main() -> None:
         f"x 5 objects, {args.noise} "
         "depth noise, "
         f"{args.contacts} candidates from {args.num_points} points above {100 * args.min_height:.0f} cm; 95% "
-        "Wilson intervals)\n"
+        "Wilson intervals" + ("; targets the swept-hand check passes" if args.check else "") + ")\n"
     )
     print("| matching | positives % | trials | success % | dropped / collision |")
     print("|---|---|---|---|---|")

@@ -102,7 +102,7 @@ class GraspPredictor:
         pregrasp_clearance: the hand's opening in the collision test
             (:meth:`vmfcontact.gripper.Gripper.pregrasp_opening`): the grasp's width plus this (m; the
             training labels' check), or the full opening (None). The clearing protocol opens the hand fully;
-            checking it so anyway cost success there (87.8% vs 93.5% on everyday piles: fewer grasps pass a
+            checking it so anyway cost success there (85.9% vs 94.1% on everyday piles: fewer grasps pass a
             full-width check of a noisy cloud, and what passes is worse).
     """
 
