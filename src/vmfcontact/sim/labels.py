@@ -51,8 +51,9 @@ class LabelConfig:
     max_width: float | None = None  # widest pair kept; None: the gripper's opening (never wider)
     # the opening the hand is checked at: min(width + clearance, full opening), or fully open (None; the
     # clearing oracle checks its grasps so, as the protocol executes them). Training labels: width + 2 cm;
-    # experiment=cpu trained on fully open labels succeeded less on household piles (54.5 vs 71.8%), erred
-    # 1-1.5 deg more on the same test labels and flagged household objects less (results/cpu/README.md)
+    # experiment=cpu trained on fully open labels (two seeds) succeeded less on household piles (59.4 vs
+    # 69.2%), erred ~1 deg more on the same test labels and flagged household objects less (0.37-0.41 vs
+    # 0.62-0.68 AUROC; results/cpu/README.md, "Stop 36")
     pregrasp_clearance: float | None = 0.02
     # the open hand keeps this far from everything (robust to a few mm of error)
     collision_margin: float = 0.004
