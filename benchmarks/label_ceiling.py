@@ -26,6 +26,7 @@ filter. The clearing protocol opens the hand fully, so without it ground-truth l
 from __future__ import annotations
 
 import argparse
+import inspect
 import time
 from pathlib import Path
 
@@ -40,6 +41,7 @@ from vmfcontact.grasp import Grasps, contact_grasp_to_pose
 from vmfcontact.gripper import load_gripper
 from vmfcontact.metrics import wilson_interval
 from vmfcontact.ops import farthest_point_sample
+from vmfcontact.predict import GraspPredictor
 from vmfcontact.sim.clearing import ClearingConfig, attempt_grasp
 from vmfcontact.sim.objects import load_object_set
 from vmfcontact.sim.pipeline import GenConfig, generate_scene, restore_scene
@@ -61,10 +63,14 @@ def candidates(
 def free_of_cloud(points: np.ndarray, c, b, a, w, gripper) -> np.ndarray:
     """``(G,)`` bool: whether each target's hand (contacts ``c``, baselines ``b``, approaches ``a``, each
     ``(G, 3)``; widths ``w`` ``(G,)`` m) passes the predictor's swept-hand check against ``points``."""
+    clear = OmegaConf.load(Path(CONF_DIR, "clear.yaml"))  # the clear CLI's check: its margin and opening
     as_t = lambda x: torch.as_tensor(np.asarray(x), dtype=torch.float64)  # noqa: E731
     poses = contact_grasp_to_pose(as_t(c), as_t(b), as_t(a), as_t(w), gripper.depth).numpy()
-    opening = gripper.pregrasp_opening(w, 0.02)
-    return ~swept_hand_collisions(points, poses, opening, clearance=0.05, margin=0.004, hand=gripper)
+    opening = gripper.pregrasp_opening(w, clear.collision_pregrasp_clearance)
+    sweep = inspect.signature(GraspPredictor).parameters["clearance"].default  # the predictor's way in
+    return ~swept_hand_collisions(
+        points, poses, opening, clearance=sweep, margin=float(clear.collision_margin), hand=gripper
+    )
 
 
 def trial(data, objects, cfg: ClearingConfig, c, b, a, w) -> str:
