@@ -195,6 +195,60 @@ def test_bad_urdf_numbers_reject_the_object_and_empty_views_are_invalid(tmp_path
     assert validate_dir(tmp_path / "v") == 1
 
 
+def test_a_folder_of_scenes_made_another_way_is_refused_and_kept(tmp_path, smoke_data):
+    """generate and the training data module resume a folder only with the objects and settings its scenes
+    were made with; otherwise they stop naming the first difference, and every file stays as it was."""
+    import json
+    import shutil
+
+    from omegaconf import OmegaConf
+
+    from vmfcontact import CONF_DIR
+    from vmfcontact.data.datamodule import ensure_dataset
+    from vmfcontact.generate import GenerateError, run
+
+    d = tmp_path / "everyday"
+    shutil.copytree(smoke_data["id"], d)
+    before = {f.name: f.read_bytes() for f in d.iterdir()}
+    manifest = json.loads((d / "dataset.json").read_text())
+    n = manifest["num_scenes"]
+    base = {
+        "objects": manifest["objects"], "out_dir": str(d), "num_scenes": n, "start_index": 0,
+        "seed": manifest["seed"], "workers": 1, "validate": None, "compress": False, "progress": False,
+        "sim": manifest["sim"], "gripper": manifest["gripper"],
+    }  # fmt: skip
+    margin = manifest["sim"]["labels"]["collision_margin"]
+    sim = {**manifest["sim"], "labels": {**manifest["sim"]["labels"], "collision_margin": margin / 2}}
+    blobs = OmegaConf.to_container(OmegaConf.load(Path(CONF_DIR, "objects", "blobs.yaml")), resolve=True)
+    cases = [
+        ({"sim": sim}, f"sim.labels.collision_margin={margin!r} \\(now {margin / 2!r}\\)"),
+        ({"objects": blobs, "num_scenes": n + 1}, "objects.name='everyday' \\(now 'blobs'\\)"),
+    ]
+    for change, needle in cases:
+        with pytest.raises(
+            GenerateError, match=f"{d} holds scenes made with {needle}: choose another out_dir"
+        ):
+            run({**base, **change})
+        args = {
+            "sim": change.get("sim", manifest["sim"]),
+            "objects": change.get("objects", manifest["objects"]),
+        }
+        with pytest.raises(ValueError, match=f"{needle}, unlike data.generate"):
+            ensure_dataset(d, n, args["objects"], manifest["seed"], args["sim"])
+        assert {f.name: f.read_bytes() for f in d.iterdir()} == before  # nothing written, nothing lost
+    # the settings it was made with resume it: every scene is skipped, none is made again
+    summary = run(base)
+    assert (summary["generated"], summary["skipped_valid"]) == (0, n)
+    assert {f.name: f.read_bytes() for f in d.glob("scene_*.npz")} == {
+        k: v for k, v in before.items() if k.startswith("scene_")
+    }
+    # a dataset.json from before an option existed compares that option at its default
+    old = json.loads((d / "dataset.json").read_text())
+    del old["sim"]["labels"]["collision_margin"]
+    (d / "dataset.json").write_text(json.dumps(old))
+    assert ensure_dataset(d, n, manifest["objects"], manifest["seed"], manifest["sim"]) == d
+
+
 # ------------------------------------------------------------------------------------------- table/clear
 def test_table_and_clear_refuse_bad_outputs_in_one_line(tmp_path):
     afile = tmp_path / "afile"

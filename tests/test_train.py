@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -152,6 +153,40 @@ def test_nan_batches_are_caught_with_a_clear_message(smoke_data, tmp_path):
         model.heads.width[-1].bias.fill_(float("nan"))  # a head that has diverged
     with pytest.raises(FloatingPointError, match="non-finite training loss.*width"):
         module.training_step(batch, 0)
+
+
+def test_a_view_of_an_empty_table_batches_and_trains_beside_others(smoke_data, tmp_path):
+    """A pile whose objects all rolled out of the workspace (2 of 960 views of 480 household piles): the view
+    batches with others, none of its contacts gets a reconstruction patch, and a training step with the
+    reconstruction head is finite."""
+    from vmfcontact.data.datamodule import SceneDataset, collate_scenes, scene_files
+    from vmfcontact.data.scene import load_scene, save_scene
+    from vmfcontact.data.targets import surface_patches
+    from vmfcontact.lit import VmfContactModule
+
+    src = scene_files(smoke_data["id"])[:2]
+    d = load_scene(src[0])
+    d.point_object_ids = np.full_like(d.point_object_ids, -1)
+    for key in ("gt_points", "gt_normals", "gt_object_ids", "object_poses"):
+        setattr(d, key, getattr(d, key)[:0])
+    for key in ("contacts", "baselines", "approaches", "widths", "scores", "object_ids"):
+        setattr(d, f"grasp_{key}", getattr(d, f"grasp_{key}")[:0])
+    d.meta["object_names"] = []
+    save_scene(tmp_path / "scene_000000_v00.npz", d)
+    assert len(load_scene(tmp_path / "scene_000000_v00.npz").gt_points) == 0  # a valid file
+
+    ds = SceneDataset([tmp_path / "scene_000000_v00.npz", src[1]], num_points=2048, num_gt_points=1024)
+    batch = collate_scenes([ds[0], ds[1]])
+    assert batch["gt_points"].shape == (2, 1024, 3)
+    _, mask = surface_patches(batch["points"][:, :256], batch["gt_points"])
+    assert not mask[0].any() and mask[1].any()
+    cfg = compose_cfg(
+        ["experiment=smoke", "encoder=pointnext", "loss=bayes", "recon=true", *data_overrides(smoke_data)],
+        tmp_path,
+    )
+    model, objective = build_model(cfg)
+    loss = VmfContactModule(model, objective).training_step(batch, 0)
+    assert torch.isfinite(loss)
 
 
 def _fixed_batches(smoke_data):

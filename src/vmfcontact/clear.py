@@ -37,7 +37,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "run", "main", "POLICIES", "OPTIONS_RECORDED", "ModelPolicy", "OraclePolicy", "RandomPolicy",
-    "make_policy", "oracle_labels", "stale_reason", "stored_or_run",
+    "make_policy", "oracle_labels", "stale_reason", "stored_or_run", "compose_config", "prepare",
 ]  # fmt: skip
 
 POLICIES = ("model", "oracle", "random")
@@ -207,9 +207,19 @@ def make_policy(cfg: dict[str, Any]):
     )
 
 
-def run(cfg: dict[str, Any]) -> dict[str, Any]:
-    """Run the rounds a (resolved) clear config describes; returns the result written to ``cfg["out"]``."""
-    from vmfcontact.sim.clearing import ClearingConfig, run_clearing, save_frames
+def compose_config(overrides: Sequence[str]) -> dict[str, Any]:
+    """``conf/clear.yaml`` with ``overrides`` (as on the command line), resolved to plain containers."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):
+        return OmegaConf.to_container(compose("clear", overrides=list(overrides)), resolve=True)
+
+
+def prepare(cfg: dict[str, Any]) -> tuple[Any, Any, Any]:
+    """What a (resolved) clear config runs, its options checked: ``(policy, objects, protocol)``, the
+    :class:`~vmfcontact.sim.clearing.ClearingConfig` with the policy's hand."""
+    from vmfcontact.sim.clearing import ClearingConfig
     from vmfcontact.sim.objects import load_object_set
     from vmfcontact.sim.pipeline import GenConfig
 
@@ -233,8 +243,15 @@ def run(cfg: dict[str, Any]) -> dict[str, Any]:
     protocol = ClearingConfig(objects_per_round=int(cfg["objects_per_round"]), sim=sim, **cfg["protocol"])
     policy = make_policy(cfg)
     gripper = policy.predictor.gripper if isinstance(policy, ModelPolicy) else policy.gripper
-    protocol = replace(protocol, gripper=gripper)
-    objects = load_object_set(cfg["objects"])
+    return policy, load_object_set(cfg["objects"]), replace(protocol, gripper=gripper)
+
+
+def run(cfg: dict[str, Any]) -> dict[str, Any]:
+    """Run the rounds a (resolved) clear config describes; returns the result written to ``cfg["out"]``."""
+    from vmfcontact.sim.clearing import run_clearing, save_frames
+
+    policy, objects, protocol = prepare(cfg)
+    gripper, layout = protocol.gripper, protocol.sim.scene.layout
     record = int(cfg["frames_round"]) if cfg.get("frames") else None
     print(
         f"[vmfcontact.clear] {policy.name} on {objects.name} ({layout}): {cfg['rounds']} rounds x "
@@ -268,11 +285,7 @@ def stale_reason(result: Mapping[str, Any], overrides: Sequence[str]) -> str | N
     the first ``protocol.<key>`` it records differently (or not at all: it predates the option), or the first
     of :data:`OPTIONS_RECORDED` it records differently; None when they agree. Benchmarks that resume from
     stored runs reuse only those that agree."""
-    from hydra import compose, initialize_config_dir
-    from omegaconf import OmegaConf
-
-    with initialize_config_dir(CONF_DIR, version_base="1.3"):
-        cfg = OmegaConf.to_container(compose("clear", overrides=list(overrides)), resolve=True)
+    cfg = compose_config(overrides)
     stored = result.get("config") or {}
     for key, value in cfg["protocol"].items():
         if key not in stored:

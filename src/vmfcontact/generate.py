@@ -5,7 +5,9 @@
 
 Scene i of a dataset depends only on (seed, i), whatever the number of workers. A rerun resumes: scenes
 whose files are all present and valid are skipped, a corrupt file is reported and its scene regenerated.
-``DIR/dataset.json`` records the configuration the files were made with.
+``DIR/dataset.json`` records the configuration the files were made with; a run whose objects, simulation
+settings or gripper differ from a folder's is refused (GenerateError naming the first difference), so one
+folder never mixes scenes made two ways.
 """
 
 from __future__ import annotations
@@ -111,11 +113,45 @@ def scene_status(out_dir: Path, index: int, num_views: int, seed: int | None = N
     return "ok", ""
 
 
+def _first_difference(a: Any, b: Any, key: str) -> str | None:
+    """The first dotted key where JSON values ``a`` and ``b`` differ, as ``"key=a (now b)"``; None: equal."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b), key=lambda k: (k != "name", k)):  # a set's name first
+            why = _first_difference(a.get(k), b.get(k), f"{key}.{k}")
+            if why:
+                return why
+        return None
+    short = lambda v: r if len(r := repr(v)) <= 60 else r[:57] + "..."  # noqa: E731
+    return None if a == b else f"{key}={short(a)} (now {short(b)})"
+
+
+def manifest_difference(manifest: dict[str, Any], objects: dict[str, Any], sim: Any) -> str | None:
+    """How a dataset's ``dataset.json`` differs from the objects and simulation settings (a ``GenConfig``)
+    a run would make scenes with now, e.g. ``"sim.labels.collision_margin=0.004 (now 0.002)"``; None when
+    they agree. Keys a manifest predates take their defaults; the mesh folder's path is not compared (the
+    same set may be read from another place)."""
+    from .sim.pipeline import GenConfig
+
+    try:
+        stored = GenConfig.from_dict(manifest.get("sim") or {}).to_dict()
+    except (TypeError, ValueError) as e:
+        return f"sim settings this version cannot read ({e})"
+    plain = lambda d: json.loads(json.dumps(d))  # noqa: E731  - tuples as lists, as stored
+    why = _first_difference(plain(stored), plain(sim.to_dict()), "sim")
+    if why:
+        return why
+    if isinstance(manifest.get("objects"), dict) and isinstance(objects, dict):
+        drop = lambda d: {k: v for k, v in plain(d).items() if k not in ("path", "description")}  # noqa: E731
+        return _first_difference(drop(manifest["objects"]), drop(objects), "objects")
+    return None
+
+
 class GenerateError(ValueError):
     """An option, input or output directory the generator cannot use; the message names the key or file."""
 
 
-def _read_manifest(path: Path) -> dict[str, Any]:
+def read_manifest(path: Path) -> dict[str, Any]:
+    """A dataset's ``dataset.json``; a ``GenerateError`` naming the file when it is unreadable."""
     try:
         m = json.loads(path.read_text())
         if not isinstance(m, dict):
@@ -159,7 +195,7 @@ def validate_dir(directory: str | os.PathLike) -> int:
             bad.append(str(e))
     missing: list[str] = []
     if manifest.exists():
-        m = _read_manifest(manifest)
+        m = read_manifest(manifest)
         for i in range(m["start_index"], m["start_index"] + m["num_scenes"]):
             for v in range(m["sim"]["num_views"]):
                 if not (directory / scene_filename(i, v)).exists():
@@ -195,7 +231,7 @@ def run(cfg: dict[str, Any]) -> dict[str, Any]:
     check_writable_dir(out_dir, "out_dir", GenerateError)
     gripper = gripper_from_config(cfg.get("gripper"), "gripper")
     mpath = out_dir / "dataset.json"
-    old = _read_manifest(mpath) if mpath.exists() else None
+    old = read_manifest(mpath) if mpath.exists() else None
     if old is not None:  # labels of one gripper per folder (a dataset from before the option: Franka)
         made_for = gripper_from_config(old.get("gripper"), f"{mpath} gripper")
         if any(out_dir.glob("scene_*.npz")):
@@ -218,11 +254,17 @@ def run(cfg: dict[str, Any]) -> dict[str, Any]:
         "gripper": gripper.to_dict(),
         "rejected_meshes": objects.rejected,
     }
-    if old is not None:
-        if old.get("seed") != seed or old.get("sim") != json.loads(json.dumps(sim.to_dict())):
+    if old is not None and any(out_dir.glob("scene_*.npz")):
+        why = manifest_difference(old, cfg["objects"], sim)
+        if why:
+            raise GenerateError(
+                f"{out_dir} holds scenes made with {why}: choose another out_dir, or delete its scene files "
+                "to make them anew (nothing was changed)"
+            )
+        if old.get("seed") != seed:
             print(
-                f"warning: {mpath} was written with a different seed or sim config; existing files with "
-                "another seed are regenerated",
+                f"warning: {mpath} was written with seed {old.get('seed')}; files of another seed are "
+                "regenerated",
                 file=sys.stderr,
             )
     atomic_write_json(mpath, manifest, indent=1)

@@ -208,15 +208,14 @@ def ensure_dataset(
     (resumable). ``objects``: a set's name (``conf/objects/<name>.yaml``) or its config; ``sim``: an option of
     ``conf/sim`` (e.g. ``"small"``) or simulation settings as :func:`sim_settings` gives them (keys left out
     take the ``GenConfig`` defaults, which are ``conf/sim/default.yaml``'s); the grasps are labelled for
-    ``gripper``."""
-    d = Path(directory)
-    have = {_scene_index(p) for p in d.glob("scene_*.npz")} if d.is_dir() else set()
-    if len(have) >= num_scenes:
-        return d
+    ``gripper``. Existing scenes made with other objects or settings (their ``dataset.json``) are a
+    ``ValueError`` naming the first difference: a run never trains on data its config does not describe."""
     from vmfcontact import CONF_DIR
-    from vmfcontact.generate import run
+    from vmfcontact.generate import manifest_difference, read_manifest, run
     from vmfcontact.sim.pipeline import GenConfig
 
+    d = Path(directory)
+    have = {_scene_index(p) for p in d.glob("scene_*.npz")} if d.is_dir() else set()
     if isinstance(objects, str):
         from omegaconf import OmegaConf
 
@@ -228,6 +227,18 @@ def ensure_dataset(
         name = objects.get("name", "objects")
     if isinstance(sim, str):
         sim = sim_settings(sim)
+    manifest = d / "dataset.json"
+    if have and manifest.exists():
+        why = manifest_difference(
+            read_manifest(manifest), dict(objects), GenConfig.from_dict(dict(sim or {}))
+        )
+        if why:
+            raise ValueError(
+                f"{d} holds scenes made with {why}, unlike data.generate: choose another data_dir (or delete "
+                "its scene files to make them anew)"
+            )
+    if len(have) >= num_scenes:
+        return d
     print(f"[vmfcontact] generating {num_scenes} scenes of {name} into {d} (seed {seed})", flush=True)
     run(
         {
@@ -301,6 +312,10 @@ class SceneDataset(Dataset):
     """
 
     MIN_ABOVE = 32
+    # a view of an empty table (every object rolled out of the workspace) gets its ``num_gt_points`` surface
+    # samples this far (m) below the cloud's centre: the batch keeps one shape, and no contact's
+    # reconstruction patch (``data.targets.surface_patches``, a radius of centimetres) reaches them
+    EMPTY_SURFACE = (0.0, 0.0, -10.0)
 
     def __init__(
         self,
@@ -353,13 +368,12 @@ class SceneDataset(Dataset):
             pool = above if len(above) >= self.MIN_ABOVE else pool
         pick = rng.choice(pool, self.num_points, replace=len(pool) < self.num_points)
         pts, nrm, ids = scene.points[pick], scene.normals[pick], scene.point_object_ids[pick]
-        gt = scene.gt_points
-        gt = (
-            gt[rng.choice(len(gt), self.num_gt_points, replace=len(gt) < self.num_gt_points)]
-            if len(gt)
-            else np.zeros((0, 3), np.float32)
-        )
         center = pts.mean(0)
+        gt = scene.gt_points
+        if len(gt):
+            gt = gt[rng.choice(len(gt), self.num_gt_points, replace=len(gt) < self.num_gt_points)]
+        else:  # no object left on the table: no surface within any patch radius (all masked), same shape
+            gt = np.broadcast_to(center + np.array(self.EMPTY_SURFACE), (self.num_gt_points, 3))
         rot = _rotation_z(rng.uniform(0, 2 * math.pi)) if self.rotate else np.eye(3, dtype=np.float32)
 
         def place(x: np.ndarray) -> np.ndarray:  # positions: centre, then rotate
