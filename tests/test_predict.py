@@ -55,6 +55,22 @@ def test_grasps_are_consistent_poses_on_input_points(predictor, scene):
     assert (g.posterior_kappa > 0).all()
 
 
+def test_a_width_offset_widens_every_grasp_and_centres_the_hand_half_of_it_beyond_the_contact(
+    predictor, smoke_ckpt, scene
+):
+    wide = GraspPredictor.from_checkpoint(smoke_ckpt, width_offset=0.01)
+    a = predictor.predict(scene.points, scene.normals, seed=3)
+    b = wide.predict(scene.points, scene.normals, seed=3)
+    np.testing.assert_allclose(b.widths, np.minimum(a.widths + 0.01, FRANKA.max_width), atol=1e-6)
+    np.testing.assert_allclose(b.contacts, a.contacts, atol=1e-6)  # the same contacts, the same directions
+    np.testing.assert_allclose(b.poses[:, :3, :3], a.poses[:, :3, :3], atol=1e-6)
+    shift = b.poses[:, :3, 3] - a.poses[:, :3, 3]  # the hand's origin: half the added width along b
+    np.testing.assert_allclose(shift, (b.widths - a.widths)[:, None] / 2 * a.baselines, atol=1e-6)
+    for bad in (-0.001, float("nan"), FRANKA.max_width):
+        with pytest.raises(ValueError, match="width_offset"):
+            GraspPredictor.from_checkpoint(smoke_ckpt, width_offset=bad)
+
+
 def test_same_cloud_same_grasps_and_translation_equivariance(predictor, scene):
     a = predictor.predict(scene.points, scene.normals, seed=3)
     b = predictor.predict(scene.points, scene.normals, seed=3)

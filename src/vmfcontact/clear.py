@@ -44,7 +44,7 @@ POLICIES = ("model", "oracle", "random")
 # the clear options a result records beside its protocol (``options`` in the JSON)
 OPTIONS_RECORDED = (
     "sort", "top_k", "pool", "min_score", "collision_check", "collision_margin",
-    "collision_pregrasp_clearance", "stage_density",
+    "collision_pregrasp_clearance", "stage_density", "width_offset",
 )  # fmt: skip
 
 
@@ -192,6 +192,7 @@ def make_policy(cfg: dict[str, Any]):
         gripper=gripper,
         override_gripper=bool(cfg.get("override_gripper", False)),
         pregrasp_clearance=cfg.get("collision_pregrasp_clearance", 0.02),
+        width_offset=float(cfg.get("width_offset", 0.0)),
     )
     if not cfg.get("stage_density", True):  # the ablation: the flow's evidence alone
         if getattr(predictor.model, "stage_flow", None) is None:

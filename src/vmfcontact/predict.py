@@ -104,6 +104,9 @@ class GraspPredictor:
             training labels' check), or the full opening (None). The clearing protocol opens the hand fully;
             checking it so anyway cost success there (85.9% vs 94.1% on everyday piles: fewer grasps pass a
             full-width check of a noisy cloud, and what passes is worse).
+        width_offset: metres added to every predicted width (capped at the hand's opening) before the pose
+            is placed: the hand is centred half of it further along the baseline, beyond the contact, and
+            checked for the wider grasp. 0: the model's widths.
     """
 
     def __init__(
@@ -119,6 +122,7 @@ class GraspPredictor:
         collision_margin: float = 0.004,
         gripper: Gripper = FRANKA,
         pregrasp_clearance: float | None = 0.02,
+        width_offset: float = 0.0,
     ) -> None:
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
@@ -129,6 +133,9 @@ class GraspPredictor:
         self.gripper = gripper
         gripper.pregrasp_opening(0.0, pregrasp_clearance)  # a bad value fails here, not at the first grasp
         self.pregrasp_clearance = pregrasp_clearance
+        if not (np.isfinite(width_offset) and 0.0 <= width_offset < gripper.max_width):
+            raise ValueError(f"width_offset must be in [0, {gripper.max_width}) m, got {width_offset!r}")
+        self.width_offset = float(width_offset)
         self.config: dict[str, Any] = {}
 
     @classmethod
@@ -272,6 +279,8 @@ class GraspPredictor:
         c = torch.as_tensor(center, dtype=out.contacts.dtype, device=out.contacts.device)
         contacts = out.contacts[0] + c
         baseline, approach, width = out.direction[0], out.approach[0], out.width[0]
+        if self.width_offset:
+            width = (width + self.width_offset).clamp(max=self.gripper.max_width)
         poses = contact_grasp_to_pose(contacts, baseline, approach, width, self.gripper.depth)
         nan = torch.full_like(width, float("nan"))
         as_np = lambda t: t.detach().cpu().double().numpy()  # noqa: E731

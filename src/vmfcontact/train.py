@@ -382,6 +382,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     }
     if not trainer.is_global_zero:  # DDP: rank zero evaluates the test sets and writes the run's files
         return result
+    # written before the evaluation too: a failure there loses none of the training's record
+    atomic_write_json(out_dir / "metrics.json", result, indent=2, sort_keys=True, default=float)
+    atomic_write_text(out_dir / "config.yaml", OmegaConf.to_yaml(cfg))
     if cfg.get("run_test", True):  # the one evaluation loop: vmfcontact.evaluate (eval.json, its pictures)
         evaluated = final_evaluation(ckpt_dir / "last.ckpt", out_dir, trainer.logger)
         # the metrics this model has (validation's: no epistemic ones without a flow) and the set sizes
@@ -390,8 +393,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         for split in ("test", "ood"):
             if evaluated.get(split) is not None:
                 result[split] = {k: v for k, v in evaluated[split].items() if k in keys}
-    atomic_write_json(out_dir / "metrics.json", result, indent=2, sort_keys=True, default=float)
-    atomic_write_text(out_dir / "config.yaml", OmegaConf.to_yaml(cfg))
+        atomic_write_json(out_dir / "metrics.json", result, indent=2, sort_keys=True, default=float)
     print(summary(result, out_dir))
     if int(cfg.clearing.rounds) > 0:
         gripper = OmegaConf.to_container(cfg.gripper, resolve=True) if "gripper" in cfg else None
