@@ -398,6 +398,10 @@ def test_a_stored_run_is_reused_only_when_it_is_what_the_command_runs_now(tmp_pa
     assert "collision_margin=0.004" in stale_reason(
         _stored(None, collision_margin=0.004), [*now, "collision_margin=0.006"]
     )
+    # an option the stored run predates ran as its default (the behaviour before it): a new value is stale
+    assert "width_offset=0.0, where the run would now use 0.01" in stale_reason(
+        _stored(None), [*now, "width_offset=0.01"]
+    )
     older = _stored(None)
     del older["config"]["pregrasp_clearance"]
     assert "before the option" in stale_reason(older, now)

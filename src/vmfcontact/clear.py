@@ -284,8 +284,9 @@ def run(cfg: dict[str, Any]) -> dict[str, Any]:
 def stale_reason(result: Mapping[str, Any], overrides: Sequence[str]) -> str | None:
     """Why a stored clear result (its JSON) is not what ``python -m vmfcontact.clear <overrides>`` runs now:
     the first ``protocol.<key>`` it records differently (or not at all: it predates the option), or the first
-    of :data:`OPTIONS_RECORDED` it records differently; None when they agree. Benchmarks that resume from
-    stored runs reuse only those that agree."""
+    of :data:`OPTIONS_RECORDED` it records differently (one it does not record ran at today's default: the
+    options are added with the behaviour before them as default); None when they agree. Benchmarks that
+    resume from stored runs reuse only those that agree."""
     cfg = compose_config(overrides)
     stored = result.get("config") or {}
     for key, value in cfg["protocol"].items():
@@ -293,9 +294,13 @@ def stale_reason(result: Mapping[str, Any], overrides: Sequence[str]) -> str | N
             return f"no protocol.{key} recorded (a run from before the option)"
         if stored[key] != value:
             return f"protocol.{key}={stored[key]!r}, where the run would now use {value!r}"
-    for key, value in (result.get("options") or {}).items():
-        if key in cfg and cfg[key] != value:
-            return f"{key}={value!r}, where the run would now use {cfg[key]!r}"
+    options = result.get("options")
+    if options is not None:  # a run from before options were recorded is judged by its protocol alone
+        defaults = compose_config([])
+        for key in OPTIONS_RECORDED:
+            value = options.get(key, defaults.get(key))  # an option the run predates: it ran as its default
+            if key in cfg and cfg[key] != value:
+                return f"{key}={value!r}, where the run would now use {cfg[key]!r}"
     return None
 
 
