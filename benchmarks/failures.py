@@ -27,8 +27,6 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 class Measured:
     """A clear policy whose every proposal is measured in the live scene (see the module docstring)."""

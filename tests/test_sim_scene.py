@@ -53,6 +53,69 @@ def test_scene_settles_at_rest_inside_the_workspace(everyday, layout):
         scene.close()
 
 
+def _aabb_matches(scene, k):
+    """The simulated body's AABB is that of object k's mesh (scene.mesh, at its scale) at its pose, grown by
+    pybullet's constant collision margin: the world box around the mesh's own box turned to the pose."""
+    R, t = scene.pose(k)
+    m = scene.mesh(k).vertices
+    box = np.stack([m.min(0), m.max(0)])  # (2, 3): the mesh's own box
+    corners = np.array([[box[i, 0], box[j, 1], box[h, 2]] for i in (0, 1) for j in (0, 1) for h in (0, 1)])
+    v = corners @ R.T + t
+    lo, hi = p.getAABB(scene.bodies[k], physicsClientId=scene.client)
+    below, above = v.min(0) - np.asarray(lo), np.asarray(hi) - v.max(0)  # the growth on each side, (3,)
+    np.testing.assert_allclose(below, above, atol=1e-5)  # the same on both sides of each axis
+    assert (below > 0).all() and (below < 0.0035).all(), below  # ~2-3 mm; an unscaled body: 4 mm more
+
+
+@pytest.mark.parametrize("layout", ["pile", "packed"])
+def test_a_scale_range_scales_each_body_and_its_mesh_alike(everyday, layout):
+    cfg = SceneConfig(layout=layout, min_objects=3, max_objects=3, scale_range=[0.6, 0.8])
+    assert cfg.scale_range == (0.6, 0.8)
+    scene = build_scene(everyday, cfg, np.random.default_rng(2))
+    try:
+        assert scene.bodies
+        for k in range(len(scene.bodies)):
+            f = scene.scale(k)
+            assert 0.6 <= f <= 0.8
+            base = everyday.meshes[scene.object_index[k]]
+            np.testing.assert_allclose(scene.mesh(k).extent, f * base.extent, rtol=1e-9)
+            np.testing.assert_allclose(scene.mesh(k).area(), f**2 * base.area(), rtol=1e-9)
+            _aabb_matches(scene, k)
+    finally:
+        scene.close()
+    for bad in ([0.0, 1.0], [0.9, 0.8], [float("nan"), 1.0]):
+        with pytest.raises(ValueError, match="scale_range"):
+            SceneConfig(scale_range=bad)
+
+
+def test_a_scaled_scene_file_records_and_restores_its_scales(everyday):
+    from vmfcontact.sim.pipeline import restore_scene
+
+    cfg = _cfg("none")
+    cfg.scene.scale_range = (0.7, 0.9)
+    d = generate_scene(everyday, cfg, seed=5, index=0)[0]
+    factors = d.meta["object_scale_factors"]
+    assert len(factors) == len(d.object_poses) > 0 and all(0.7 <= f <= 0.9 for f in factors)
+    for spec_scale, i, f in zip(d.meta["object_scales"], d.meta["object_set_indices"], factors):
+        np.testing.assert_allclose(spec_scale, np.asarray(everyday.objects[i].scale) * f)
+    scene = restore_scene(d, everyday)
+    try:
+        assert [scene.scale(k) for k in range(len(scene.bodies))] == factors
+        for k in range(len(scene.bodies)):
+            _aabb_matches(scene, k)
+    finally:
+        scene.close()
+    # the labels were sampled on the scaled meshes: every contact lies on its object's scaled surface
+    for k in range(len(d.object_poses)):
+        sel = d.grasp_object_ids == k
+        pose = d.object_poses[k].astype(np.float64)
+        local = (d.grasp_contacts[sel].astype(np.float64) - pose[:3]) @ Rotation.from_quat(
+            pose[3:]
+        ).as_matrix()
+        mesh = everyday.meshes[d.meta["object_set_indices"][k]].scaled(factors[k])
+        assert np.abs(signed_distance(mesh, local)).max(initial=0.0) < 1e-4
+
+
 def _view_errors(objects, data):
     """Distance (m) of each observed object point to its object's exact surface."""
     err = np.zeros(len(data.points))

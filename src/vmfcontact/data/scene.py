@@ -23,8 +23,10 @@ object_poses         (K,7)    object to world: position, quaternion xyzw
 ===================  =======  ==========================================================================
 
 Metadata (``SceneData.meta``, stored as JSON): ``format_version``, ``generator_version``, ``object_set``,
-``object_names``, ``object_meshes``, ``object_scales``, ``seed``, ``scene_index``, ``view_index``,
-``num_views``, ``layout``, ``noise``, ``image_size``, ``gripper`` (the hand the grasps are labelled for,
+``object_names``, ``object_meshes``, ``object_scales`` (per axis, mesh file to metres, scene factor
+included), ``object_scale_factors`` (each object's factor on its set's mesh, ``sim.scene.scale_range``; absent
+in files from before it: 1), ``seed``, ``scene_index``, ``view_index``, ``num_views``, ``layout``, ``noise``,
+``image_size``, ``gripper`` (the hand the grasps are labelled for,
 :meth:`vmfcontact.gripper.Gripper.to_dict`; absent in files from before it was configurable: Franka).
 
 Several views of one scene are stored as several files (``scene_000012_v01.npz``), each with the

@@ -60,6 +60,19 @@ class Mesh:
         """Summed hull surface area, m^2."""
         return float(sum(_face_areas(p).sum() for p in self.pieces))
 
+    def scaled(self, factor: float) -> Mesh:
+        """The same mesh ``factor`` times larger about its origin (the centroid stays the origin)."""
+        f = float(factor)
+        if not (np.isfinite(f) and f > 0):
+            raise MeshError(f"{self.source}: bad scale factor {factor!r}")
+        if f == 1.0:
+            return self
+        pieces = tuple(
+            ConvexPiece(q.vertices * f, q.faces, np.column_stack([q.planes[:, :3], q.planes[:, 3] * f]))
+            for q in self.pieces
+        )
+        return Mesh(pieces, self.source, tuple(float(v) * f for v in self.offset))
+
     def digest(self) -> str:
         """A short content hash (used to name cached OBJ files)."""
         h = hashlib.sha1()

@@ -153,7 +153,9 @@ def generate_scene(
             "object_set": objects.name,
             "object_names": [s.name for s in specs],
             "object_meshes": [s.mesh for s in specs],
-            "object_scales": [list(s.scale) for s in specs],
+            "object_scales": [[v * scene.scale(k) for v in s.scale] for k, s in enumerate(specs)],
+            # each object's factor on its set's mesh (scene.scale_range; 1: the set's own size)
+            "object_scale_factors": [scene.scale(k) for k in range(len(specs))],
             "object_set_indices": [int(i) for i in scene.object_index],
             "seed": int(seed),
             "scene_index": int(index),
@@ -206,8 +208,10 @@ def rebuild_scene(data: SceneData, objects: ObjectSet, with_floor: bool = True) 
     if with_floor:
         add_floor(cid)
     bodies = []
-    for i, pose in zip(data.meta["object_set_indices"], data.object_poses.astype(np.float64)):
-        spec, mesh = objects.objects[i], objects.meshes[i]
+    indices = data.meta["object_set_indices"]
+    factors = data.meta.get("object_scale_factors") or [1.0] * len(indices)  # files before the option: 1
+    for i, f, pose in zip(indices, factors, data.object_poses.astype(np.float64)):
+        spec, mesh = objects.objects[i], objects.meshes[i].scaled(f)
         bodies.append(add_object(cid, mesh, pose[:3], pose[3:], spec.mass, spec.friction))
     return cid, bodies
 
@@ -219,7 +223,9 @@ def restore_scene(data: SceneData, objects: ObjectSet) -> SimScene:
 
     cid, bodies = rebuild_scene(data, objects, with_floor=False)
     floor = add_floor(cid)
+    factors = data.meta.get("object_scale_factors") or [1.0] * len(bodies)
     return SimScene(
+        scales={b: float(f) for b, f in zip(bodies, factors) if f != 1.0},
         client=cid,
         objects=objects,
         bodies=list(bodies),

@@ -33,8 +33,18 @@ class SceneConfig:
     rest_linear: float = 0.005  # m/s: at rest below this
     rest_angular: float = 0.05  # rad/s
     sample_with_replacement: bool = False
+    # each dropped or placed object scaled by a factor drawn uniformly from [lo, hi] (VGN: 0.8-1.0 for piles,
+    # 0.7-0.9 packed); None: the object set's own sizes (no random number drawn)
+    scale_range: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
+        if self.scale_range is not None:
+            lo, hi = (float(v) for v in self.scale_range)
+            if not (np.isfinite([lo, hi]).all() and 0 < lo <= hi):
+                raise ValueError(
+                    f"scene.scale_range must be [lo, hi] with 0 < lo <= hi, got {self.scale_range}"
+                )
+            self.scale_range = (lo, hi)
         if self.layout not in ("pile", "packed"):
             raise ValueError(f"scene.layout must be 'pile' or 'packed', got {self.layout!r}")
         if not 1 <= self.min_objects <= self.max_objects:
@@ -62,10 +72,15 @@ class SimScene:
     config: SceneConfig = field(default_factory=SceneConfig)
     egl: bool = False  # the EGL renderer plugin is loaded in this client
     egl_seconds: float = 0.0  # time spent loading it (a rendering cost, ~0.2 s a client here)
+    scales: dict[int, float] = field(default_factory=dict)  # body id -> its scale factor (absent: 1)
+
+    def scale(self, k: int) -> float:
+        """Object k's scale factor relative to its object set's mesh (``SceneConfig.scale_range``)."""
+        return self.scales.get(self.bodies[k], 1.0)
 
     def mesh(self, k: int) -> Mesh:
-        """Mesh of object k (object frame)."""
-        return self.objects.meshes[self.object_index[k]]
+        """Mesh of object k (object frame), at its scale."""
+        return self.objects.meshes[self.object_index[k]].scaled(self.scale(k))
 
     def pose(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """Object k's pose: rotation matrix ``(3,3)`` and position ``(3,)`` m (object to world)."""
@@ -202,19 +217,24 @@ def build_scene(
     c = cfg.workspace / 2
     cache: dict = {}
 
+    def draw_scale() -> float:  # no draw without a range: the scenes of every earlier seed stay the same
+        return 1.0 if cfg.scale_range is None else float(rng.uniform(*cfg.scale_range))
+
     if cfg.layout == "pile":
         scene.walls = add_bin(cid, (c, c), cfg.bin_size)
         z = 0.05
         for i in picks:
-            mesh, spec = objects.meshes[i], objects.objects[i]
+            factor = draw_scale()
+            mesh, spec = objects.meshes[i].scaled(factor), objects.objects[i]
             half = float(np.linalg.norm(mesh.extent)) / 2
             z += half
             xy = c + rng.uniform(-1, 1, 2) * max(cfg.bin_size / 2 - half, 0.0) * 0.8
             quat = Rotation.random(random_state=rng).as_quat()
-            scene.bodies.append(
-                add_object(cid, mesh, [xy[0], xy[1], z], quat, spec.mass, spec.friction, cache)
-            )
+            body = add_object(cid, mesh, [xy[0], xy[1], z], quat, spec.mass, spec.friction, cache)
+            scene.bodies.append(body)
             scene.object_index.append(int(i))
+            if factor != 1.0:
+                scene.scales[body] = factor
             z += half + 0.01
         settle(scene)
         if cfg.remove_bin:
@@ -226,7 +246,8 @@ def build_scene(
             scene.statics += scene.walls
     else:  # packed: upright (the mesh's own orientation), random yaw, no overlap
         for i in picks:
-            mesh, spec = objects.meshes[i], objects.objects[i]
+            factor = draw_scale()
+            mesh, spec = objects.meshes[i].scaled(factor), objects.objects[i]
             for _ in range(12):
                 yaw = rng.uniform(0, 2 * np.pi)
                 quat = Rotation.from_euler("z", yaw).as_quat()
@@ -237,6 +258,8 @@ def build_scene(
                 if not _penetrates(cid, body, scene.bodies):
                     scene.bodies.append(body)
                     scene.object_index.append(int(i))
+                    if factor != 1.0:
+                        scene.scales[body] = factor
                     break
                 p.removeBody(body, physicsClientId=cid)
         settle(scene)

@@ -17,6 +17,7 @@ scene:
   rest_linear: 0.005
   rest_angular: 0.05
   sample_with_replacement: false
+  scale_range: null         # [lo, hi]: each object scaled by a uniform draw (VGN: [0.8, 1.0] piles, [0.7, 0.9] packed)
 camera:
   width: 640
   height: 480
