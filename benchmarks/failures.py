@@ -29,10 +29,11 @@ import numpy as np
 
 
 class Measured:
-    """A clear policy whose every proposal is measured in the live scene (see the module docstring)."""
+    """A clear policy whose every proposal is measured in the live scene (see the module docstring);
+    ``oracle``: the :class:`vmfcontact.clear.OraclePolicy` whose ground truth says what is labelled."""
 
-    def __init__(self, policy, labels, gripper) -> None:
-        self.policy, self.labels, self.gripper = policy, labels, gripper
+    def __init__(self, policy, oracle) -> None:
+        self.policy, self.oracle = policy, oracle
         self.name = policy.name
         self.rows: list[dict] = []
         self.rng = np.random.default_rng(0)  # the label sampler's own stream
@@ -40,26 +41,21 @@ class Measured:
     def propose(self, obs, rng):
         import pybullet as p
 
-        from vmfcontact.sim.gripper import SimHand
-        from vmfcontact.sim.labels import label_grasps
+        from vmfcontact.sim.clearing import object_under
 
         grasp = self.policy.propose(obs, rng)
         if grasp is None:
             return None
         c, b = grasp.contacts[0], grasp.baselines[0]
-        cid = obs.scene.client
-        near = int(obs.object_ids[np.argmin(np.linalg.norm(obs.points - c, axis=1))])
+        near = object_under(obs.points, obs.object_ids, c)
         body = obs.scene.bodies[near] if near >= 0 else None
-        hit = p.rayTest((c + 0.15 * b).tolist(), (c + 0.002 * b).tolist(), physicsClientId=cid)[0]
+        hit = p.rayTest((c + 0.15 * b).tolist(), (c + 0.002 * b).tolist(), physicsClientId=obs.scene.client)[
+            0
+        ]
         extent = float(np.dot(np.asarray(hit[3]) - c, b)) if body is not None and hit[0] == body else None
         labelled = None
         if body is not None:
-            hand = SimHand(cid, gripper=self.gripper)
-            try:
-                acc, _ = label_grasps(obs.scene, self.labels, self.rng, hand)
-            finally:
-                hand.remove()
-            labelled = bool((acc.object_ids == near).any())
+            labelled = bool((self.oracle.ground_truth(obs, self.rng).object_ids == near).any())
         self.rows.append({"width": float(grasp.widths[0]), "extent": extent, "labelled": labelled})
         return grasp
 
@@ -100,7 +96,7 @@ def main() -> None:
     )
     args = ap.parse_args()
 
-    from vmfcontact.clear import compose_config, oracle_labels, prepare
+    from vmfcontact.clear import OraclePolicy, compose_config, oracle_labels, prepare
     from vmfcontact.sim.clearing import run_round
 
     overrides = [
@@ -109,7 +105,7 @@ def main() -> None:
     ]  # fmt: skip
     cfg = compose_config(overrides)
     policy, objects, protocol = prepare(cfg)
-    measured = Measured(policy, oracle_labels(cfg), protocol.gripper)
+    measured = Measured(policy, OraclePolicy(labels=oracle_labels(cfg), gripper=protocol.gripper))
     rows = []
     for r in range(args.rounds):
         n0 = len(measured.rows)

@@ -122,12 +122,17 @@ class OraclePolicy:
         self.top_k, self.gripper = int(top_k), gripper
         self.labels = labels or LabelConfig(pairs_per_object=16)
 
-    def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None:
+    def ground_truth(self, obs: Observation, rng: np.random.Generator) -> Grasps:
+        """Every collision-free ground-truth grasp of the live scene (``label_grasps`` with these options)."""
         hand = SimHand(obs.scene.client, gripper=self.gripper)
         try:
             acc, _ = label_grasps(obs.scene, self.labels, rng, hand)
         finally:
             hand.remove()
+        return acc
+
+    def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None:
+        acc = self.ground_truth(obs, rng)
         if len(acc) == 0:
             return None
         return acc.select(self.top_k, "score", rng)

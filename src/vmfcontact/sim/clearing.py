@@ -44,6 +44,7 @@ __all__ = [
     "trial_grasps",
     "open_round",
     "run_round",
+    "object_under",
     "run_clearing",
     "save_frames",
 ]
@@ -149,6 +150,12 @@ def attempt_grasp(
     return GraspAttempt("held", scene.object_index.pop(k), frame)
 
 
+def object_under(points: np.ndarray, object_ids: np.ndarray, contact: np.ndarray) -> int:
+    """The object a grasp aims at: the id (an index into ``scene.bodies``; -1: the floor) of the observed
+    point nearest to its ``contact`` (m). points ``(P, 3)``, object_ids ``(P,)``."""
+    return int(object_ids[np.argmin(np.linalg.norm(points - contact, axis=1))])
+
+
 def _snapshot(scene: SimScene, width: int = 320, height: int = 240) -> np.ndarray:
     from .camera import CameraConfig
 
@@ -217,8 +224,7 @@ def run_round(
             if grasp is None:
                 end = "no_proposal"
                 break
-            # the object under the grasp's contact: its nearest observed point's
-            near = int(ids[np.argmin(np.linalg.norm(pts - grasp.contacts[0], axis=1))])
+            near = object_under(pts, ids, grasp.contacts[0])
             target = names(scene.object_index[near]) if near >= 0 else "floor"
             outcome, obj, frame, hit = attempt_grasp(scene, grasp, cfg, record)
             if frame is not None:
