@@ -9,22 +9,30 @@ grasp drawn among the 10 best by score) and ``rounds`` x 5 objects, seed 0: roun
 every policy. Each run writes ``<out>/clear_<policy>_<objects>_<layout>.json`` and is skipped when that
 file exists and was run with the same protocol and options (the script resumes; one that was not stops it,
 naming the difference); the table (success and clearing rates with 95% Wilson intervals) goes
-to ``<out>/table.md``.
+to ``<out>/table.md``: this call's runs first, then every other ``clear_*.json`` in ``<out>`` (those of
+earlier calls, with their rounds and seed where they differ).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import sys
 from pathlib import Path
 
 from vmfcontact.clear import stored_or_run
+from vmfcontact.io import atomic_write_text
 from vmfcontact.metrics import wilson_interval
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def out_path(out: Path, policy: str, objects: str, layout: str) -> Path:
+    return out / f"clear_{policy}_{objects}_{layout}.json"
+
+
 def run(out: Path, policy: str, objects: str, layout: str, args: argparse.Namespace) -> dict:
-    path = out / f"clear_{policy}_{objects}_{layout}.json"
+    path = out_path(out, policy, objects, layout)
     how = [f"ckpt={args.ckpt}"] if policy == "model" else [f"policy={policy}"]
     if args.gripper:  # the scripted policies' hand; for the model a check against its checkpoint's
         how.append(f"gripper={args.gripper}")
@@ -72,18 +80,32 @@ def main() -> None:
         "| objects | layout | policy | success % | clearing % | attempts | held / dropped / collision |",
         "|---|---|---|---|---|---|---|",
     ]
+    ran = {}
     for setting in args.settings.split(","):
         objects, layout = setting.split(":")
         for policy in args.policies.split(","):
-            r = run(args.out, policy, objects, layout, args)
-            o = r["outcomes"]
-            lines.append(
-                f"| {objects} | {layout} | {r['policy']} | {rate(r['successes'], r['attempts'])} | "
-                f"{rate(r['cleared'], r['placed'])} | {r['attempts']} | {o['held']} / {o['dropped']} / "
-                f"{o['collision']} |"
-            )
+            ran[out_path(args.out, policy, objects, layout)] = run(args.out, policy, objects, layout, args)
+    # then the runs of earlier calls into the same folder, so that no call's rows are lost from the table
+    earlier = []
+    for f in sorted(set(args.out.glob("clear_*.json")) - set(ran)):
+        try:
+            r = json.loads(f.read_text())
+            if not isinstance(r, dict) or not {"outcomes", "successes", "attempts"} <= set(r):
+                raise ValueError("not a clear result")
+            earlier.append(r)
+        except (OSError, ValueError) as e:  # left as it is, out of the table
+            print(f"[clearing] {f} left out of the table: {e}", file=sys.stderr)
+    for r in [*ran.values(), *earlier]:
+        o, policy = r["outcomes"], r["policy"]
+        if any(k in r and r[k] != v for k, v in (("rounds", args.rounds), ("seed", args.seed))):
+            policy += f" ({r.get('rounds')} rounds, seed {r.get('seed')})"
+        lines.append(
+            f"| {r['objects']} | {r['layout']} | {policy} | {rate(r['successes'], r['attempts'])} | "
+            f"{rate(r['cleared'], r['placed'])} | {r['attempts']} | {o['held']} / {o['dropped']} / "
+            f"{o['collision']} |"
+        )
     table = "\n".join(lines)
-    (args.out / "table.md").write_text(table + "\n")
+    atomic_write_text(args.out / "table.md", table + "\n")
     print(table)
 
 

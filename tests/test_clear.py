@@ -415,6 +415,67 @@ def test_a_stored_run_is_reused_only_when_it_is_what_the_command_runs_now(tmp_pa
     assert r.returncode != 0 and "protocol.pregrasp_clearance=0.02" in r.stderr
     assert path.read_bytes() == before and not (tmp_path / "table.md").exists()
     path.write_text(json.dumps(_stored(None)))
+    # an earlier call's run into the same folder stays in the table (with its rounds); a broken file is named
+    (tmp_path / "clear_oracle_blobs_pile.json").write_text(
+        json.dumps({**_stored(None), "objects": "blobs", "rounds": 3})
+    )
+    (tmp_path / "clear_broken.json").write_text("{")
     r = subprocess.run([*cmd, "--out", str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
-    assert "| everyday | pile | oracle | 90.0 (60-98) |" in (tmp_path / "table.md").read_text()  # no new run
+    table = (tmp_path / "table.md").read_text()
+    assert "| everyday | pile | oracle | 90.0 (60-98) |" in table  # no new run
+    assert "| blobs | pile | oracle (3 rounds, seed None) | 90.0 (60-98) |" in table
+    assert (
+        "clear_broken.json left out of the table" in r.stderr
+        and (tmp_path / "clear_broken.json").read_text() == "{"
+    )
+
+
+def test_a_stored_run_of_other_objects_scenes_rounds_or_weights_is_not_reused():
+    from vmfcontact.clear import compose_config, stale_reason
+    from vmfcontact.sim.clearing import ClearingConfig
+    from vmfcontact.sim.pipeline import GenConfig
+
+    now = ["policy=oracle", "objects=pile_test", "rounds=3", "seed=1"]
+    cfg = compose_config(now)
+    sim = ClearingConfig(objects_per_round=5, sim=GenConfig.from_dict(cfg["sim"])).round_sim().to_dict()
+    run = {
+        **_stored(None), "objects": "pile_test", "rounds": 3, "seed": 1, "sim": sim,
+        "objects_config": {**cfg["objects"], "path": "/another/machine/pile/test"},  # the path may differ
+    }  # fmt: skip
+    assert stale_reason(run, now) is None
+    assert "rounds=3, where the run would now use 4" in stale_reason(run, [*now, "rounds=4"])
+    assert "seed=1, where the run would now use 2" in stale_reason(run, [*now, "seed=2"])
+    assert "layout='pile', where the run would now use 'packed'" in stale_reason(run, [*now, "layout=packed"])
+    assert "policy='oracle', where the run would now use 'random'" in stale_reason(
+        run, [*now, "policy=random"]
+    )
+    assert "objects='pile_test'" in stale_reason(
+        run, ["policy=oracle", "objects=pile_train", "rounds=3", "seed=1"]
+    )
+    # the scenes: an object or sim option the run was not made with; one it predates ran as its default
+    assert "objects.scale=1.0, where the run would now use 0.9" in stale_reason(
+        run, [*now, "objects.scale=0.9"]
+    )
+    assert "objects.scale=1.0" in stale_reason(
+        {k: v for k, v in run.items() if k != "objects_config"}, [*now, "objects.scale=0.9"]
+    )
+    scaled = [*now, "sim.scene.scale_range=[0.8,1.0]"]
+    assert "sim.scene.scale_range=None, where the run would now use [0.8, 1.0]" in stale_reason(run, scaled)
+    older = {**run, "sim": {**sim, "scene": {k: v for k, v in sim["scene"].items() if k != "scale_range"}}}
+    assert stale_reason(older, now) is None and "scale_range=None" in stale_reason(older, scaled)
+    assert "sim.camera.width=640, where the run would now use 320" in stale_reason(
+        run, [*now, "sim.camera.width=320"]
+    )
+    # labels matter to the oracle alone, and not the opening its labels take from the protocol
+    assert stale_reason(run, [*now, "sim.labels.pregrasp_clearance=null"]) is None
+    assert "sim.labels.collision_margin=0.004" in stale_reason(
+        run, [*now, "sim.labels.collision_margin=0.002"]
+    )
+    rand = {**run, "policy": "random"}
+    assert stale_reason(rand, ["policy=random", *now[1:], "sim.labels.collision_margin=0.002"]) is None
+    # the model's weights: the same file however it is spelled, another file is stale
+    model = {**run, "policy": "model[score]", "ckpt": "results/a/last.ckpt"}
+    at = ["objects=pile_test", "rounds=3", "seed=1"]
+    assert stale_reason(model, ["ckpt=./results/a/last.ckpt", *at]) is None
+    assert "ckpt='results/a/last.ckpt'" in stale_reason(model, ["ckpt=results/b/last.ckpt", *at])

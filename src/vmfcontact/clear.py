@@ -225,9 +225,7 @@ def compose_config(overrides: Sequence[str]) -> dict[str, Any]:
 def prepare(cfg: dict[str, Any]) -> tuple[Any, Any, Any]:
     """What a (resolved) clear config runs, its options checked: ``(policy, objects, protocol)``, the
     :class:`~vmfcontact.sim.clearing.ClearingConfig` with the policy's hand."""
-    from vmfcontact.sim.clearing import ClearingConfig
     from vmfcontact.sim.objects import load_object_set
-    from vmfcontact.sim.pipeline import GenConfig
 
     layout = cfg.get("layout", "pile")
     if cfg.get("scene") is not None:  # the option's earlier name
@@ -245,11 +243,20 @@ def prepare(cfg: dict[str, Any]) -> tuple[Any, Any, Any]:
         check_output_path(cfg["out"], "out", (".json",))
     if cfg.get("frames"):
         check_output_path(cfg["frames"], "frames", (".gif", ".png"))
-    sim = GenConfig.from_dict({**cfg["sim"], "scene": {**cfg["sim"]["scene"], "layout": layout}})
-    protocol = ClearingConfig(objects_per_round=int(cfg["objects_per_round"]), sim=sim, **cfg["protocol"])
+    protocol = _protocol(cfg, layout)
     policy = make_policy(cfg)
     gripper = policy.predictor.gripper if isinstance(policy, ModelPolicy) else policy.gripper
     return policy, load_object_set(cfg["objects"]), replace(protocol, gripper=gripper)
+
+
+def _protocol(cfg: dict[str, Any], layout: str) -> Any:
+    """The :class:`~vmfcontact.sim.clearing.ClearingConfig` of a (resolved) clear config, with its
+    ``sim`` at ``layout`` (the Franka hand: :func:`prepare` gives it the policy's)."""
+    from vmfcontact.sim.clearing import ClearingConfig
+    from vmfcontact.sim.pipeline import GenConfig
+
+    sim = GenConfig.from_dict({**cfg["sim"], "scene": {**cfg["sim"]["scene"], "layout": layout}})
+    return ClearingConfig(objects_per_round=int(cfg["objects_per_round"]), sim=sim, **cfg["protocol"])
 
 
 def run(cfg: dict[str, Any]) -> dict[str, Any]:
@@ -278,6 +285,7 @@ def run(cfg: dict[str, Any]) -> dict[str, Any]:
     res["sort"] = cfg["sort"] if cfg["policy"] == "model" else None
     res["gripper"] = gripper.name
     res["options"] = {k: cfg.get(k) for k in OPTIONS_RECORDED}
+    res["objects_config"] = cfg["objects"]
     if cfg.get("frames") and frames:
         res["frames"] = save_frames(frames, cfg["frames"])
     if cfg.get("out"):
@@ -286,22 +294,109 @@ def run(cfg: dict[str, Any]) -> dict[str, Any]:
     return res
 
 
+def _flat(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested mappings as ``{"a.b": value}``, sequences as lists (a JSON round trip's form)."""
+    out: dict[str, Any] = {}
+    for key, value in d.items():
+        if isinstance(value, Mapping):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = list(value) if isinstance(value, (list, tuple)) else value
+    return out
+
+
+def _first_difference(
+    stored: Mapping[str, Any], now: Mapping[str, Any], default: Mapping[str, Any], prefix: str
+) -> str | None:
+    """The first key of ``now`` that ``stored`` records differently; a key ``stored`` lacks (it predates
+    the option) counts as its value in ``default``."""
+    stored, default = _flat(stored), _flat(default)
+    for key, value in _flat(now).items():
+        was = stored.get(key, default.get(key))
+        if was != value:
+            return f"{prefix}{key}={_short(was)}, where the run would now use {_short(value)}"
+    return None
+
+
+def _short(value: Any, n: int = 80) -> str:
+    text = repr(value)
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+def _what_runs(sim: Mapping[str, Any], policy: str) -> dict[str, Any]:
+    """The part of a clear run's ``sim`` settings its policy runs with: the scene and camera; and for the
+    oracle the labels, less what :func:`oracle_labels` sets (the pairs kept, and the opening: the
+    protocol's, compared on its own)."""
+    sim = dict(sim)
+    labels = sim.pop("labels", {})
+    if policy == "oracle":
+        sim["labels"] = {
+            k: v for k, v in labels.items() if k not in ("pairs_per_object", "pregrasp_clearance")
+        }
+    return sim
+
+
+def _same_path(a: Any, b: Any) -> bool:
+    return a == b or (
+        a is not None and b is not None and os.path.realpath(str(a)) == os.path.realpath(str(b))
+    )
+
+
 def stale_reason(result: Mapping[str, Any], overrides: Sequence[str]) -> str | None:
-    """Why a stored clear result (its JSON) is not what ``python -m vmfcontact.clear <overrides>`` runs now:
-    the first ``protocol.<key>`` it records differently (or not at all: it predates the option), or the first
-    of :data:`OPTIONS_RECORDED` it records differently (one it does not record ran at today's default: the
-    options are added with the behaviour before them as default); None when they agree. Benchmarks that
-    resume from stored runs reuse only those that agree."""
+    """Why a stored clear result (its JSON) is not what ``python -m vmfcontact.clear <overrides>`` runs now;
+    None when they agree. Benchmarks that resume from stored runs reuse only those that agree. Compared, in
+    this order, where the result records them: policy, checkpoint, objects, layout, rounds, seed and hand;
+    every ``protocol.<key>`` (one it does not record: a run from before the option, stale); the objects'
+    options (``objects.scale`` etc., not the mesh folder's path) and every ``sim.<key>``; the clear options of
+    :data:`OPTIONS_RECORDED`. An object, sim or clear option the run predates counts as its default today
+    (options are added with the behaviour before them as their default)."""
     cfg = compose_config(overrides)
+    layout = cfg.get("layout") if cfg.get("scene") is None else cfg["scene"]
+    gripper = (cfg.get("gripper") or {}).get("name")
+    now = {
+        "policy": cfg["policy"],
+        "ckpt": cfg.get("ckpt") if cfg["policy"] == "model" else None,
+        "objects": cfg["objects"]["name"],
+        "layout": layout,
+        "rounds": cfg["rounds"],
+        "seed": cfg["seed"],
+        "gripper": gripper if cfg["policy"] != "model" else None,  # a model's hand is its checkpoint's
+    }
+    for key, value in now.items():
+        was = result.get(key)
+        if key == "policy" and isinstance(was, str):
+            was = was.split("[")[0]  # the model's name carries its ranking: "model[score]"
+        same = was == value or (key == "ckpt" and _same_path(was, value))
+        if key in result and value is not None and not same:
+            return f"{key}={was!r}, where the run would now use {value!r}"
     stored = result.get("config") or {}
     for key, value in cfg["protocol"].items():
         if key not in stored:
             return f"no protocol.{key} recorded (a run from before the option)"
         if stored[key] != value:
             return f"protocol.{key}={stored[key]!r}, where the run would now use {value!r}"
+    # today's defaults for what the command chose: its object set (the group option), layout, round size
+    chosen = ("objects", "layout", "scene", "objects_per_round")
+    defaults = compose_config([o for o in overrides if o.split("=", 1)[0] in chosen])
+
+    def no_path(objects: Mapping[str, Any]) -> dict[str, Any]:  # the mesh folder moves between machines
+        return {k: v for k, v in objects.items() if k != "path"}
+
+    objects = no_path(result.get("objects_config", defaults["objects"]))
+    why = _first_difference(objects, no_path(cfg["objects"]), defaults["objects"], "objects.")
+    if why is None and "sim" in result:  # a run from before the sim was recorded: judged by the rest
+        why = _first_difference(
+            *(
+                _what_runs(sim, cfg["policy"])
+                for sim in (result["sim"], _protocol(cfg, layout).round_sim().to_dict())
+            ),
+            _what_runs(_protocol(defaults, layout).round_sim().to_dict(), cfg["policy"]),
+            "sim.",
+        )
+    if why:
+        return why
     options = result.get("options")
     if options is not None:  # a run from before options were recorded is judged by its protocol alone
-        defaults = compose_config([])
         for key in OPTIONS_RECORDED:
             value = options.get(key, defaults.get(key))  # an option the run predates: it ran as its default
             if key in cfg and cfg[key] != value:
