@@ -89,6 +89,26 @@ def test_width_and_score_losses():
         losses.width_loss(torch.ones(2), torch.ones(2), reduction="avg")
 
 
+@pytest.mark.parametrize("q", [0.25, 0.5, 0.75, 0.9])
+def test_the_width_quantile_loss_is_minimised_at_the_targets_quantile(q, generator):
+    target = torch.rand(2001, generator=generator, dtype=torch.float64) * 0.08
+    target = target**2 / 0.08  # skewed: its quantiles are far from its mean
+    grid = torch.linspace(0.0, 0.08, 8001, dtype=torch.float64)  # 10 um steps
+    loss = torch.stack([losses.width_loss(g.expand_as(target), target, quantile=q) for g in grid])
+    best = float(grid[loss.argmin()])
+    assert abs(best - np.quantile(target.numpy(), q, method="inverted_cdf")) < 2e-5
+    # the closed form at one prediction: 2 (q E[d+] + (1 - q) E[d-]), d = target - pred
+    p, d = 0.03, target - 0.03
+    want = 2 * (q * d.clamp(min=0) + (1 - q) * (-d).clamp(min=0)).mean()
+    torch.testing.assert_close(losses.width_loss(torch.full_like(target, p), target, quantile=q), want)
+    if q == 0.5:  # the median: exactly L1
+        assert torch.equal(
+            losses.width_loss(grid[:5], target[:5], quantile=q), (grid[:5] - target[:5]).abs().mean()
+        )
+    with pytest.raises(ValueError, match="quantile"):
+        losses.width_loss(target, target, quantile=1.0)
+
+
 @pytest.mark.parametrize("point_reduction", ["mean", "sum"])
 def test_chamfer_matches_kdtree_brute_force_with_ragged_masks(point_reduction, generator):
     B, P, Q = 6, 17, 23

@@ -109,9 +109,22 @@ def approach_bin_loss(
     return _reduce(((scores - target) ** 2).sum(-1), weight, reduction)
 
 
-def width_loss(pred: Tensor, target: Tensor, weight: Tensor | None = None, reduction: str = "mean") -> Tensor:
-    """L1 on the grasp width (metres). pred, target: ``(...)``."""
-    return _reduce((pred - target).abs(), weight, reduction)
+def width_loss(
+    pred: Tensor, target: Tensor, weight: Tensor | None = None, reduction: str = "mean", quantile: float = 0.5
+) -> Tensor:
+    """L1 on the grasp width (metres), or its quantile form. pred, target: ``(...)``.
+
+    ``quantile`` q in (0, 1): the pinball loss ``2 max(q d, (q - 1) d)`` with ``d = target - pred``, whose
+    minimiser is the q-quantile of the target (0.5: the median, and exactly L1). Above 0.5 a width is
+    penalised more for falling short than for overshooting: a short width puts the far finger, behind the
+    object's hidden side, into it, while an overshoot moves the near finger towards the visible side, which
+    the predictor's swept-hand check sees."""
+    if not 0.0 < quantile < 1.0:
+        raise ValueError(f"width quantile must be in (0, 1), got {quantile}")
+    d = target - pred
+    if quantile == 0.5:
+        return _reduce(d.abs(), weight, reduction)
+    return _reduce(2.0 * torch.maximum(quantile * d, (quantile - 1.0) * d), weight, reduction)
 
 
 def score_loss(

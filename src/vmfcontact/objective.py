@@ -56,6 +56,8 @@ class GraspObjective:
     gradient scales with kappa (which
     collapses on noisy targets) and the kappa gradient reshapes the mean's features: after 60 steps on 2 fixed
     scenes the joint NLL mean is at 1 - cos = 0.67, the decoupled one at 0.14, as the cosine model's.
+    width_quantile: the width head learns this quantile of the matched widths (0.5: the median, L1, the
+    paper; see :func:`vmfcontact.losses.width_loss`).
     """
 
     baseline: str = "bayes"
@@ -68,6 +70,7 @@ class GraspObjective:
     patch_points: int = 32
     pretrain_steps: int = 4000
     mean_loss: str = "cosine"
+    width_quantile: float = 0.5
 
     def __post_init__(self) -> None:
         if self.baseline not in BASELINE_LOSSES:
@@ -123,7 +126,7 @@ class GraspObjective:
         t = self.targets(out, batch) if targets is None else targets
         w = t.matched.to(out.kappa.dtype)
         parts: dict[str, Tensor] = {
-            "width": losses.width_loss(out.width, t.width, weight=w),
+            "width": losses.width_loss(out.width, t.width, weight=w, quantile=self.width_quantile),
             "score": losses.score_loss(out.score_logit, self.score_target(t).to(out.score_logit.dtype)),
             "approach": losses.approach_bin_loss(
                 out.approach_scores, t.approach, out.approach_bins.detach(), weight=w

@@ -15,3 +15,4 @@ patch_radius: 0.02         # m: ground-truth surface patch for reconstruction
 patch_points: 32
 pretrain_steps: ${pretrain_steps}
 mean_loss: cosine          # nll/bayes: cosine trains the mean, the NLL/Bayesian loss the concentration | joint (paper)
+width_quantile: 0.5         # the width head's quantile of the matched widths (0.5: L1, the paper); > 0.5 leans wide
