@@ -15,6 +15,10 @@ alone, within the pool); ``score|certain`` (by score among the pool's grasps wit
 certainty: a certainty threshold set per view). Without a flow the evidence is NaN (the ``evidence``
 ranking keeps the score pool's order) and the certainty is the likelihood's alone.
 
+The model, its predictor's options and the protocol are the clear CLI's (``vmfcontact.clear.prepare``),
+with ``--extra`` clear overrides; the JSON records them with the piles, and a run resumes only into a JSON
+made with the same ones.
+
 Also printed, per ranking key: its AUROC for telling held from failed grasps within a pile (mean over piles
 with both outcomes): what a key can add to the score at all.
 
@@ -36,7 +40,6 @@ import numpy as np
 import torch
 from torchmetrics.functional.classification import binary_auroc
 
-from vmfcontact import CONF_DIR
 from vmfcontact.grasp import Grasps
 from vmfcontact.io import atomic_write_json
 
@@ -188,43 +191,52 @@ def main() -> None:
     ap.add_argument("--pool", type=int, default=50, help="the clear CLI's pool")
     ap.add_argument("--top-k", type=int, default=10, help="the clear CLI's top_k")
     ap.add_argument("--out", default=None, help="JSON with every pile's trials (resumed when it exists)")
+    ap.add_argument(
+        "--extra", action="append", default=[], help="a clear override, e.g. width_offset=0.01 (repeatable)"
+    )
     args = ap.parse_args()
     if args.scenes < 1 or args.pool < args.top_k or args.top_k < 1:
         raise SystemExit("need --scenes >= 1 and --pool >= --top-k >= 1")
 
-    from omegaconf import OmegaConf
+    from dataclasses import asdict
 
-    from vmfcontact.predict import GraspPredictor
-    from vmfcontact.sim.clearing import ClearingConfig
-    from vmfcontact.sim.objects import load_object_set
-    from vmfcontact.sim.pipeline import GenConfig
+    from vmfcontact.clear import OPTIONS_RECORDED, compose_config, prepare
 
     torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1")))
-    predictor = GraspPredictor.from_checkpoint(args.ckpt)
-    clear_cfg = OmegaConf.load(Path(CONF_DIR, "clear.yaml"))
-    sim = GenConfig.from_dict(OmegaConf.to_container(OmegaConf.load(Path(CONF_DIR, "sim/default.yaml"))))
-    cfg = ClearingConfig(
-        objects_per_round=int(clear_cfg.objects_per_round),
-        sim=sim,
-        gripper=predictor.gripper,
-        **OmegaConf.to_container(clear_cfg.protocol),
-    )
-    settings = {"ckpt": args.ckpt, "seed": args.seed, "pool": args.pool, "top_k": args.top_k}
+
+    def setup(name: str) -> tuple:
+        """The clear CLI's model, objects and protocol for ``objects=name`` (with ``--extra``)."""
+        cfg = compose_config([f"ckpt={args.ckpt}", f"objects={name}", f"pool={args.pool}", *args.extra])
+        policy, objects, protocol = prepare(cfg)
+        return cfg, policy.predictor, objects, protocol
+
+    cfg, _, _, protocol = setup(args.objects[0])
+    settings = {
+        "ckpt": args.ckpt, "seed": args.seed, "pool": args.pool, "top_k": args.top_k,
+        "protocol": {k: v for k, v in asdict(protocol).items() if k not in ("sim", "gripper")},
+        "sim": protocol.round_sim().to_dict(), "options": {k: cfg.get(k) for k in OPTIONS_RECORDED},
+        "extra": args.extra,
+    }  # fmt: skip
+    settings = json.loads(json.dumps(settings))  # as the JSON holds it
     results = {"settings": settings, "piles": {}}
     if args.out and Path(args.out).exists():
         old = json.loads(Path(args.out).read_text())
-        if old.get("settings") != settings:
-            raise SystemExit(f"{args.out} holds another run ({old.get('settings')}); give another --out")
+        was = old.get("settings") or {}
+        differ = [k for k in settings if was.get(k) != settings[k]]
+        if differ:
+            k = differ[0]
+            raise SystemExit(
+                f"{args.out} holds another run ({k}: {was.get(k)} there, {settings[k]} now); give another "
+                "--out (nothing was changed)"
+            )
         results = old
     for name in args.objects:
-        objects = load_object_set(
-            OmegaConf.to_container(OmegaConf.load(Path(CONF_DIR, f"objects/{name}.yaml")), resolve=True)
-        )
+        _, predictor, objects, protocol = setup(name)
         done = results["piles"].setdefault(name, {})
         for r in range(args.scenes):
             if str(r) in done:
                 continue
-            rec = pile_record(predictor, objects, cfg, args.seed, r, args.pool, args.top_k)
+            rec = pile_record(predictor, objects, protocol, args.seed, r, args.pool, args.top_k)
             done[str(r)] = rec
             held = sum(o == "held" for o in rec.get("outcomes", []))
             print(f"  {name} pile {r}: {held}/{len(rec.get('outcomes', []))} trial grasps held", flush=True)
