@@ -4,6 +4,7 @@
     and scene
     python benchmarks/label_ceiling.py --scenes 6 --trials 20 --objects blobs
     python benchmarks/label_ceiling.py --gripper robotiq_2f85 --options 0.01:none
+    python benchmarks/label_ceiling.py --objects pile_test --sim 'scene.scale_range=[0.8,1.0]'  # VGN's scales
 
 A model trained on targets made by ``vmfcontact.data.targets.match_grasps`` can at best output, at each
 contact candidate, the ground-truth grasp it was matched to. This script generates scenes with the default
@@ -102,13 +103,17 @@ def main() -> None:
     ap.add_argument(
         "--options", default="all", help="'all' or e.g. '0.005:none,0.01:45' (radius m : angle deg)"
     )
+    ap.add_argument(
+        "--sim", action="append", default=[], help="a sim override, e.g. 'scene.scale_range=[0.8,1.0]'"
+    )
     args = ap.parse_args()
     torch.set_num_threads(1)
 
     objects = load_object_set(
         OmegaConf.to_container(OmegaConf.load(Path(CONF_DIR, f"objects/{args.objects}.yaml")), resolve=True)
     )
-    sim = GenConfig.from_dict(OmegaConf.to_container(OmegaConf.load(Path(CONF_DIR, "sim/default.yaml"))))
+    base = OmegaConf.load(Path(CONF_DIR, "sim/default.yaml"))
+    sim = GenConfig.from_dict(OmegaConf.to_container(OmegaConf.merge(base, OmegaConf.from_dotlist(args.sim))))
     sim.scene.min_objects = sim.scene.max_objects = 5
     sim.camera.noise = args.noise
     options = (
@@ -179,7 +184,8 @@ def main() -> None:
         print(f"  scene {i}: {len(data.grasp_widths)} labels, {time.perf_counter() - t0:.0f} s", flush=True)
 
     print(
-        f"\nPerfect-learner success on {args.objects} piles, gripper {gripper.name} ({args.scenes} scenes "
+        f"\nPerfect-learner success on {args.objects} piles{''.join(f', sim.{o}' for o in args.sim)}, "
+        f"gripper {gripper.name} ({args.scenes} scenes "
         f"x 5 objects, {args.noise} "
         "depth noise, "
         f"{args.contacts} candidates from {args.num_points} points above {100 * args.min_height:.0f} cm; 95% "
