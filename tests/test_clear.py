@@ -472,6 +472,8 @@ def test_a_stored_run_of_other_objects_scenes_rounds_or_weights_is_not_reused():
     assert "sim.labels.collision_margin=0.004" in stale_reason(
         run, [*now, "sim.labels.collision_margin=0.002"]
     )
+    hand = "gripper='franka', where the run would now use 'robotiq_2f85'"
+    assert hand in stale_reason({**run, "gripper": "franka"}, [*now, "gripper=robotiq_2f85"])
     rand = {**run, "policy": "random"}
     assert stale_reason(rand, ["policy=random", *now[1:], "sim.labels.collision_margin=0.002"]) is None
     # the model's weights: the same file however it is spelled, another file is stale

@@ -107,6 +107,10 @@ def test_the_width_quantile_loss_is_minimised_at_the_targets_quantile(q, generat
         )
     with pytest.raises(ValueError, match="quantile"):
         losses.width_loss(target, target, quantile=1.0)
+    from vmfcontact.objective import GraspObjective
+
+    with pytest.raises(ValueError, match="width_quantile"):  # the config is refused before any step
+        GraspObjective(width_quantile=1.5)
 
 
 @pytest.mark.parametrize("point_reduction", ["mean", "sum"])

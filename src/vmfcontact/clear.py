@@ -360,14 +360,15 @@ def stale_reason(result: Mapping[str, Any], overrides: Sequence[str]) -> str | N
         "layout": layout,
         "rounds": cfg["rounds"],
         "seed": cfg["seed"],
-        "gripper": gripper if cfg["policy"] != "model" else None,  # a model's hand is its checkpoint's
+        # a scripted policy's hand (Franka unless named); a model's is its checkpoint's, checked on loading
+        "gripper": (gripper or FRANKA.name) if cfg["policy"] != "model" else None,
     }
     for key, value in now.items():
         was = result.get(key)
         if key == "policy" and isinstance(was, str):
             was = was.split("[")[0]  # the model's name carries its ranking: "model[score]"
         same = was == value or (key == "ckpt" and _same_path(was, value))
-        if key in result and value is not None and not same:
+        if was is not None and value is not None and not same:
             return f"{key}={was!r}, where the run would now use {value!r}"
     stored = result.get("config") or {}
     for key, value in cfg["protocol"].items():

@@ -77,6 +77,8 @@ class GraspObjective:
             raise ValueError(f"loss baseline must be one of {BASELINE_LOSSES}, got {self.baseline!r}")
         if self.mean_loss not in MEAN_LOSSES:
             raise ValueError(f"loss mean_loss must be one of {MEAN_LOSSES}, got {self.mean_loss!r}")
+        if not 0.0 < self.width_quantile < 1.0:
+            raise ValueError(f"loss width_quantile must be in (0, 1), got {self.width_quantile}")
         if isinstance(self.weights, dict):
             self.weights = LossWeights(**self.weights)
 
