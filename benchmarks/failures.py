@@ -49,9 +49,8 @@ class Measured:
         c, b = grasp.contacts[0], grasp.baselines[0]
         near = object_under(obs.points, obs.object_ids, c)
         body = obs.scene.bodies[near] if near >= 0 else None
-        hit = p.rayTest((c + 0.15 * b).tolist(), (c + 0.002 * b).tolist(), physicsClientId=obs.scene.client)[
-            0
-        ]
+        cid = obs.scene.client
+        hit = p.rayTest((c + 0.15 * b).tolist(), (c + 0.002 * b).tolist(), physicsClientId=cid)[0]
         extent = float(np.dot(np.asarray(hit[3]) - c, b)) if body is not None and hit[0] == body else None
         labelled = None
         if body is not None:

@@ -31,14 +31,14 @@ def label_widths(folder: Path) -> tuple[np.ndarray, int, int]:
     return np.concatenate(widths), len(files), sum(len(w) == 0 for w in widths)
 
 
-def matched_widths(ckpt: Path, folder: Path, split: str) -> tuple[np.ndarray, np.ndarray]:
-    """Predicted and matched target widths (m) of every matched contact of ``folder`` (or its test split)."""
-    from vmfcontact.checkpoint import load_checkpoint
+def matched_widths(loaded: tuple, folder: Path, split: str) -> tuple[np.ndarray, np.ndarray]:
+    """Predicted and matched target widths (m) of every matched contact of ``folder`` (or its test split);
+    ``loaded``: ``vmfcontact.checkpoint.load_checkpoint``'s model, objective, config and step."""
     from vmfcontact.data.datamodule import SceneDataModule
     from vmfcontact.evaluate import evaluation_loader
     from vmfcontact.gripper import gripper_from_config
 
-    model, objective, cfg, _ = load_checkpoint(ckpt)
+    model, objective, cfg, _ = loaded
     model.eval()
     data_cfg = dict(cfg.get("data", {}))
     if split == "test":
@@ -78,8 +78,11 @@ def main() -> None:
         )
     if args.ckpt is None:
         return
+    from vmfcontact.checkpoint import load_checkpoint
+
+    loaded = load_checkpoint(args.ckpt)
     for d in args.folders:
-        p, t = matched_widths(args.ckpt, d, args.split)
+        p, t = matched_widths(loaded, d, args.split)
         err = 1000 * (p - t)
         print(
             f"\n{args.ckpt} on {d} ({args.split}): {len(p)} matched contacts, "

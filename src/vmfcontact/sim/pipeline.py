@@ -195,6 +195,11 @@ def generate_scene(
         scene.close()
 
 
+def scale_factors(data: SceneData) -> list[float]:
+    """Each object's scale factor on its set's mesh (``sim.scene.scale_range``); 1 in files from before it."""
+    return list(data.meta.get("object_scale_factors") or [1.0] * len(data.meta["object_set_indices"]))
+
+
 def rebuild_scene(data: SceneData, objects: ObjectSet, with_floor: bool = True) -> tuple[int, list[int]]:
     """Recreate a stored scene's objects at their stored poses in a fresh client (for grasp trials and
     checks). Returns the client and the body of each object (in the file's object order).
@@ -209,8 +214,7 @@ def rebuild_scene(data: SceneData, objects: ObjectSet, with_floor: bool = True) 
         add_floor(cid)
     bodies = []
     indices = data.meta["object_set_indices"]
-    factors = data.meta.get("object_scale_factors") or [1.0] * len(indices)  # files before the option: 1
-    for i, f, pose in zip(indices, factors, data.object_poses.astype(np.float64)):
+    for i, f, pose in zip(indices, scale_factors(data), data.object_poses.astype(np.float64)):
         spec, mesh = objects.objects[i], objects.meshes[i].scaled(f)
         bodies.append(add_object(cid, mesh, pose[:3], pose[3:], spec.mass, spec.friction))
     return cid, bodies
@@ -223,9 +227,8 @@ def restore_scene(data: SceneData, objects: ObjectSet) -> SimScene:
 
     cid, bodies = rebuild_scene(data, objects, with_floor=False)
     floor = add_floor(cid)
-    factors = data.meta.get("object_scale_factors") or [1.0] * len(bodies)
     return SimScene(
-        scales={b: float(f) for b, f in zip(bodies, factors) if f != 1.0},
+        scales={b: float(f) for b, f in zip(bodies, scale_factors(data)) if f != 1.0},
         client=cid,
         objects=objects,
         bodies=list(bodies),
