@@ -25,6 +25,13 @@ with both outcomes): what a key can add to the score at all.
     .venv/bin/python benchmarks/selection.py --ckpt results/cpu_runs/cpu/checkpoints/last.ckpt \\
         --objects everyday blobs --scenes 40 --out results/selection/cpu.json     # resumable
 
+Two models on the same piles: ``--compare A.json B.json`` reads two such runs (the same seed, simulation, pool
+and top-k; the checkpoints, clear options and protocol may differ) and prints, per object set and ranking,
+each model's success and B minus A, paired over the piles both hold. Two 40-round clearing runs cannot do
+that: a change in a few grasps re-draws the rest of each round.
+
+    .venv/bin/python benchmarks/selection.py --compare results/selection/A.json results/selection/B.json
+
 Cost: ~55 grasps per pile at ~0.2 s each, ~15 s per pile on one core.
 """
 
@@ -182,9 +189,60 @@ def report(results: dict, top_k: int) -> str:
     return "\n".join(lines)
 
 
+# what may differ between two runs compared pile by pile: the model, its clear options and the execution; the
+# seed and the simulation make the piles, pool and top-k the rule
+MAY_DIFFER = ("ckpt", "extra", "options", "protocol")
+
+
+def compare(a: dict, b: dict, top_k: int | None = None, names: tuple[str, str] = ("A", "B")) -> str:
+    """Two selection runs (their JSON dicts) on the same piles: per object set both hold and per ranking, each
+    run's success drawing among its best ``top_k`` (default: the runs' own) and B minus A, paired over the
+    piles both hold (bootstrap over piles). Runs of other piles or another rule (any setting but
+    :data:`MAY_DIFFER`) raise ``ValueError`` naming the first difference."""
+    sa, sb = a.get("settings") or {}, b.get("settings") or {}
+    for k in sorted(set(sa) | set(sb)):
+        if k not in MAY_DIFFER and sa.get(k) != sb.get(k):
+            raise ValueError(
+                f"the runs differ in {k} ({sa.get(k)} / {sb.get(k)}): not the same piles and rule"
+            )
+    k_top = int(top_k or sa["top_k"])
+    if not 1 <= k_top <= int(sa["top_k"]):
+        raise ValueError(
+            f"top_k must be in [1, {sa['top_k']}] (the runs stored each ranking's best {sa['top_k']})"
+        )
+    lines = [f"A = {names[0]} ({sa.get('ckpt')} {sa.get('extra') or ''}), "
+             f"B = {names[1]} ({sb.get('ckpt')} {sb.get('extra') or ''}); top {k_top}", ""]  # fmt: skip
+    for objects in [o for o in a["piles"] if o in b["piles"]]:
+        common = sorted(set(a["piles"][objects]) & set(b["piles"][objects]), key=int)
+        if not common:
+            continue
+        ra = [a["piles"][objects][i] for i in common]
+        rb = [b["piles"][objects][i] for i in common]
+        lines += [
+            f"### {objects}: {len(common)} piles in both",
+            "",
+            "| ranking | A % (95% CI) | B % (95% CI) | B minus A (paired CI) |",
+            "|---|---|---|---|",
+        ]
+        for rule in RANKINGS:
+            x = np.array([rule_success(r, rule, k_top) for r in ra])
+            y = np.array([rule_success(r, rule, k_top) for r in rb])
+            (alo, ahi), (blo, bhi), (dlo, dhi) = bootstrap(x), bootstrap(y), bootstrap(y - x)
+            lines.append(
+                f"| {rule} | {100 * x.mean():.1f} ({100 * alo:.0f}-{100 * ahi:.0f}) | "
+                f"{100 * y.mean():.1f} ({100 * blo:.0f}-{100 * bhi:.0f}) | "
+                f"{100 * (y - x).mean():+.1f} ({100 * dlo:+.1f} to {100 * dhi:+.1f}) |"
+            )
+        lines.append("")
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--ckpt", required=True)
+    ap.add_argument("--ckpt", help="the checkpoint (required unless --compare)")
+    ap.add_argument(
+        "--compare", nargs=2, metavar=("A.json", "B.json"), help="two runs' JSONs: B minus A, paired by pile"
+    )
     ap.add_argument("--objects", nargs="+", default=["everyday", "blobs"], help="conf/objects/<name>.yaml")
     ap.add_argument("--scenes", type=int, default=40)
     ap.add_argument("--seed", type=int, default=0, help="the clear CLI's seed: pile r is its round r")
@@ -195,6 +253,20 @@ def main() -> None:
         "--extra", action="append", default=[], help="a clear override, e.g. width_offset=0.01 (repeatable)"
     )
     args = ap.parse_args()
+    if args.compare:
+        runs = []
+        for f in args.compare:
+            try:
+                runs.append(json.loads(Path(f).read_text()))
+            except (OSError, json.JSONDecodeError) as e:
+                raise SystemExit(f"--compare: cannot read {f}: {e}") from None
+        try:
+            print(compare(*runs, top_k=args.top_k, names=tuple(args.compare)))
+        except (ValueError, KeyError) as e:
+            raise SystemExit(f"--compare: {e}") from None
+        return
+    if not args.ckpt:
+        raise SystemExit("--ckpt is required (or --compare A.json B.json)")
     if args.scenes < 1 or args.pool < args.top_k or args.top_k < 1:
         raise SystemExit("need --scenes >= 1 and --pool >= --top-k >= 1")
 
