@@ -247,7 +247,12 @@ def main() -> None:
     ap.add_argument("--scenes", type=int, default=40)
     ap.add_argument("--seed", type=int, default=0, help="the clear CLI's seed: pile r is its round r")
     ap.add_argument("--pool", type=int, default=50, help="the clear CLI's pool")
-    ap.add_argument("--top-k", type=int, default=10, help="the clear CLI's top_k")
+    ap.add_argument(
+        "--top-k",
+        type=int,
+        default=None,
+        help="the clear CLI's top_k (default 10; with --compare the runs' own)",
+    )
     ap.add_argument("--out", default=None, help="JSON with every pile's trials (resumed when it exists)")
     ap.add_argument(
         "--extra", action="append", default=[], help="a clear override, e.g. width_offset=0.01 (repeatable)"
@@ -267,6 +272,7 @@ def main() -> None:
         return
     if not args.ckpt:
         raise SystemExit("--ckpt is required (or --compare A.json B.json)")
+    args.top_k = 10 if args.top_k is None else args.top_k
     if args.scenes < 1 or args.pool < args.top_k or args.top_k < 1:
         raise SystemExit("need --scenes >= 1 and --pool >= --top-k >= 1")
 
