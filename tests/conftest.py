@@ -1,5 +1,7 @@
 """Shared test settings: pinned threads (2-core CI machines), headless plotting, offline wandb."""
 
+import functools
+import importlib.util
 import os
 import subprocess
 import sys
@@ -74,6 +76,15 @@ def smoke_ckpt(smoke_data, tmp_path_factory):
 
 # ------------------------------------------------------------------------------ CLIs run as a user would
 ROOT = Path(__file__).resolve().parents[1]
+
+
+@functools.cache
+def benchmark(name: str):
+    """The module ``benchmarks/<name>.py`` (not a package: loaded from its file, once)."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def cli(module_or_script, *args, cwd=ROOT, timeout=300):

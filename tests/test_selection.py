@@ -1,22 +1,16 @@
 """benchmarks/selection.py --compare: two models' selection runs, paired pile by pile (brute-force oracle)."""
 
-import functools
-import importlib.util
 import json
 import subprocess
 import sys
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, benchmark
 
 
-@functools.cache
 def _selection():
-    spec = importlib.util.spec_from_file_location("selection", ROOT / "benchmarks" / "selection.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark("selection")
 
 
 def _run(ckpt: str, piles: dict[int, list[str]], top_k: int = 3, seed: int = 0) -> dict:
