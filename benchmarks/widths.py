@@ -43,7 +43,7 @@ def matched_widths(loaded: tuple, folder: Path, split: str) -> tuple[np.ndarray,
     data_cfg = dict(cfg.get("data", {}))
     if split == "test":
         dm = SceneDataModule.of_run(
-            data_cfg, folder, None, gripper=gripper_from_config(cfg.get("gripper"), "g")
+            data_cfg, folder, None, gripper=gripper_from_config(cfg.get("gripper"), "checkpoint: gripper")
         )
         dm.setup("test")
         files = dm.splits["test"]
