@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import glob
+import inspect
 import statistics
 from pathlib import Path
 
@@ -45,7 +46,10 @@ def main() -> None:
     new_model, _ = build_model(cfg)
     new_model.load_state_dict(old_model.state_dict())
     kw = dict(num_points=int(cfg.data.num_points), min_height=cfg.data.min_height)
-    before, after = base.predict.GraspPredictor(old_model, **kw), GraspPredictor(new_model, **kw)
+    # both with the widths as predicted (a version from before width_offset has no such option)
+    older = "width_offset" not in inspect.signature(base.predict.GraspPredictor).parameters
+    before = base.predict.GraspPredictor(old_model, **kw, **({} if older else {"width_offset": 0.0}))
+    after = GraspPredictor(new_model, **kw, width_offset=0.0)
     scene = (
         args.scene
         or sorted(

@@ -395,12 +395,28 @@ def test_a_stored_run_is_reused_only_when_it_is_what_the_command_runs_now(tmp_pa
     why = stale_reason(_stored(0.02), now)
     assert "protocol.pregrasp_clearance=0.02" in why and "None" in why
     assert stale_reason(_stored(0.02), [*now, "protocol.pregrasp_clearance=0.02"]) is None
-    assert "collision_margin=0.004" in stale_reason(
-        _stored(None, collision_margin=0.004), [*now, "collision_margin=0.006"]
-    )
+    model = {
+        **_stored(None, collision_margin=0.004, width_offset=0.01),
+        "policy": "model[score]",
+        "ckpt": "m.ckpt",
+    }
+    as_model = ["ckpt=m.ckpt", "objects=everyday"]
+    assert stale_reason(model, as_model) is None
+    assert "collision_margin=0.004" in stale_reason(model, [*as_model, "collision_margin=0.006"])
     # an option the stored run predates ran as its default (the behaviour before it): a new value is stale
-    assert "width_offset=0.0, where the run would now use 0.01" in stale_reason(
-        _stored(None), [*now, "width_offset=0.01"]
+    predates = {**model, "options": {"width_offset": 0.01}}
+    assert "collision_margin=0.004, where the run would now use 0.006" in stale_reason(
+        predates, [*as_model, "collision_margin=0.006"]
+    )
+    # ... or as PREDATED says, where the default changed since: a model run from before width_offset (or from
+    # before options were recorded) used the widths as predicted, today's default widens them
+    for run in ({**model, "options": {}}, {**model, "options": None}):
+        assert "width_offset=0.0, where the run would now use 0.01" in stale_reason(run, as_model)
+        assert stale_reason(run, [*as_model, "width_offset=0.0"]) is None
+    # a scripted policy is judged only on the options it runs with (the oracle: top_k)
+    assert stale_reason(_stored(None), [*now, "width_offset=0.02", "sort=certainty"]) is None
+    assert "top_k=10, where the run would now use 5" in stale_reason(
+        _stored(None, top_k=10), [*now, "top_k=5"]
     )
     older = _stored(None)
     del older["config"]["pregrasp_clearance"]
@@ -477,7 +493,12 @@ def test_a_stored_run_of_other_objects_scenes_rounds_or_weights_is_not_reused():
     rand = {**run, "policy": "random"}
     assert stale_reason(rand, ["policy=random", *now[1:], "sim.labels.collision_margin=0.002"]) is None
     # the model's weights: the same file however it is spelled, another file is stale
-    model = {**run, "policy": "model[score]", "ckpt": "results/a/last.ckpt"}
+    model = {
+        **run,
+        "policy": "model[score]",
+        "ckpt": "results/a/last.ckpt",
+        "options": {"width_offset": 0.01},
+    }
     at = ["objects=pile_test", "rounds=3", "seed=1"]
     assert stale_reason(model, ["ckpt=./results/a/last.ckpt", *at]) is None
     assert "ckpt='results/a/last.ckpt'" in stale_reason(model, ["ckpt=results/b/last.ckpt", *at])

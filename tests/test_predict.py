@@ -13,7 +13,7 @@ from vmfcontact.data.scene import load_scene
 from vmfcontact.geometry.normals import estimate_normals
 from vmfcontact.grasp import Grasps, match_to_ground_truth, pose_to_contact_grasp
 from vmfcontact.gripper import FRANKA
-from vmfcontact.predict import GraspPredictor, load_cloud, main
+from vmfcontact.predict import WIDTH_OFFSET, GraspPredictor, load_cloud, main
 from vmfcontact.viz import gripper_outline, view_box
 
 
@@ -58,9 +58,10 @@ def test_grasps_are_consistent_poses_on_input_points(predictor, scene):
 def test_a_width_offset_widens_every_grasp_and_centres_the_hand_half_of_it_beyond_the_contact(
     predictor, smoke_ckpt, scene
 ):
-    wide = GraspPredictor.from_checkpoint(smoke_ckpt, width_offset=0.01)
-    a = predictor.predict(scene.points, scene.normals, seed=3)
-    b = wide.predict(scene.points, scene.normals, seed=3)
+    assert predictor.width_offset == WIDTH_OFFSET == 0.01  # the default: 1 cm wider than predicted
+    as_predicted = GraspPredictor.from_checkpoint(smoke_ckpt, width_offset=0.0)
+    a = as_predicted.predict(scene.points, scene.normals, seed=3)
+    b = predictor.predict(scene.points, scene.normals, seed=3)
     np.testing.assert_allclose(b.widths, np.minimum(a.widths + 0.01, FRANKA.max_width), atol=1e-6)
     np.testing.assert_allclose(b.contacts, a.contacts, atol=1e-6)  # the same contacts, the same directions
     np.testing.assert_allclose(b.poses[:, :3, :3], a.poses[:, :3, :3], atol=1e-6)
@@ -331,6 +332,11 @@ def test_bad_inputs_give_clear_errors(predictor, tmp_path, smoke_ckpt):
         ([f"ckpt={tmp_path / 'other.ckpt'}", f"input={tmp_path / 'nan.npy'}"], "weights do not match"),
         ([f"ckpt={smoke_ckpt}", "input=x.ply", "colour=red"], "unknown argument 'colour=red'"),
         ([f"ckpt={smoke_ckpt}"], "missing argument input"),
+        (
+            [f"ckpt={smoke_ckpt}", f"input={tmp_path / 'nan.npy'}", "width_offset=-0.01"],
+            "width_offset must be in",
+        ),
+        ([f"ckpt={smoke_ckpt}", f"input={tmp_path / 'nan.npy'}", "width_offset=wide"], "width_offset"),
     ):
         with pytest.raises(SystemExit, match=msg):
             main(argv)
@@ -418,7 +424,9 @@ def test_collision_check_keeps_only_grasps_whose_swept_hand_is_free(predictor, s
     np.testing.assert_array_equal(free.scores, every.scores[k])
     np.testing.assert_array_equal(free.baselines, every.baselines[k])
     np.testing.assert_allclose(np.einsum("ij,ij->i", free.approaches, free.baselines), 0.0, atol=1e-6)
-    assert (free.approaches[:, 2] <= 1e-6).all()  # from above or the side, as every bin
+    # from above or the side, as every bin: the bins are built around the likelihood's direction and
+    # each pose re-orthogonalises its bin to the posterior's: a side approach tilts by the angle between them
+    assert (free.approaches[:, 2] <= np.sin(np.radians(5.0))).all()
 
 
 def test_the_model_sees_only_points_above_the_table(predictor, scene):

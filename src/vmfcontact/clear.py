@@ -36,8 +36,9 @@ if TYPE_CHECKING:
     from vmfcontact.predict import GraspPredictor
 
 __all__ = [
-    "run", "main", "POLICIES", "OPTIONS_RECORDED", "ModelPolicy", "OraclePolicy", "RandomPolicy",
-    "make_policy", "oracle_labels", "stale_reason", "stored_or_run", "compose_config", "prepare",
+    "run", "main", "POLICIES", "OPTIONS_RECORDED", "SCRIPTED_OPTIONS", "PREDATED", "ModelPolicy",
+    "OraclePolicy", "RandomPolicy", "make_policy", "oracle_labels", "stale_reason", "stored_or_run",
+    "compose_config", "prepare",
 ]  # fmt: skip
 
 POLICIES = ("model", "oracle", "random")
@@ -46,6 +47,10 @@ OPTIONS_RECORDED = (
     "sort", "top_k", "pool", "min_score", "collision_check", "collision_margin",
     "collision_pregrasp_clearance", "stage_density", "width_offset",
 )  # fmt: skip
+# the recorded options a scripted policy runs with (the others are the model's)
+SCRIPTED_OPTIONS = {"oracle": ("top_k",), "random": ()}
+# what a run that predates an option ran with, where that is not the option's default today
+PREDATED = {"width_offset": 0.0}  # the model's widths as predicted (today: vmfcontact.predict.WIDTH_OFFSET)
 
 
 class ModelPolicy:
@@ -183,7 +188,7 @@ def make_policy(cfg: dict[str, Any]):
         return OraclePolicy(cfg["top_k"], labels=oracle_labels(cfg), gripper=gripper or FRANKA)
     if name == "random":
         return RandomPolicy(gripper or FRANKA)
-    from vmfcontact.predict import GraspPredictor
+    from vmfcontact.predict import WIDTH_OFFSET, GraspPredictor
 
     if cfg["sort"] not in RANKINGS and cfg["sort"] not in RANKING_ALIASES:  # before the checkpoint load
         raise ValueError(f"sort must be one of {RANKINGS}, got {cfg['sort']!r}")
@@ -197,7 +202,7 @@ def make_policy(cfg: dict[str, Any]):
         gripper=gripper,
         override_gripper=bool(cfg.get("override_gripper", False)),
         pregrasp_clearance=cfg.get("collision_pregrasp_clearance", 0.02),
-        width_offset=float(cfg.get("width_offset", 0.0)),
+        width_offset=float(cfg.get("width_offset", WIDTH_OFFSET)),
     )
     if not cfg.get("stage_density", True):  # the ablation: the flow's evidence alone
         if getattr(predictor.model, "stage_flow", None) is None:
@@ -348,8 +353,10 @@ def stale_reason(result: Mapping[str, Any], overrides: Sequence[str]) -> str | N
     this order, where the result records them: policy, checkpoint, objects, layout, rounds, seed and hand;
     every ``protocol.<key>`` (one it does not record: a run from before the option, stale); the objects'
     options (``objects.scale`` etc., not the mesh folder's path) and every ``sim.<key>``; the clear options of
-    :data:`OPTIONS_RECORDED`. An object, sim or clear option the run predates counts as its default today
-    (options are added with the behaviour before them as their default)."""
+    :data:`OPTIONS_RECORDED` (for a scripted policy only those it runs with, :data:`SCRIPTED_OPTIONS`). An
+    object, sim or clear option the run predates counts as its default today (options are added with the
+    behaviour before them as their default), or as :data:`PREDATED` says where that default has changed since;
+    a model run from before options were recorded is judged on those changed defaults alone."""
     cfg = compose_config(overrides)
     layout = cfg.get("layout") if cfg.get("scene") is None else cfg["scene"]
     gripper = (cfg.get("gripper") or {}).get("name")
@@ -397,11 +404,13 @@ def stale_reason(result: Mapping[str, Any], overrides: Sequence[str]) -> str | N
     if why:
         return why
     options = result.get("options")
-    if options is not None:  # a run from before options were recorded is judged by its protocol alone
-        for key in OPTIONS_RECORDED:
-            value = options.get(key, defaults.get(key))  # an option the run predates: it ran as its default
-            if key in cfg and cfg[key] != value:
-                return f"{key}={value!r}, where the run would now use {cfg[key]!r}"
+    keys = SCRIPTED_OPTIONS.get(cfg["policy"], OPTIONS_RECORDED)
+    if options is None:  # a run from before options were recorded: only what it surely ran with is known
+        options, keys = {}, [k for k in keys if k in PREDATED]
+    for key in keys:
+        value = options.get(key, PREDATED.get(key, defaults.get(key)))  # one the run predates: its behaviour
+        if key in cfg and cfg[key] != value:
+            return f"{key}={value!r}, where the run would now use {cfg[key]!r}"
     return None
 
 

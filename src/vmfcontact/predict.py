@@ -3,12 +3,15 @@
     python -m vmfcontact.predict ckpt=PATH input=cloud.ply [out=grasps.npz] [render=grasps.png] [top=20]
         [min_score=0.5] [sort=score|certainty|expected] [device=cpu] [seed=0] [viewpoint=x,y,z]
         [collision_check=true|false] [table_height=fit|<z in m>] [gripper=NAME override_gripper=true]
+        [width_offset=0.01]
 
 By default grasps whose hand, swept in along the approach, would hit an observed point are dropped
 (``collision_check=false`` keeps them), and the table is found by a RANSAC plane fit (``table_height=0.0``
 when its height is known); the model sees only points above it, as in training. The gripper (its depth in
 the poses, its boxes in the collision test) is the one the checkpoint was trained for; another one
-(``gripper=NAME``, ``conf/gripper``) is an error unless ``override_gripper=true``.
+(``gripper=NAME``, ``conf/gripper``) is an error unless ``override_gripper=true``. Every predicted width is
+widened by ``width_offset`` (m, default 0.01: the hand centred 5 mm further beyond the contact, see
+:data:`WIDTH_OFFSET`; 0: the widths as predicted), and the printed widths are those the poses use.
 
 Python::
 
@@ -60,9 +63,18 @@ from vmfcontact.grasp import (
 )
 from vmfcontact.gripper import FRANKA, Gripper, check_same_gripper, gripper_from_config, load_gripper
 
-__all__ = ["Grasps", "GraspPredictor", "load_cloud", "match_to_ground_truth", "main", "CLOUD_EXTENSIONS"]
+__all__ = [
+    "Grasps", "GraspPredictor", "load_cloud", "match_to_ground_truth", "main", "CLOUD_EXTENSIONS",
+    "WIDTH_OFFSET",
+]  # fmt: skip
 
 CLOUD_EXTENSIONS = (".ply", ".pcd", ".npy", ".npz")
+WIDTH_OFFSET = 0.01
+"""Metres added to every predicted width by default (``GraspPredictor``, the predict and clear CLIs). The hand
+opens fully on its way in, so what collides is the far finger, placed by a width that is too short (the
+widths miss the far side the camera does not see); centring the hand 5 mm further beyond the contact was
+chosen on clearing piles of objects outside the test sets (0 / 5 / 10 / 15 / 20 mm: 71 / 75 / 81 / 81 / 74%
+success, 67 / 74 / 83 / 76 / 63% of the objects cleared). 0: the model's widths as predicted."""
 
 
 def _as_cloud(x: Any, name: str) -> np.ndarray:
@@ -105,8 +117,9 @@ class GraspPredictor:
             checking it so anyway cost success there (85.9% vs 94.1% on everyday piles: fewer grasps pass a
             full-width check of a noisy cloud, and what passes is worse).
         width_offset: metres added to every predicted width (capped at the hand's opening) before the pose
-            is placed: the hand is centred half of it further along the baseline, beyond the contact, and
-            checked for the wider grasp. 0: the model's widths.
+            is placed (:data:`WIDTH_OFFSET`, 1 cm): the hand is centred half of it further along the baseline,
+            beyond the contact, and checked for the wider grasp. ``Grasps.widths`` are these widths, the ones
+            the poses are placed with. 0: the model's widths.
     """
 
     def __init__(
@@ -122,7 +135,7 @@ class GraspPredictor:
         collision_margin: float = 0.004,
         gripper: Gripper = FRANKA,
         pregrasp_clearance: float | None = 0.02,
-        width_offset: float = 0.0,
+        width_offset: float = WIDTH_OFFSET,
     ) -> None:
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
@@ -369,6 +382,7 @@ _ARGS = {
     "table_height",
     "gripper",
     "override_gripper",
+    "width_offset",
 }
 
 
@@ -431,6 +445,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             device=device,
             gripper=load_gripper(a["gripper"]) if "gripper" in a else None,
             override_gripper=override == "true",
+            width_offset=parse_float(a.get("width_offset", str(WIDTH_OFFSET)), "width_offset"),
         )
         if scene is not None and "table_height" not in a:
             table_height = 0.0  # a scene file's world frame has its table at z = 0

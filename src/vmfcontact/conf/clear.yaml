@@ -22,7 +22,7 @@ pool: 50                      # sort=certainty ranks only the `pool` best-scorin
 collision_check: true         # drop model grasps whose swept hand hits the observed cloud (false: the paper's protocol)
 collision_margin: 0.004       # m: the hand's boxes grown by this in that check (the labels' collision margin)
 collision_pregrasp_clearance: 0.02  # m: that check opens the hand to width + this (the labels'); null: fully, as the protocol opens it (85.9 vs 94.1% success, everyday piles)
-width_offset: 0.0             # m added to the model's widths: the hand centred half of it further beyond the contact
+width_offset: 0.01            # m added to the model's widths: the hand centred half of it further beyond the contact (0: as predicted)
 min_score: 0.0                # model grasps below this score are not proposed (the paper only ranks; e.g. 0.5)
 seed: 0                       # round r depends only on (seed, r)
 device: cpu
