@@ -22,7 +22,7 @@ from pathlib import Path
 
 from vmfcontact.clear import stored_or_run
 from vmfcontact.io import atomic_write_text
-from vmfcontact.metrics import wilson_interval
+from vmfcontact.metrics import percent_with_interval as rate
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -47,13 +47,6 @@ def run(out: Path, policy: str, objects: str, layout: str, args: argparse.Namesp
         *args.extra,
     ]
     return stored_or_run(path, overrides, "clearing", cwd=ROOT)  # a stored run only when it is current
-
-
-def rate(k: int, n: int) -> str:
-    if n == 0:
-        return "/"
-    lo, hi = wilson_interval(k, n)
-    return f"{100 * k / n:.1f} ({100 * lo:.0f}-{100 * hi:.0f})"
 
 
 def main() -> None:

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from vmfcontact.io import atomic_write_json, atomic_write_text
-from vmfcontact.metrics import wilson_interval
+from vmfcontact.metrics import percent_with_interval as rate
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -74,13 +74,6 @@ def stored(path: Path, want: dict) -> dict | None:
     except (OSError, ValueError):
         return None
     return res if all(res.get(k) == v for k, v in want.items()) else None
-
-
-def rate(k: int, n: int) -> str:
-    if n == 0:
-        return "/"
-    lo, hi = wilson_interval(k, n)
-    return f"{100 * k / n:.1f} ({100 * lo:.0f}-{100 * hi:.0f})"
 
 
 def main() -> None:

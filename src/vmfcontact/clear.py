@@ -27,7 +27,7 @@ from vmfcontact import CONF_DIR
 from vmfcontact.grasp import RANKING_ALIASES, RANKINGS, Grasps, ranking
 from vmfcontact.gripper import FRANKA, Gripper, gripper_from_config
 from vmfcontact.io import atomic_write_json
-from vmfcontact.metrics import wilson_interval
+from vmfcontact.metrics import percent_with_interval as pct
 from vmfcontact.sim.clearing import Observation
 from vmfcontact.sim.gripper import SimHand
 from vmfcontact.sim.labels import LabelConfig, label_grasps
@@ -444,14 +444,6 @@ def stored_or_run(
     return json.loads(path.read_text())
 
 
-def _pct(k: int, n: int) -> str:
-    """``k / n`` in percent with its 95% Wilson interval."""
-    if n == 0:
-        return "/"
-    lo, hi = wilson_interval(k, n)
-    return f"{100 * k / n:.1f} ({100 * lo:.0f}-{100 * hi:.0f})"
-
-
 def table(results: list[dict[str, Any]]) -> str:
     """A markdown table of clearing results (one row each)."""
     lines = [
@@ -463,7 +455,7 @@ def table(results: list[dict[str, Any]]) -> str:
         o = r["outcomes"]
         lines.append(
             f"| {r['policy']} | {r['objects']} | {r['layout']} | {r['rounds']} | {r['attempts']} | "
-            f"{_pct(r['successes'], r['attempts'])} | {_pct(r['cleared'], r['placed'])} | "
+            f"{pct(r['successes'], r['attempts'])} | {pct(r['cleared'], r['placed'])} | "
             f"{o['held']} / {o['dropped']} / {o['collision']} |"
         )
     return "\n".join(lines)

@@ -1,6 +1,6 @@
 """Metrics: sparsification curves (AUSC/AUSE), angular errors, Wilson intervals of success rates."""
 
-from vmfcontact.metrics.proportion import wilson_interval
+from vmfcontact.metrics.proportion import percent_with_interval, wilson_interval
 from vmfcontact.metrics.sparsification import (
     Sparsification,
     angular_error_deg,
@@ -20,4 +20,5 @@ __all__ = [
     "gap_interval",
     "max_mean_angle_deg",
     "wilson_interval",
+    "percent_with_interval",
 ]
