@@ -11,7 +11,8 @@ re-placed with ``min(width + offset, the hand's opening)``. Offset 0 is the orac
 success changes with the offset while the oracle's does not is limited by its own grasps (their widths,
 directions, contacts), not by where the offset puts the hand. Each run writes
 ``<out>/oracle_<objects>_<layout>_<offset>.json`` (its rounds and attempts) and is skipped when that file
-holds a run of the same settings (the script resumes); the table goes to ``<out>/table.md``.
+holds a run of this offset that the clear CLI's stale check accepts as current (the script resumes); the
+table goes to ``<out>/table.md``.
 """
 
 from __future__ import annotations
@@ -38,7 +39,8 @@ class OffsetOracle:
         if not (np.isfinite(offset) and 0.0 <= offset < oracle.gripper.max_width):
             raise ValueError(f"offset must be in [0, {oracle.gripper.max_width}) m, got {offset!r}")
         self.oracle, self.offset = oracle, float(offset)
-        self.gripper, self.name = oracle.gripper, f"oracle+{offset:g}m"
+        # named as the model's rankings are ("model[score]"): the stale check reads the policy before "["
+        self.gripper, self.name = oracle.gripper, f"oracle[width+{offset:g}m]"
 
     def propose(self, obs, rng):
         from vmfcontact.grasp import Grasps
@@ -53,27 +55,42 @@ class OffsetOracle:
         )  # fmt: skip
 
 
+def overrides(objects: str, layout: str, rounds: int, seed: int) -> list[str]:
+    """The clear CLI's command for the oracle these runs widen."""
+    return ["policy=oracle", f"objects={objects}", f"layout={layout}", f"rounds={rounds}", f"seed={seed}"]
+
+
 def run(objects: str, layout: str, offset: float, rounds: int, seed: int) -> dict:
     """One clearing run of the offset oracle; the clear CLI's result dict plus ``offset``."""
     from vmfcontact.clear import compose_config, prepare
     from vmfcontact.sim.clearing import run_clearing
 
-    cfg = compose_config(
-        ["policy=oracle", f"objects={objects}", f"layout={layout}", f"rounds={rounds}", f"seed={seed}"]
-    )
+    cfg = compose_config(overrides(objects, layout, rounds, seed))
     oracle, object_set, protocol = prepare(cfg)
     res = run_clearing(OffsetOracle(oracle, offset), object_set, protocol, rounds, seed, None, False)
     res.pop("frames", None)
-    return {**res, "offset": offset, "objects": objects, "layout": layout, "rounds": rounds, "seed": seed}
+    return {
+        **res, "offset": offset, "objects": objects, "layout": layout, "rounds": rounds, "seed": seed,
+        "gripper": protocol.gripper.name, "objects_config": cfg["objects"],
+    }  # fmt: skip
 
 
-def stored(path: Path, want: dict) -> dict | None:
-    """The run in ``path`` when it has the settings ``want`` (else None: it is run again)."""
+def stored(path: Path, offset: float, clear: list[str]) -> dict | None:
+    """The run in ``path`` when it is of this ``offset`` and what the clear command ``clear`` runs today
+    (``vmfcontact.clear.stale_reason``: scenes, protocol, simulation, hand); else None: it is run again."""
+    from vmfcontact.clear import stale_reason
+
     try:
         res = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
-    return res if all(res.get(k) == v for k, v in want.items()) else None
+    if res.get("offset") != offset:
+        return None
+    why = stale_reason(res, clear)
+    if why:
+        print(f"[oracle_offset] {path.name} is run again: {why}", file=sys.stderr)
+        return None
+    return res
 
 
 def main() -> None:
@@ -101,8 +118,7 @@ def main() -> None:
     for objects in args.objects:
         for offset in offsets:
             path = args.out / f"oracle_{objects}_{args.layout}_{offset:g}.json"
-            want = {"offset": offset, "objects": objects, "layout": args.layout, "rounds": args.rounds}
-            res = stored(path, {**want, "seed": args.seed})
+            res = stored(path, offset, overrides(objects, args.layout, args.rounds, args.seed))
             if res is None:
                 print(f"[oracle_offset] {objects} ({args.layout}), offset {offset:g} m", file=sys.stderr)
                 try:

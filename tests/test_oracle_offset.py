@@ -39,6 +39,21 @@ def test_offset_zero_is_the_clear_oracle_and_an_offset_widens_the_drawn_grasp(ru
     assert wide["offset"] == 0.01 and zero["offset"] == 0.0
 
 
+def test_a_stored_run_is_reused_only_when_current(runs, tmp_path):
+    import json
+
+    from vmfcontact.clear import stale_reason
+
+    mod = benchmark("oracle_offset")
+    _, _, wide = runs
+    path = tmp_path / "oracle_blobs_pile_0.01.json"
+    path.write_text(json.dumps(wide))
+    assert stale_reason(wide, mod.overrides("blobs", "pile", 1, 0)) is None  # an oracle run to the check
+    assert mod.stored(path, 0.01, mod.overrides("blobs", "pile", 1, 0))["attempts"] == wide["attempts"]
+    assert mod.stored(path, 0.02, mod.overrides("blobs", "pile", 1, 0)) is None  # another offset
+    assert mod.stored(path, 0.01, mod.overrides("blobs", "pile", 2, 0)) is None  # other rounds
+
+
 def test_a_bad_offset_is_a_clear_error(tmp_path):
     r = subprocess.run(
         [sys.executable, "benchmarks/oracle_offset.py", "--offsets", "0,wide", "--out", str(tmp_path)],
