@@ -69,10 +69,8 @@ def run(objects: str, layout: str, offset: float, rounds: int, seed: int) -> dic
     oracle, object_set, protocol = prepare(cfg)
     res = run_clearing(OffsetOracle(oracle, offset), object_set, protocol, rounds, seed, None, False)
     res.pop("frames", None)
-    return {
-        **res, "offset": offset, "objects": objects, "layout": layout, "rounds": rounds, "seed": seed,
-        "gripper": protocol.gripper.name, "objects_config": cfg["objects"],
-    }  # fmt: skip
+    # what the clear CLI records beside run_clearing's result, for its stale check
+    return {**res, "offset": offset, "gripper": protocol.gripper.name, "objects_config": cfg["objects"]}
 
 
 def stored(path: Path, offset: float, clear: list[str]) -> dict | None:

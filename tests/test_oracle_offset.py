@@ -7,10 +7,7 @@ import sys
 
 import numpy as np
 import pytest
-import torch
 from conftest import ROOT, benchmark
-
-torch.set_num_threads(1)
 
 
 @pytest.fixture(scope="module")

@@ -421,6 +421,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             parse_float(a.get("min_score", "0"), "min_score"),
             parse_int(a.get("seed", "0"), "seed"),
         )
+        width_offset = parse_float(a["width_offset"], "width_offset") if "width_offset" in a else WIDTH_OFFSET
         viewpoint = parse_floats(a["viewpoint"], "viewpoint", 3) if "viewpoint" in a else None
         camera_pose = _read_pose(a["camera_pose"]) if "camera_pose" in a else None
         check = a.get("collision_check", "true").lower()
@@ -445,7 +446,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             device=device,
             gripper=load_gripper(a["gripper"]) if "gripper" in a else None,
             override_gripper=override == "true",
-            width_offset=parse_float(a.get("width_offset", str(WIDTH_OFFSET)), "width_offset"),
+            width_offset=width_offset,
         )
         if scene is not None and "table_height" not in a:
             table_height = 0.0  # a scene file's world frame has its table at z = 0
