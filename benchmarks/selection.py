@@ -67,9 +67,11 @@ def _within_pool(key: Callable[[Grasps], np.ndarray]) -> Callable[[Grasps, int],
 
 
 def _score_if_certain(g: Grasps, pool: int) -> np.ndarray:
+    """The pool's more certain half by score: the clear CLI's ``certain_fraction=0.5``."""
     idx = _pool(g, pool)
-    c = g.certainty[idx]
-    keep = idx[c >= np.median(c)]
+    if not np.isfinite(g.certainty[idx]).all():  # a model without a flow: no such ranking
+        return idx[:0]
+    keep = idx[g[idx].is_most_certain(0.5)]
     return keep[g[keep].order("score")]
 
 

@@ -260,6 +260,39 @@ def test_model_policy_ranks_certainty_within_the_score_pool(smoke_ckpt, smoke_da
         ModelPolicy(pred, "certainty", top_k=10, pool=5)
 
 
+def test_model_policy_ranks_by_score_only_the_certain_part_of_the_pool(smoke_ckpt, smoke_data):
+    from vmfcontact.data.scene import load_scene
+    from vmfcontact.predict import GraspPredictor
+    from vmfcontact.sim.clearing import Observation
+
+    pred = GraspPredictor.from_checkpoint(smoke_ckpt)
+    assert pred.has_flow
+    scene = load_scene(sorted(smoke_data["id"].glob("scene_*.npz"))[0])
+    obs = Observation(scene.points, scene.normals, scene.point_object_ids, scene.camera_pose, scene=None)
+    policy = ModelPolicy(pred, "score", top_k=3, pool=20, collision_check=False, certain_fraction=0.5)
+    assert policy.name == "model[score][certain 0.5 of top20][no collision check]"
+    g = pred.predict(
+        scene.points,
+        scene.normals,
+        viewpoint=scene.camera_pose[:3, 3],
+        table_height=0.0,
+        seed=int(np.random.default_rng(0).integers(2**31)),
+    )  # the policy's first draw
+    pool = g.ranked("score")[:20]
+    gated = pool[pool.certainty >= np.median(pool.certainty)]  # the more certain half of the 20 best
+    got = policy.candidates(obs, np.random.default_rng(0))
+    np.testing.assert_array_equal(got.contacts, gated.contacts)
+    assert len(got) == 10
+    allowed = {tuple(c) for c in gated.ranked("score").contacts[:3]}
+    assert tuple(policy.propose(obs, np.random.default_rng(0)).contacts[0]) in allowed  # the same first draw
+    with pytest.raises(ValueError, match="certain_fraction"):
+        ModelPolicy(pred, certain_fraction=1.5)
+    no_flow = GraspPredictor.from_checkpoint(smoke_ckpt)
+    no_flow.model.flow = None
+    with pytest.raises(ValueError, match="a model with a flow"):
+        ModelPolicy(no_flow, certain_fraction=0.5)
+
+
 def test_the_oracle_checks_its_grasps_at_the_opening_the_protocol_executes():
     from omegaconf import OmegaConf
 

@@ -166,6 +166,30 @@ def test_ranking_threshold_and_select():
         g.select(0)
 
 
+def test_most_certain_keeps_the_fraction_a_sort_would_keep():
+    rng = np.random.default_rng(3)
+    for trial in range(200):
+        g = int(rng.integers(1, 30))
+        fraction = float(rng.choice([0.1, 0.25, 0.5, 0.75, 1.0, rng.uniform(0.01, 1.0)]))
+        cert = rng.integers(1, 12, size=g).astype(float) if trial % 2 else rng.uniform(1, 50, size=g)
+        grasps = _toy(rng.uniform(size=g), certainty=cert)
+        # brute force: the ceil(fraction g) most certain by a full sort, and every grasp tied with the last
+        order = sorted(range(g), key=lambda i: -grasps.certainty[i])
+        last = grasps.certainty[order[int(np.ceil(fraction * g)) - 1]]
+        expect = {i for i in range(g) if grasps.certainty[i] >= last}
+        assert set(np.flatnonzero(grasps.is_most_certain(fraction))) == expect
+        if fraction == 0.5:  # the half: at least the median
+            assert set(np.flatnonzero(grasps.certainty >= np.median(grasps.certainty))) == expect
+        kept = grasps.most_certain(fraction)
+        np.testing.assert_array_equal(kept.scores, grasps.scores[sorted(expect)])  # the input's order
+    assert len(_toy([], certainty=[]).most_certain(0.5)) == 0
+    for bad in (0.0, 1.5, -0.1, float("nan"), True):
+        with pytest.raises(ValueError, match="fraction"):
+            _toy([0.5], certainty=[1.0]).is_most_certain(bad)
+    with pytest.raises(ValueError, match="a model with a flow"):
+        _toy([0.5, 0.4]).is_most_certain(0.5)  # no certainty: NaN
+
+
 def test_total_certainty_combines_likelihood_and_posterior():
     g = _toy([0.5, 0.5, 0.5], certainty=[1e6, 50.0, 50.0])
     g.kappa = np.array([50.0, 1e6, 50.0])

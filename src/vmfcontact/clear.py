@@ -45,7 +45,7 @@ POLICIES = ("model", "oracle", "random")
 # the clear options a result records beside its protocol (``options`` in the JSON)
 OPTIONS_RECORDED = (
     "sort", "top_k", "pool", "min_score", "collision_check", "collision_margin",
-    "collision_pregrasp_clearance", "stage_density", "width_offset",
+    "collision_pregrasp_clearance", "stage_density", "width_offset", "certain_fraction",
 )  # fmt: skip
 # the recorded options a scripted policy runs with (the others are the model's)
 SCRIPTED_OPTIONS = {"oracle": ("top_k",), "random": ()}
@@ -63,6 +63,11 @@ class ModelPolicy:
     familiar surface and its normal agrees with the likelihood, so it is the most certain while the score says
     no grasp is possible (measured before the model saw only points above the table: 0% success).
 
+    ``certain_fraction``: only the more certain fraction of the ``pool`` best-scoring grasps is ranked
+    (:meth:`Grasps.most_certain`; 0.5: those at least as certain as the pool's median; None: no gate).
+    Measured on first views and in clearing (``results/cpu/README.md``, "Stop 41"): it helps on the household
+    piles and not on blobs piles, so it is an option, not the default.
+
     ``collision_check``: drop grasps whose swept hand hits the observed cloud (``GraspPredictor.predict``);
     the table's height is known here (z = 0), as on a calibrated robot.
     """
@@ -75,22 +80,32 @@ class ModelPolicy:
         min_score: float = 0.0,
         pool: int | None = 50,
         collision_check: bool = True,
+        certain_fraction: float | None = None,
     ) -> None:
         sort = ranking(sort)  # a ValueError for an unknown one, a warning for an earlier name
         if pool is not None and pool < top_k:
             raise ValueError(f"pool ({pool}) must be None or >= top_k ({top_k})")
+        if certain_fraction is not None:
+            if isinstance(certain_fraction, bool) or not 0.0 < float(certain_fraction) <= 1.0:
+                raise ValueError(f"certain_fraction must be None or in (0, 1], got {certain_fraction!r}")
+            if not predictor.has_flow:
+                raise ValueError("certain_fraction needs a model with a flow (its grasps have no certainty)")
+        self.certain_fraction = None if certain_fraction is None else float(certain_fraction)
         self.predictor, self.sort, self.top_k, self.min_score = predictor, sort, int(top_k), float(min_score)
         self.pool = None if pool is None else int(pool)
         self.collision_check = bool(collision_check)
         self.name = (
             f"model[{sort}|top{pool}]" if sort == "certainty" and pool is not None else f"model[{sort}]"
         )
+        if self.certain_fraction is not None:
+            self.name += f"[certain {self.certain_fraction:g} of top{pool}]"
         if not self.collision_check:
             self.name += "[no collision check]"
 
     def candidates(self, obs: Observation, rng: np.random.Generator) -> Grasps | None:
         """The view's grasps this policy ranks (None when the cloud is too small): the model's, collision-
-        checked, with score >= ``min_score``; with ``sort="certainty"`` only the ``pool`` best by score."""
+        checked, with score >= ``min_score``; with ``sort="certainty"`` or a ``certain_fraction`` only the
+        ``pool`` best by score, and of those the ``certain_fraction`` most certain."""
         if len(obs.points) < self.predictor.min_points:
             return None
         grasps = self.predictor.predict(
@@ -102,8 +117,10 @@ class ModelPolicy:
             collision_check=self.collision_check,
         )
         grasps = grasps.threshold(min_score=self.min_score)
-        if self.sort == "certainty" and self.pool is not None:
+        if self.pool is not None and (self.sort == "certainty" or self.certain_fraction is not None):
             grasps = grasps.ranked("score")[: self.pool]
+        if self.certain_fraction is not None:
+            grasps = grasps.most_certain(self.certain_fraction)
         return grasps
 
     def propose(self, obs: Observation, rng: np.random.Generator) -> Grasps | None:
@@ -215,6 +232,7 @@ def make_policy(cfg: dict[str, Any]):
         cfg["min_score"],
         cfg.get("pool"),
         bool(cfg.get("collision_check", True)),
+        cfg.get("certain_fraction"),
     )
 
 

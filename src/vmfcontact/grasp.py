@@ -296,6 +296,25 @@ class Grasps(Posterior):
             keep &= self.log_evidence >= min_log_evidence
         return self[keep]
 
+    def is_most_certain(self, fraction: float) -> np.ndarray:
+        """``(G,)`` bool: the grasps at least as certain (total :attr:`certainty`) as the
+        ``ceil(fraction G)``-th most certain of these, i.e. the more certain ``fraction`` of them (ties all
+        kept; 0.5: at least the median). ``fraction`` in (0, 1]; a NaN certainty (a model without a flow) is
+        a ValueError."""
+        if isinstance(fraction, bool) or not (isinstance(fraction, (int, float)) and 0.0 < fraction <= 1.0):
+            raise ValueError(f"fraction must be a number in (0, 1], got {fraction!r}")
+        c = np.asarray(self.certainty, dtype=np.float64)
+        if len(c) == 0:
+            return np.zeros(0, dtype=bool)
+        if not np.isfinite(c).all():
+            raise ValueError("ranking by certainty needs finite certainties (a model with a flow)")
+        kth = np.sort(c)[::-1][int(np.ceil(fraction * len(c))) - 1]
+        return c >= kth
+
+    def most_certain(self, fraction: float) -> Grasps:
+        """The more certain ``fraction`` of these grasps, in their order (see :meth:`is_most_certain`)."""
+        return self[self.is_most_certain(fraction)]
+
     def select(
         self, k: int = 10, by: str = "score", generator: np.random.Generator | int | None = None
     ) -> Grasps:

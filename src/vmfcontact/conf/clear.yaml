@@ -19,6 +19,7 @@ objects_per_round: 5
 sort: score                   # model grasps ranked by score | certainty (total: likelihood and posterior; earlier name: uncertainty) | expected (score x P(error < 15 deg))
 top_k: 10                     # the grasp is drawn at random among the top_k best (paper)
 pool: 50                      # sort=certainty ranks only the `pool` best-scoring grasps (null: all; see ModelPolicy)
+certain_fraction: null        # e.g. 0.5: rank only the more certain half of that pool (models with a flow; see ModelPolicy)
 collision_check: true         # drop model grasps whose swept hand hits the observed cloud (false: the paper's protocol)
 collision_margin: 0.004       # m: the hand's boxes grown by this in that check (the labels' collision margin)
 collision_pregrasp_clearance: 0.02  # m: that check opens the hand to width + this (the labels'); null: fully, as the protocol opens it (85.9 vs 94.1% success, everyday piles)
