@@ -230,6 +230,17 @@ def test_cli_writes_json_and_frames_and_rejects_bad_options(tmp_path):
     assert "checkpoint missing.ckpt does not exist" in r.stderr
 
 
+def _first_draw(pred, scene):
+    """The grasps a ModelPolicy predicts for ``scene`` on its first draw from ``default_rng(0)``."""
+    return pred.predict(
+        scene.points,
+        scene.normals,
+        viewpoint=scene.camera_pose[:3, 3],
+        table_height=0.0,
+        seed=int(np.random.default_rng(0).integers(2**31)),
+    )
+
+
 def test_model_policy_ranks_certainty_within_the_score_pool(smoke_ckpt, smoke_data):
     from vmfcontact.data.scene import load_scene
     from vmfcontact.predict import GraspPredictor
@@ -239,13 +250,7 @@ def test_model_policy_ranks_certainty_within_the_score_pool(smoke_ckpt, smoke_da
     scene = load_scene(sorted(smoke_data["id"].glob("scene_*.npz"))[0])
     obs = Observation(scene.points, scene.normals, scene.point_object_ids, scene.camera_pose, scene=None)
     policy = ModelPolicy(pred, "certainty", top_k=5, pool=20, collision_check=False)  # the ranking alone
-    g = pred.predict(
-        scene.points,
-        scene.normals,
-        viewpoint=scene.camera_pose[:3, 3],
-        table_height=0.0,
-        seed=int(np.random.default_rng(0).integers(2**31)),
-    )  # the policy's first draw
+    g = _first_draw(pred, scene)
     pool = g.ranked("score")[:20]
     allowed = {tuple(c) for c in pool.ranked("certainty").contacts[:5]}
     everything_best = {tuple(c) for c in g.ranked("certainty").contacts[:5]}
@@ -271,13 +276,7 @@ def test_model_policy_ranks_by_score_only_the_certain_part_of_the_pool(smoke_ckp
     obs = Observation(scene.points, scene.normals, scene.point_object_ids, scene.camera_pose, scene=None)
     policy = ModelPolicy(pred, "score", top_k=3, pool=20, collision_check=False, certain_fraction=0.5)
     assert policy.name == "model[score][certain 0.5 of top20][no collision check]"
-    g = pred.predict(
-        scene.points,
-        scene.normals,
-        viewpoint=scene.camera_pose[:3, 3],
-        table_height=0.0,
-        seed=int(np.random.default_rng(0).integers(2**31)),
-    )  # the policy's first draw
+    g = _first_draw(pred, scene)
     pool = g.ranked("score")[:20]
     gated = pool[pool.certainty >= np.median(pool.certainty)]  # the more certain half of the 20 best
     got = policy.candidates(obs, np.random.default_rng(0))
@@ -285,8 +284,10 @@ def test_model_policy_ranks_by_score_only_the_certain_part_of_the_pool(smoke_ckp
     assert len(got) == 10
     allowed = {tuple(c) for c in gated.ranked("score").contacts[:3]}
     assert tuple(policy.propose(obs, np.random.default_rng(0)).contacts[0]) in allowed  # the same first draw
-    with pytest.raises(ValueError, match="certain_fraction"):
-        ModelPolicy(pred, certain_fraction=1.5)
+    for bad in (1.5, 0.0, "half", True):
+        with pytest.raises(ValueError, match="certain_fraction"):
+            ModelPolicy(pred, certain_fraction=bad)
+    assert ModelPolicy(pred, pool=None, certain_fraction=0.25).name == "model[score][certain 0.25 of all]"
     no_flow = GraspPredictor.from_checkpoint(smoke_ckpt)
     no_flow.model.flow = None
     with pytest.raises(ValueError, match="a model with a flow"):

@@ -86,7 +86,8 @@ class ModelPolicy:
         if pool is not None and pool < top_k:
             raise ValueError(f"pool ({pool}) must be None or >= top_k ({top_k})")
         if certain_fraction is not None:
-            if isinstance(certain_fraction, bool) or not 0.0 < float(certain_fraction) <= 1.0:
+            ok = isinstance(certain_fraction, (int, float)) and not isinstance(certain_fraction, bool)
+            if not (ok and 0.0 < certain_fraction <= 1.0):
                 raise ValueError(f"certain_fraction must be None or in (0, 1], got {certain_fraction!r}")
             if not predictor.has_flow:
                 raise ValueError("certain_fraction needs a model with a flow (its grasps have no certainty)")
@@ -98,7 +99,7 @@ class ModelPolicy:
             f"model[{sort}|top{pool}]" if sort == "certainty" and pool is not None else f"model[{sort}]"
         )
         if self.certain_fraction is not None:
-            self.name += f"[certain {self.certain_fraction:g} of top{pool}]"
+            self.name += f"[certain {self.certain_fraction:g} of {'all' if pool is None else f'top{pool}'}]"
         if not self.collision_check:
             self.name += "[no collision check]"
 
