@@ -3,6 +3,7 @@
     python benchmarks/clearing.py --ckpt results/cpu_runs/cpu/checkpoints/last.ckpt --rounds 40
     python benchmarks/clearing.py --ckpt CKPT --settings everyday:pile,blobs:pile --policies model,oracle
     python benchmarks/clearing.py --ckpt CKPT --gripper robotiq_2f85 --out results/grippers/robotiq_2f85
+    python benchmarks/clearing.py --compare A.json B.json [C.json D.json ...]   # B minus A, paired by round
 
 Every run is ``python -m vmfcontact.clear`` with its defaults (640x480 noisy view, collision check on,
 grasp drawn among the 10 best by score) and ``rounds`` x 5 objects, seed 0: round r is the same scene for
@@ -11,6 +12,10 @@ file exists and was run with the same protocol and options (the script resumes; 
 naming the difference); the table (success and clearing rates with 95% Wilson intervals) goes
 to ``<out>/table.md``: this call's runs first, then every other ``clear_*.json`` in ``<out>`` (those of
 earlier calls, with their rounds and seed where they differ).
+
+``--compare`` pairs stored runs of the same objects, layout and seed round by round
+(:func:`vmfcontact.clear.paired_difference`): the second of each pair minus the first, clearing and success in
+points with 95% bootstrap intervals over the rounds.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ import json
 import sys
 from pathlib import Path
 
-from vmfcontact.clear import stored_or_run
+from vmfcontact.clear import paired_difference, stored_or_run
 from vmfcontact.io import atomic_write_text
 from vmfcontact.metrics import percent_with_interval as rate
 
@@ -49,8 +54,32 @@ def run(out: Path, policy: str, objects: str, layout: str, args: argparse.Namesp
     return stored_or_run(path, overrides, "clearing", cwd=ROOT)  # a stored run only when it is current
 
 
+def compare(files: list[str]) -> str:
+    """A markdown table of :func:`paired_difference` for each pair of stored runs (A B [C D ...])."""
+    if len(files) % 2:
+        raise SystemExit(f"--compare takes pairs of runs (A B [C D ...]), got {len(files)} files")
+    lines = [
+        "| A | B | rounds (same outcome) | clearing, B - A (points, 95% CI) | success, B - A |",
+        "|---|---|---|---|---|",
+    ]
+    for fa, fb in zip(files[::2], files[1::2]):
+        try:
+            runs = [json.loads(Path(f).read_text()) for f in (fa, fb)]
+            d = paired_difference(*runs)
+        except (OSError, json.JSONDecodeError, KeyError, ValueError) as e:
+            raise SystemExit(f"--compare {fa} {fb}: {type(e).__name__}: {e}") from None
+        cell = lambda v: f"{v[0]:+.1f} ({v[1]:+.1f} to {v[2]:+.1f})"  # noqa: E731
+        lines.append(
+            f"| {fa} | {fb} | {d['rounds']} ({d['same']}) | {cell(d['clearing'])} | {cell(d['success'])} |"
+        )
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument(
+        "--compare", nargs="+", metavar="JSON", help="pairs of stored runs: B minus A, paired by round"
+    )
     ap.add_argument("--ckpt", help="the model's checkpoint (needed with policy model)")
     ap.add_argument("--rounds", type=int, default=40)
     ap.add_argument("--seed", type=int, default=0)
@@ -64,6 +93,9 @@ def main() -> None:
         "--extra", action="append", default=[], help="extra clear overrides, e.g. collision_check=false"
     )
     args = ap.parse_args()
+    if args.compare:
+        print(compare(args.compare))
+        return
     if "model" in args.policies.split(",") and not args.ckpt:
         ap.error("--ckpt is needed for policy model")
     args.out.mkdir(parents=True, exist_ok=True)

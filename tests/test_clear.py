@@ -536,3 +536,70 @@ def test_a_stored_run_of_other_objects_scenes_rounds_or_weights_is_not_reused():
     at = ["objects=pile_test", "rounds=3", "seed=1"]
     assert stale_reason(model, ["ckpt=./results/a/last.ckpt", *at]) is None
     assert "ckpt='results/a/last.ckpt'" in stale_reason(model, ["ckpt=results/b/last.ckpt", *at])
+
+
+def _run_result(rounds: list[tuple[int, int, list[str]]], seed: int = 0) -> dict:
+    """A clearing result with these rounds: (objects placed, cleared, attempt outcomes)."""
+    recs = [
+        {"index": i, "num_placed": p, "cleared": c, "attempts": [{"outcome": o} for o in outs]}
+        for i, (p, c, outs) in enumerate(rounds)
+    ]
+    return {"objects": "blobs", "layout": "pile", "seed": seed, "round_records": recs}
+
+
+def test_paired_difference_is_the_difference_of_the_pooled_rates_with_a_round_bootstrap():
+    from itertools import product
+
+    from vmfcontact.clear import paired_difference
+
+    a = _run_result(
+        [(5, 3, ["held"] * 3 + ["dropped"] * 2), (5, 5, ["held"] * 5), (4, 2, ["held", "held", "collision"])]
+    )
+    same = paired_difference(a, a)
+    assert same["rounds"] == same["same"] == 3
+    assert same["clearing"] == same["success"] == (0.0, 0.0, 0.0)
+    b = _run_result(
+        [(5, 4, ["held"] * 4 + ["dropped"]), (5, 5, ["held"] * 5), (4, 2, ["held", "held", "collision"])]
+    )
+    d = paired_difference(a, b, n_boot=20000)
+    assert d["same"] == 2
+    assert d["clearing"][0] == pytest.approx(100 * (11 / 14 - 10 / 14))
+    assert d["success"][0] == pytest.approx(100 * (11 / 13 - 10 / 13))
+    # the bootstrap against all 27 equally likely resamples of the 3 rounds, enumerated
+    ca, cb, pl = np.array([3, 5, 2]), np.array([4, 5, 2]), np.array([5, 5, 4])
+    exact = np.array(
+        [
+            100 * (cb[list(s)].sum() - ca[list(s)].sum()) / pl[list(s)].sum()
+            for s in product(range(3), repeat=3)
+        ]
+    )
+    lo, hi = np.quantile(exact, [0.025, 0.975], method="inverted_cdf")  # the atoms of the exact distribution
+    assert d["clearing"][1] == pytest.approx(lo, abs=1e-9) and d["clearing"][2] == pytest.approx(hi, abs=1e-9)
+    for other, match in (
+        (_run_result([(5, 3, [])], seed=1), "different seed"),
+        ({**a, "objects": "everyday"}, "different objects"),
+        (_run_result([(4, 3, []), (5, 5, []), (4, 2, [])]), "round 0 places 5 objects in one run and 4"),
+        ({**a, "round_records": []}, "share no round"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            paired_difference(a, other)
+
+
+def test_the_clearing_benchmark_compares_stored_runs_round_by_round(tmp_path):
+    a = _run_result([(5, 3, ["held"] * 3), (5, 5, ["held"] * 5)])
+    b = _run_result([(5, 5, ["held"] * 5), (5, 5, ["held"] * 5)])
+    (tmp_path / "a.json").write_text(json.dumps(a))
+    (tmp_path / "b.json").write_text(json.dumps(b))
+    (tmp_path / "bad.json").write_text("{not json")
+    cli = [sys.executable, str(ROOT / "benchmarks/clearing.py"), "--compare"]
+    r = subprocess.run(
+        [*cli, str(tmp_path / "a.json"), str(tmp_path / "b.json")], capture_output=True, text=True
+    )
+    assert r.returncode == 0, r.stderr
+    assert "| 2 (1) | +20.0 (" in r.stdout  # 10 of 10 against 8 of 10 cleared
+    r = subprocess.run(
+        [*cli, str(tmp_path / "a.json"), str(tmp_path / "bad.json")], capture_output=True, text=True
+    )
+    assert r.returncode != 0 and "bad.json" in r.stderr and "JSONDecodeError" in r.stderr
+    r = subprocess.run([*cli, str(tmp_path / "a.json")], capture_output=True, text=True)
+    assert r.returncode != 0 and "pairs of runs" in r.stderr

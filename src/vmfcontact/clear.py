@@ -38,7 +38,7 @@ if TYPE_CHECKING:
 __all__ = [
     "run", "main", "POLICIES", "OPTIONS_RECORDED", "SCRIPTED_OPTIONS", "PREDATED", "ModelPolicy",
     "OraclePolicy", "RandomPolicy", "make_policy", "oracle_labels", "stale_reason", "stored_or_run",
-    "compose_config", "prepare",
+    "compose_config", "prepare", "paired_difference",
 ]  # fmt: skip
 
 POLICIES = ("model", "oracle", "random")
@@ -478,6 +478,68 @@ def table(results: list[dict[str, Any]]) -> str:
             f"{o['held']} / {o['dropped']} / {o['collision']} |"
         )
     return "\n".join(lines)
+
+
+def paired_difference(
+    a: Mapping[str, Any], b: Mapping[str, Any], n_boot: int = 4000, seed: int = 0
+) -> dict[str, Any]:
+    """``b`` minus ``a``, two clearing results (``run``'s dicts) of the same rounds, paired by round.
+
+    Round r of a seed starts from the same pile whatever the policy (``sim.clearing.open_round``), so two
+    runs of the same objects, layout and seed can be compared round by round. The tables' Wilson intervals
+    treat every object or attempt as independent, of the others and of the other run; this resamples whole
+    rounds, which keeps both the pairing and the correlation within a round. Both rates are ratios of sums
+    over the rounds the two share (clearing: objects cleared / placed; success: held / attempts), in points
+    (%), with 95% percentile intervals of a bootstrap over those rounds (``n_boot`` resamples, ``seed``).
+
+    Returns ``{"rounds", "same" (rounds with equal cleared and held counts), "clearing": (diff, lo, hi),
+    "success": (diff, lo, hi)}``. Raises ValueError naming the difference when the runs are of other objects,
+    layouts or seeds, share no round, or place different numbers of objects in a shared round.
+    """
+    for key in ("objects", "layout", "seed"):
+        if a.get(key) != b.get(key):
+            raise ValueError(f"the runs are of different {key}: {a.get(key)!r} and {b.get(key)!r}")
+    ra = {r["index"]: r for r in a["round_records"]}
+    rb = {r["index"]: r for r in b["round_records"]}
+    rounds = sorted(set(ra) & set(rb))
+    if not rounds:
+        raise ValueError("the runs share no round")
+    for i in rounds:
+        if ra[i]["num_placed"] != rb[i]["num_placed"]:
+            raise ValueError(
+                f"round {i} places {ra[i]['num_placed']} objects in one run and {rb[i]['num_placed']} in the "
+                "other: not the same piles"
+            )
+
+    def counts(recs: Mapping[int, Any]) -> np.ndarray:  # (rounds, 4): cleared, placed, held, attempts
+        return np.array(
+            [
+                (
+                    r["cleared"],
+                    r["num_placed"],
+                    sum(t["outcome"] == "held" for t in r["attempts"]),
+                    len(r["attempts"]),
+                )
+                for r in (recs[i] for i in rounds)
+            ],
+            dtype=np.float64,
+        )
+
+    ca, cb = counts(ra), counts(rb)
+    rng = np.random.default_rng(seed)
+    pick = np.concatenate(
+        [np.arange(len(rounds))[None], rng.integers(len(rounds), size=(n_boot, len(rounds)))]
+    )
+    sa, sb = ca[pick].sum(1), cb[pick].sum(1)  # (1 + n_boot, 4): the run itself, then the resamples
+
+    def points(num: int, den: int) -> tuple[float, float, float]:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            d = 100.0 * (sb[:, num] / sb[:, den] - sa[:, num] / sa[:, den])
+        lo, hi = np.nanquantile(d[1:], [0.025, 0.975])
+        return float(d[0]), float(lo), float(hi)
+
+    same = int(((ca[:, 0] == cb[:, 0]) & (ca[:, 2] == cb[:, 2])).sum())
+    return {"rounds": len(rounds), "same": same, "clearing": points(0, 1), "success": points(2, 3)}
 
 
 def main() -> None:
