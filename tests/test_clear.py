@@ -555,7 +555,7 @@ def test_paired_difference_is_the_difference_of_the_pooled_rates_with_a_round_bo
     a = _run_result(
         [(5, 3, ["held"] * 3 + ["dropped"] * 2), (5, 5, ["held"] * 5), (4, 2, ["held", "held", "collision"])]
     )
-    same = paired_difference(a, a)
+    same = paired_difference(a, {**a, "sim": {"scene": {"scale_range": None}}})  # a setting a run predates
     assert same["rounds"] == same["same"] == 3
     assert same["clearing"] == same["success"] == (0.0, 0.0, 0.0)
     b = _run_result(
@@ -580,6 +580,7 @@ def test_paired_difference_is_the_difference_of_the_pooled_rates_with_a_round_bo
         ({**a, "objects": "everyday"}, "different objects"),
         (_run_result([(4, 3, []), (5, 5, []), (4, 2, [])]), "round 0 places 5 objects in one run and 4"),
         ({**a, "round_records": []}, "share no round"),
+        ({**a, "sim": {"scene": {"scale_range": [0.8, 1.0]}}}, "sim.scene.scale_range"),
     ):
         with pytest.raises(ValueError, match=match):
             paired_difference(a, other)

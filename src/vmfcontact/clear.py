@@ -494,11 +494,18 @@ def paired_difference(
 
     Returns ``{"rounds", "same" (rounds with equal cleared and held counts), "clearing": (diff, lo, hi),
     "success": (diff, lo, hi)}``. Raises ValueError naming the difference when the runs are of other objects,
-    layouts or seeds, share no round, or place different numbers of objects in a shared round.
+    layouts, seeds or scene settings (``sim.scene``, e.g. object scales), share no round, or place different
+    numbers of objects in a shared round.
     """
     for key in ("objects", "layout", "seed"):
         if a.get(key) != b.get(key):
             raise ValueError(f"the runs are of different {key}: {a.get(key)!r} and {b.get(key)!r}")
+    scene_a, scene_b = ((r.get("sim") or {}).get("scene") or {} for r in (a, b))
+    for key in sorted(set(scene_a) | set(scene_b)):  # a setting a run predates is None (its default)
+        if scene_a.get(key) != scene_b.get(key):
+            raise ValueError(
+                f"the runs' piles differ: sim.scene.{key} = {scene_a.get(key)!r} and {scene_b.get(key)!r}"
+            )
     ra = {r["index"]: r for r in a["round_records"]}
     rb = {r["index"]: r for r in b["round_records"]}
     rounds = sorted(set(ra) & set(rb))
