@@ -15,7 +15,7 @@ earlier calls, with their rounds and seed where they differ).
 
 ``--compare`` pairs stored runs of the same objects, layout and seed round by round
 (:func:`vmfcontact.clear.paired_difference`): the second of each pair minus the first, clearing and success in
-points with 95% bootstrap intervals over the rounds.
+points with 95% bootstrap intervals over the rounds and the p of a test that swaps the runs within rounds.
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ def compare(files: list[str]) -> str:
     if len(files) % 2:
         raise SystemExit(f"--compare takes pairs of runs (A B [C D ...]), got {len(files)} files")
     lines = [
-        "| A | B | rounds (same outcome) | clearing, B - A (points, 95% CI) | success, B - A |",
+        "| A | B | rounds (same outcome) | clearing, B - A (points, 95% CI; swap test p) | success, B - A |",
         "|---|---|---|---|---|",
     ]
     for fa, fb in zip(files[::2], files[1::2]):
@@ -68,7 +68,7 @@ def compare(files: list[str]) -> str:
             d = paired_difference(*runs)
         except (OSError, json.JSONDecodeError, KeyError, ValueError) as e:
             raise SystemExit(f"--compare {fa} {fb}: {type(e).__name__}: {e}") from None
-        cell = lambda v: f"{v[0]:+.1f} ({v[1]:+.1f} to {v[2]:+.1f})"  # noqa: E731
+        cell = lambda v: f"{v[0]:+.1f} ({v[1]:+.1f} to {v[2]:+.1f}; p {v[3]:.2f})"  # noqa: E731
         lines.append(
             f"| {fa} | {fb} | {d['rounds']} ({d['same']}) | {cell(d['clearing'])} | {cell(d['success'])} |"
         )

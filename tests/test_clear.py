@@ -557,7 +557,7 @@ def test_paired_difference_is_the_difference_of_the_pooled_rates_with_a_round_bo
     )
     same = paired_difference(a, {**a, "sim": {"scene": {"scale_range": None}}})  # a setting a run predates
     assert same["rounds"] == same["same"] == 3
-    assert same["clearing"] == same["success"] == (0.0, 0.0, 0.0)
+    assert same["clearing"] == same["success"] == (0.0, 0.0, 0.0, 1.0)
     b = _run_result(
         [(5, 4, ["held"] * 4 + ["dropped"]), (5, 5, ["held"] * 5), (4, 2, ["held", "held", "collision"])]
     )
@@ -575,6 +575,16 @@ def test_paired_difference_is_the_difference_of_the_pooled_rates_with_a_round_bo
     )
     lo, hi = np.quantile(exact, [0.025, 0.975], method="inverted_cdf")  # the atoms of the exact distribution
     assert d["clearing"][1] == pytest.approx(lo, abs=1e-9) and d["clearing"][2] == pytest.approx(hi, abs=1e-9)
+    assert (
+        d["clearing"][3] == d["success"][3] == 1.0
+    )  # one round differs: swapped, it is as far the other way
+    # 36 equal rounds and 4 that each clear one more object: the bootstrap excludes zero, the swap test gives
+    # the exact 2 / 16 of all four rounds falling one way
+    base = [(5, 3, ["held"] * 3)] * 40
+    better = base[:36] + [(5, 4, ["held"] * 3)] * 4
+    few = paired_difference(_run_result(base), _run_result(better))
+    assert few["clearing"][1] > 0 and few["clearing"][3] == pytest.approx(2 / 16)
+    assert few["success"] == (0.0, 0.0, 0.0, 1.0)
     for other, match in (
         (_run_result([(5, 3, [])], seed=1), "different seed"),
         ({**a, "objects": "everyday"}, "different objects"),

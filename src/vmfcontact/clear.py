@@ -490,12 +490,15 @@ def paired_difference(
     treat every object or attempt as independent, of the others and of the other run; this resamples whole
     rounds, which keeps both the pairing and the correlation within a round. Both rates are ratios of sums
     over the rounds the two share (clearing: objects cleared / placed; success: held / attempts), in points
-    (%), with 95% percentile intervals of a bootstrap over those rounds (``n_boot`` resamples, ``seed``).
+    (%), with 95% percentile intervals of a bootstrap over those rounds (``n_boot`` resamples, ``seed``), and
+    the two-sided p of a permutation test that swaps the two runs' counts within each round at random. When
+    only a few rounds differ (two near-identical policies) the bootstrap interval is too narrow: four rounds
+    that all differ one way exclude zero from it, while the swap test gives them p = 2 / 16.
 
-    Returns ``{"rounds", "same" (rounds with equal cleared and held counts), "clearing": (diff, lo, hi),
-    "success": (diff, lo, hi)}``. Raises ValueError naming the difference when the runs are of other objects,
-    layouts, seeds or scene settings (``sim.scene``, e.g. object scales), share no round, or place different
-    numbers of objects in a shared round.
+    Returns ``{"rounds", "same" (rounds with equal cleared and held counts), "clearing": (diff, lo, hi, p),
+    "success": (diff, lo, hi, p)}``. Raises ValueError naming the difference when the runs are of other
+    objects, layouts, seeds or scene settings (``sim.scene``, e.g. object scales), share no round, or place
+    different numbers of objects in a shared round.
     """
     for key in ("objects", "layout", "seed"):
         if a.get(key) != b.get(key):
@@ -539,11 +542,30 @@ def paired_difference(
     )
     sa, sb = ca[pick].sum(1), cb[pick].sum(1)  # (1 + n_boot, 4): the run itself, then the resamples
 
-    def points(num: int, den: int) -> tuple[float, float, float]:
+    def diff(xa: np.ndarray, xb: np.ndarray, num: int, den: int) -> np.ndarray:
         with np.errstate(invalid="ignore", divide="ignore"):
-            d = 100.0 * (sb[:, num] / sb[:, den] - sa[:, num] / sa[:, den])
+            return 100.0 * (xb[..., num] / xb[..., den] - xa[..., num] / xa[..., den])
+
+    def swap_p(num: int, den: int) -> float:
+        """Two-sided p of the rounds' labels swapped at random (exact over the rounds whose counts differ,
+        up to 2^16 assignments; else 20000 random ones)."""
+        k = np.flatnonzero((ca[:, [num, den]] != cb[:, [num, den]]).any(1))
+        if len(k) == 0:
+            return 1.0
+        if len(k) <= 16:
+            flip = (np.arange(2 ** len(k))[:, None] >> np.arange(len(k))) & 1
+        else:
+            flip = rng.integers(2, size=(20000, len(k)))
+        fixed = ca.sum(0) - ca[k].sum(0), cb.sum(0) - cb[k].sum(0)
+        xa = fixed[0] + np.where(flip[..., None], cb[k], ca[k]).sum(1)
+        xb = fixed[1] + np.where(flip[..., None], ca[k], cb[k]).sum(1)
+        d = diff(xa, xb, num, den)
+        return float(np.mean(np.abs(d) >= abs(diff(ca.sum(0), cb.sum(0), num, den)) - 1e-9))
+
+    def points(num: int, den: int) -> tuple[float, float, float, float]:
+        d = diff(sa, sb, num, den)
         lo, hi = np.nanquantile(d[1:], [0.025, 0.975])
-        return float(d[0]), float(lo), float(hi)
+        return float(d[0]), float(lo), float(hi), swap_p(num, den)
 
     same = int(((ca[:, 0] == cb[:, 0]) & (ca[:, 2] == cb[:, 2])).sum())
     return {"rounds": len(rounds), "same": same, "clearing": points(0, 1), "success": points(2, 3)}
