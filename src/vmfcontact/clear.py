@@ -559,8 +559,10 @@ def paired_difference(
         fixed = ca.sum(0) - ca[k].sum(0), cb.sum(0) - cb[k].sum(0)
         xa = fixed[0] + np.where(flip[..., None], cb[k], ca[k]).sum(1)
         xb = fixed[1] + np.where(flip[..., None], ca[k], cb[k]).sum(1)
-        d = diff(xa, xb, num, den)
-        return float(np.mean(np.abs(d) >= abs(diff(ca.sum(0), cb.sum(0), num, den)) - 1e-9))
+        observed = abs(diff(ca.sum(0), cb.sum(0), num, den))
+        if not np.isfinite(observed):  # a run without any attempt: no rate to compare
+            return float("nan")
+        return float(np.mean(np.abs(diff(xa, xb, num, den)) >= observed - 1e-9))
 
     def points(num: int, den: int) -> tuple[float, float, float, float]:
         d = diff(sa, sb, num, den)
