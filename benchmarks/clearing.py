@@ -25,9 +25,8 @@ import json
 import sys
 from pathlib import Path
 
-from vmfcontact.clear import paired_difference, stored_or_run
+from vmfcontact.clear import paired_difference, rate_cells, stored_or_run
 from vmfcontact.io import atomic_write_text
-from vmfcontact.metrics import percent_with_interval as rate
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -121,14 +120,10 @@ def main() -> None:
         except (OSError, ValueError) as e:  # left as it is, out of the table
             print(f"[clearing] {f} left out of the table: {e}", file=sys.stderr)
     for r in [*ran.values(), *earlier]:
-        o, policy = r["outcomes"], r["policy"]
+        policy = r["policy"]
         if any(k in r and r[k] != v for k, v in (("rounds", args.rounds), ("seed", args.seed))):
             policy += f" ({r.get('rounds')} rounds, seed {r.get('seed')})"
-        lines.append(
-            f"| {r['objects']} | {r['layout']} | {policy} | {rate(r['successes'], r['attempts'])} | "
-            f"{rate(r['cleared'], r['placed'])} | {r['attempts']} | {o['held']} / {o['dropped']} / "
-            f"{o['collision']} |"
-        )
+        lines.append(f"| {r['objects']} | {r['layout']} | {policy} | {rate_cells(r)} |")
     table = "\n".join(lines)
     atomic_write_text(args.out / "table.md", table + "\n")
     print(table)

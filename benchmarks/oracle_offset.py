@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vmfcontact.clear import compose_config, prepare, rate_cells, stale_reason
 from vmfcontact.io import atomic_write_json, atomic_write_text
-from vmfcontact.metrics import percent_with_interval as rate
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -62,7 +62,6 @@ def overrides(objects: str, layout: str, rounds: int, seed: int) -> list[str]:
 
 def run(objects: str, layout: str, offset: float, rounds: int, seed: int) -> dict:
     """One clearing run of the offset oracle; the clear CLI's result dict plus ``offset``."""
-    from vmfcontact.clear import compose_config, prepare
     from vmfcontact.sim.clearing import run_clearing
 
     cfg = compose_config(overrides(objects, layout, rounds, seed))
@@ -76,8 +75,6 @@ def run(objects: str, layout: str, offset: float, rounds: int, seed: int) -> dic
 def stored(path: Path, offset: float, clear: list[str]) -> dict | None:
     """The run in ``path`` when it is of this ``offset`` and what the clear command ``clear`` runs today
     (``vmfcontact.clear.stale_reason``: scenes, protocol, simulation, hand); else None: it is run again."""
-    from vmfcontact.clear import stale_reason
-
     try:
         res = json.loads(path.read_text())
     except (OSError, ValueError):
@@ -124,12 +121,7 @@ def main() -> None:
                 except ValueError as e:
                     raise SystemExit(f"[oracle_offset] error: {e}") from e
                 atomic_write_json(path, res, indent=1)
-            o = res["outcomes"]
-            lines.append(
-                f"| {objects} | {1000 * offset:g} | {rate(res['successes'], res['attempts'])} | "
-                f"{rate(res['cleared'], res['placed'])} | {res['attempts']} | "
-                f"{o.get('held', 0)} / {o.get('dropped', 0)} / {o.get('collision', 0)} |"
-            )
+            lines.append(f"| {objects} | {1000 * offset:g} | {rate_cells(res)} |")
     text = "\n".join(lines) + "\n"
     atomic_write_text(args.out / "table.md", text)
     print(text)

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from vmfcontact import CONF_DIR
-from vmfcontact.grasp import RANKING_ALIASES, RANKINGS, Grasps, ranking
+from vmfcontact.grasp import RANKING_ALIASES, RANKINGS, Grasps, check_fraction, ranking
 from vmfcontact.gripper import FRANKA, Gripper, gripper_from_config
 from vmfcontact.io import atomic_write_json
 from vmfcontact.metrics import percent_with_interval as pct
@@ -38,7 +38,7 @@ if TYPE_CHECKING:
 __all__ = [
     "run", "main", "POLICIES", "OPTIONS_RECORDED", "SCRIPTED_OPTIONS", "PREDATED", "ModelPolicy",
     "OraclePolicy", "RandomPolicy", "make_policy", "oracle_labels", "stale_reason", "stored_or_run",
-    "compose_config", "prepare", "paired_difference",
+    "compose_config", "prepare", "paired_difference", "rate_cells",
 ]  # fmt: skip
 
 POLICIES = ("model", "oracle", "random")
@@ -86,12 +86,10 @@ class ModelPolicy:
         if pool is not None and pool < top_k:
             raise ValueError(f"pool ({pool}) must be None or >= top_k ({top_k})")
         if certain_fraction is not None:
-            ok = isinstance(certain_fraction, (int, float)) and not isinstance(certain_fraction, bool)
-            if not (ok and 0.0 < certain_fraction <= 1.0):
-                raise ValueError(f"certain_fraction must be None or in (0, 1], got {certain_fraction!r}")
+            certain_fraction = check_fraction(certain_fraction, "certain_fraction")
             if not predictor.has_flow:
                 raise ValueError("certain_fraction needs a model with a flow (its grasps have no certainty)")
-        self.certain_fraction = None if certain_fraction is None else float(certain_fraction)
+        self.certain_fraction = certain_fraction
         self.predictor, self.sort, self.top_k, self.min_score = predictor, sort, int(top_k), float(min_score)
         self.pool = None if pool is None else int(pool)
         self.collision_check = bool(collision_check)
@@ -463,6 +461,16 @@ def stored_or_run(
     return json.loads(path.read_text())
 
 
+def rate_cells(result: Mapping[str, Any]) -> str:
+    """A clearing result's markdown cells ``success % (95% CI) | clearing % (95% CI) | attempts | held /
+    dropped / collision`` (the benchmarks' tables)."""
+    o = result["outcomes"]
+    return (
+        f"{pct(result['successes'], result['attempts'])} | {pct(result['cleared'], result['placed'])} | "
+        f"{result['attempts']} | {o.get('held', 0)} / {o.get('dropped', 0)} / {o.get('collision', 0)}"
+    )
+
+
 def table(results: list[dict[str, Any]]) -> str:
     """A markdown table of clearing results (one row each)."""
     lines = [
@@ -549,6 +557,9 @@ def paired_difference(
     def swap_p(num: int, den: int) -> float:
         """Two-sided p of the rounds' labels swapped at random (exact over the rounds whose counts differ,
         up to 2^16 assignments; else 20000 random ones)."""
+        observed = abs(diff(ca.sum(0), cb.sum(0), num, den))
+        if not np.isfinite(observed):  # a run without any attempt: no rate to compare
+            return float("nan")
         k = np.flatnonzero((ca[:, [num, den]] != cb[:, [num, den]]).any(1))
         if len(k) == 0:
             return 1.0
@@ -559,9 +570,6 @@ def paired_difference(
         fixed = ca.sum(0) - ca[k].sum(0), cb.sum(0) - cb[k].sum(0)
         xa = fixed[0] + np.where(flip[..., None], cb[k], ca[k]).sum(1)
         xb = fixed[1] + np.where(flip[..., None], ca[k], cb[k]).sum(1)
-        observed = abs(diff(ca.sum(0), cb.sum(0), num, den))
-        if not np.isfinite(observed):  # a run without any attempt: no rate to compare
-            return float("nan")
         return float(np.mean(np.abs(diff(xa, xb, num, den)) >= observed - 1e-9))
 
     def points(num: int, den: int) -> tuple[float, float, float, float]:

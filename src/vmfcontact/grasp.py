@@ -43,6 +43,7 @@ __all__ = [
     "hand_pose_from_grasp_pose",
     "Grasps",
     "RANKINGS",
+    "check_fraction",
     "GraspTargets",
     "match_grasps",
     "consistent_candidates",
@@ -140,6 +141,15 @@ RANKINGS = ("score", "certainty", "expected")
 # earlier names of a ranking, still accepted (with a FutureWarning): "uncertainty" ranked by certainty
 RANKING_ALIASES = {"uncertainty": "certainty"}
 EXPECTED_TOLERANCE_DEG = 15.0  # sort=expected: the baseline error a grasp is taken to tolerate
+
+
+def check_fraction(fraction: Any, name: str = "fraction") -> float:
+    """``fraction`` as a float when it is a number in (0, 1] (not a bool); else a ValueError naming
+    ``name``."""
+    number = isinstance(fraction, (int, float)) and not isinstance(fraction, bool)
+    if not (number and 0.0 < fraction <= 1.0):
+        raise ValueError(f"{name} must be a number in (0, 1], got {fraction!r}")
+    return float(fraction)
 
 
 def ranking(by: str) -> str:
@@ -301,8 +311,7 @@ class Grasps(Posterior):
         ``ceil(fraction G)``-th most certain of these, i.e. the more certain ``fraction`` of them (ties all
         kept; 0.5: at least the median). ``fraction`` in (0, 1]; a NaN certainty (a model without a flow) is
         a ValueError."""
-        if isinstance(fraction, bool) or not (isinstance(fraction, (int, float)) and 0.0 < fraction <= 1.0):
-            raise ValueError(f"fraction must be a number in (0, 1], got {fraction!r}")
+        check_fraction(fraction)
         c = np.asarray(self.certainty, dtype=np.float64)
         if len(c) == 0:
             return np.zeros(0, dtype=bool)
