@@ -5,6 +5,7 @@ import hashlib
 import pytest
 import torch
 from conftest import assert_one_line_error, cli
+from test_clear import _stored
 from test_evaluate import _train
 
 from vmfcontact.checkpoint import load_checkpoint
@@ -117,3 +118,48 @@ def test_bad_requests_are_refused_and_write_nothing(smoke_ckpt, smoke_data, tmp_
     fit_density(smoke_ckpt, tmp_path / "c.ckpt", steps=1, train_files=2, stage=1, quantile=None)
     _, _, cfg, _ = load_checkpoint(tmp_path / "c.ckpt")
     assert cfg["model"]["stage_flow"]["evidence_offset"] == 0.0  # quantile=None: the flow's scale
+
+
+def test_the_stage_density_lowers_the_certainty_and_leaves_the_executed_direction_as_trained(
+    fitted, smoke_ckpt, smoke_data
+):
+    """``direction_evidence="flow"`` (the default): a fitted checkpoint's grasps are its parent's, pose for
+    pose, with the certainty of the combined evidence; ``"combined"``: the baselines are the conjugate update
+    ``normalize(k0 mu0 + m mu_c)`` of the combined evidence, by hand. The clear CLI's stale check compares the
+    option only for a checkpoint with a stage density."""
+    import numpy as np
+
+    from vmfcontact.clear import stale_reason
+    from vmfcontact.data.scene import load_scene
+    from vmfcontact.predict import GraspPredictor
+
+    torch.set_num_threads(1)
+    scene = load_scene(sorted(smoke_data["id"].glob("scene_*.npz"))[0])
+    kw = dict(points=scene.points, normals=scene.normals, seed=3, table_height=0.0)
+    parent = GraspPredictor.from_checkpoint(smoke_ckpt).predict(**kw)
+    flow = GraspPredictor.from_checkpoint(fitted)
+    assert flow.direction_evidence == "flow"
+    g = flow.predict(**kw)
+    np.testing.assert_allclose(g.poses, parent.poses, atol=1e-6)
+    np.testing.assert_allclose(g.kappa, parent.kappa, rtol=1e-6)
+    assert not np.allclose(g.posterior_kappa, parent.posterior_kappa)  # the stage density's evidence
+
+    combined = GraspPredictor.from_checkpoint(fitted, direction_evidence="combined")
+    seen = {}
+    forward = combined.model.forward
+    combined.model.forward = lambda *a, **k: seen.setdefault("out", forward(*a, **k))
+    c = combined.predict(**kw)
+    out = seen["out"]
+    eta = out.prior_kappa * out.prior_direction[0] + out.log_evidence[0].exp()[:, None] * out.baseline[0]
+    np.testing.assert_allclose(c.baselines, torch.nn.functional.normalize(eta, dim=-1).numpy(), atol=1e-5)
+    np.testing.assert_allclose(c.posterior_kappa, g.posterior_kappa, rtol=1e-6)
+    np.testing.assert_allclose(c.contacts, g.contacts, atol=1e-7)
+    with pytest.raises(ValueError, match="direction_evidence must be one of"):
+        GraspPredictor.from_checkpoint(fitted, direction_evidence="posterior")
+
+    stored = {**_stored(None, width_offset=0.01), "policy": "model[score]"}
+    for ckpt, why in ((smoke_ckpt, None), (fitted, "direction_evidence='combined'")):
+        run = {**stored, "ckpt": str(ckpt)}  # a run from before the option: the stage density moved it
+        got = stale_reason(run, [f"ckpt={ckpt}", "objects=everyday"])
+        assert got is None if why is None else why in got, got
+        assert stale_reason(run, [f"ckpt={ckpt}", "objects=everyday", "direction_evidence=combined"]) is None

@@ -45,12 +45,17 @@ POLICIES = ("model", "oracle", "random")
 # the clear options a result records beside its protocol (``options`` in the JSON)
 OPTIONS_RECORDED = (
     "sort", "top_k", "pool", "min_score", "collision_check", "collision_margin",
-    "collision_pregrasp_clearance", "stage_density", "width_offset", "certain_fraction",
+    "collision_pregrasp_clearance", "stage_density", "width_offset", "certain_fraction", "direction_evidence",
 )  # fmt: skip
 # the recorded options a scripted policy runs with (the others are the model's)
 SCRIPTED_OPTIONS = {"oracle": ("top_k",), "random": ()}
 # what a run that predates an option ran with, where that is not the option's default today
-PREDATED = {"width_offset": 0.0}  # the model's widths as predicted (today: vmfcontact.predict.WIDTH_OFFSET)
+PREDATED = {
+    "width_offset": 0.0,  # the model's widths as predicted (today: vmfcontact.predict.WIDTH_OFFSET)
+    "direction_evidence": "combined",  # a stage density moved the direction (today: only the certainty)
+}
+# options that change nothing for a checkpoint without a stage density (``model.stage_flow``)
+STAGE_OPTIONS = ("direction_evidence",)
 
 
 class ModelPolicy:
@@ -219,6 +224,7 @@ def make_policy(cfg: dict[str, Any]):
         override_gripper=bool(cfg.get("override_gripper", False)),
         pregrasp_clearance=cfg.get("collision_pregrasp_clearance", 0.02),
         width_offset=float(cfg.get("width_offset", WIDTH_OFFSET)),
+        direction_evidence=cfg.get("direction_evidence", "flow"),
     )
     if not cfg.get("stage_density", True):  # the ablation: the flow's evidence alone
         if getattr(predictor.model, "stage_flow", None) is None:
@@ -364,6 +370,18 @@ def _same_path(a: Any, b: Any) -> bool:
     )
 
 
+def _has_stage_density(ckpt: str | os.PathLike) -> bool:
+    """Whether the checkpoint at ``ckpt`` has a stage density (False when it cannot be read: the run fails
+    there, naming the problem)."""
+    from vmfcontact.checkpoint import CheckpointError, read_checkpoint
+
+    try:
+        cfg = read_checkpoint(ckpt).get("vmfcontact_config") or {}
+    except CheckpointError:
+        return False
+    return bool((cfg.get("model") or {}).get("stage_flow"))
+
+
 def stale_reason(result: Mapping[str, Any], overrides: Sequence[str]) -> str | None:
     """Why a stored clear result (its JSON) is not what ``python -m vmfcontact.clear <overrides>`` runs now;
     None when they agree. Benchmarks that resume from stored runs reuse only those that agree. Compared, in
@@ -373,7 +391,8 @@ def stale_reason(result: Mapping[str, Any], overrides: Sequence[str]) -> str | N
     :data:`OPTIONS_RECORDED` (for a scripted policy only those it runs with, :data:`SCRIPTED_OPTIONS`). An
     object, sim or clear option the run predates counts as its default today (options are added with the
     behaviour before them as their default), or as :data:`PREDATED` says where that default has changed since;
-    a model run from before options were recorded is judged on those changed defaults alone."""
+    a model run from before options were recorded is judged on those changed defaults alone. The options of
+    :data:`STAGE_OPTIONS` are compared only when the checkpoint has a stage density."""
     cfg = compose_config(overrides)
     layout = cfg.get("layout") if cfg.get("scene") is None else cfg["scene"]
     gripper = (cfg.get("gripper") or {}).get("name")
@@ -424,6 +443,8 @@ def stale_reason(result: Mapping[str, Any], overrides: Sequence[str]) -> str | N
     keys = SCRIPTED_OPTIONS.get(cfg["policy"], OPTIONS_RECORDED)
     if options is None:  # a run from before options were recorded: only what it surely ran with is known
         options, keys = {}, [k for k in keys if k in PREDATED]
+    if cfg["policy"] == "model" and cfg.get("ckpt") and not _has_stage_density(cfg["ckpt"]):
+        keys = [k for k in keys if k not in STAGE_OPTIONS]
     for key in keys:
         value = options.get(key, PREDATED.get(key, defaults.get(key)))  # one the run predates: its behaviour
         if key in cfg and cfg[key] != value:

@@ -11,6 +11,7 @@ defaults:
 ckpt: null                    # a checkpoint written by train.py (policy=model)
 override_gripper: false       # true: run a model with a gripper other than the one it was trained for
 stage_density: true           # false: a model trained with stage_flow=stage2 on its flow's evidence alone (ablation)
+direction_evidence: flow      # with a stage density, the executed direction is the flow evidence's posterior (as trained; the stage density lowers only the certainty) | combined: the full posterior's (6.3 points less success, everyday piles)
 policy: model                 # model | oracle (ground-truth grasps of the live scene) | random
 layout: pile                  # pile | packed: how the round's objects are placed
 scene: null                   # the earlier name of layout (still accepted, with a warning)

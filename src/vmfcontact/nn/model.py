@@ -38,7 +38,8 @@ class GraspOutput(Posterior):
       update); posterior_direction ``(B, N', 3)``; posterior_kappa ``(B, N')``.
       log_density ``(B, N')`` the flow's log-density of each contact's latent (its KL loss is ``-mean``);
       stage_log_density ``(B, N')`` the stage density's (with a ``stage_flow``; log_evidence then combines
-      both).
+      both); flow_log_evidence ``(B, N')`` the flow's own log m, the one the Bayesian loss trains on (equal
+      to log_evidence without a stage density).
     Scores: approach_scores ``(B, N', T)``; score_logit ``(B, N')`` (grasp success, pre-sigmoid).
     features ``(B, N', C)`` the contact features the heads saw.
     Certainty (``total_uncertainty``, ``certainty``, ``evidence``): the
@@ -61,6 +62,7 @@ class GraspOutput(Posterior):
     log_evidence: Tensor | None = None
     log_density: Tensor | None = None
     stage_log_density: Tensor | None = None
+    flow_log_evidence: Tensor | None = None
     posterior_direction: Tensor | None = None
     posterior_kappa: Tensor | None = None
     patches: Tensor | None = None
@@ -79,15 +81,15 @@ class GraspOutput(Posterior):
         """
         return self.baseline if self.posterior_direction is None else self.posterior_direction
 
-    def posterior(self, mean: Tensor) -> tuple[Tensor, Tensor]:
-        """The posterior ``(direction (B, N', 3), kappa (B, N'))`` of the prior updated by this output's
-        evidence along ``mean`` (e.g. the likelihood mean, or it detached). Needs a flow's evidence."""
-        if self.log_evidence is None:
+    def posterior(self, mean: Tensor, log_evidence: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        """The posterior ``(direction (B, N', 3), kappa (B, N'))`` of the prior updated by ``log_evidence``
+        ``(B, N')`` (None: this output's) along ``mean`` (e.g. the likelihood mean, or it detached). Needs a
+        flow's evidence."""
+        log_m = self.log_evidence if log_evidence is None else log_evidence
+        if log_m is None:
             raise ValueError("no evidence: the model has no flow, or it was skipped")
-        k0 = torch.full_like(self.log_evidence, self.prior_kappa)
-        return vmf.posterior_update(
-            self.prior_direction, k0, mean, self.log_evidence.exp(), exact=self.exact_posterior
-        )
+        k0 = torch.full_like(log_m, self.prior_kappa)
+        return vmf.posterior_update(self.prior_direction, k0, mean, log_m.exp(), exact=self.exact_posterior)
 
     @property
     def score(self) -> Tensor:
@@ -211,6 +213,7 @@ class VmfContact(nn.Module):
                 out.log_density = self.flow.log_prob(feats, rows)
                 log_m = self.flow.evidence_from_log_prob(out.log_density)
                 out.log_evidence = torch.where(rows, log_m, self.flow.log_evidence_range[0])
+            out.flow_log_evidence = out.log_evidence
             if self.stage_flow is not None:  # the less familiar layer decides (eval mode)
                 out.stage_log_density = self.stage_flow.log_prob(enc.levels, out.contacts)
                 out.log_evidence = self.stage_flow.combine(
