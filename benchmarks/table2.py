@@ -9,7 +9,8 @@ Conditions (as in the paper; PointNeXt + Bayesian loss, grasp drawn at random am
                         first; the clear CLI's sort=certainty)
   none, stage 2         the same model with a stage-2 density fitted afterwards (``vmfcontact.fit_density``,
                         its default certainty budget: the evidence that flags unfamiliar meshes), by score
-                        (the posterior's directions change with the evidence)
+                        (the clear CLI's ``direction_evidence=flow``: the grasps of "none", only their
+                        certainties change; until stop 41 the full posterior's, ``combined``)
   none + unc, stage 2   that model ranked by total certainty
   recon                 model trained with reconstruction, ranked by score
   recon + unc           the recon model, ranked by total certainty within the 50 best-scoring grasps
@@ -42,7 +43,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CONDITIONS = {  # name: (recon, with the stage-2 density, clear.py overrides)
     "none": ("false", False, ["sort=score"]),
     "none + unc": ("false", False, ["sort=certainty"]),  # the 50 best-scoring grasps (conf/clear.yaml pool)
-    "none, stage 2": ("false", True, ["sort=score"]),  # its directions: the posterior's, with that evidence
+    "none, stage 2": ("false", True, ["sort=score"]),  # the grasps of "none" (direction_evidence=flow)
     "none + unc, stage 2": ("false", True, ["sort=certainty"]),
     "recon": ("true", False, ["sort=score"]),
     "recon + unc": ("true", False, ["sort=certainty"]),

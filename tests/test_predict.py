@@ -361,6 +361,10 @@ def test_bad_inputs_give_clear_errors(predictor, tmp_path, smoke_ckpt):
             "width_offset must be in",
         ),
         ([f"ckpt={smoke_ckpt}", f"input={tmp_path / 'nan.npy'}", "width_offset=wide"], "width_offset"),
+        (
+            [f"ckpt={smoke_ckpt}", f"input={tmp_path / 'nan.npy'}", "direction_evidence=stage"],
+            "direction_evidence must be one of",
+        ),
     ):
         with pytest.raises(SystemExit, match=msg):
             main(argv)

@@ -55,6 +55,20 @@ def test_the_committed_checkpoint_loads_weights_only():
     assert not model.training
 
 
+def test_the_committed_stage_density_checkpoint_is_the_committed_model_plus_a_density():
+    """``stage2q.ckpt`` (``vmfcontact.fit_density`` on the committed model): every weight of the committed
+    model, unchanged, plus a stage-2 density with its certainty budget."""
+    base = read_checkpoint(COMMITTED)["state_dict"]
+    stage = read_checkpoint(COMMITTED.with_name("stage2q.ckpt"))["state_dict"]
+    added = set(stage) - set(base)
+    assert set(base) <= set(stage) and added
+    assert all(k.startswith("model.stage_flow.") for k in added)
+    assert all(torch.equal(base[k], stage[k]) for k in base)
+    model, _, cfg, _ = load_checkpoint(COMMITTED.with_name("stage2q.ckpt"))
+    assert model.stage_flow is not None and cfg["model"]["stage_flow"]["stage"] == 2
+    assert cfg["model"]["stage_flow"]["evidence_offset"] < 0  # the budget lowers the evidence
+
+
 @pytest.mark.parametrize(
     "key,value",
     [
