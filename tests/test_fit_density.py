@@ -121,7 +121,7 @@ def test_bad_requests_are_refused_and_write_nothing(smoke_ckpt, smoke_data, tmp_
 
 
 def test_the_stage_density_lowers_the_certainty_and_leaves_the_executed_direction_as_trained(
-    fitted, smoke_ckpt, smoke_data
+    fitted, smoke_ckpt, smoke_data, tmp_path
 ):
     """``direction_evidence="flow"`` (the default): a fitted checkpoint's grasps are its parent's, pose for
     pose, with the certainty of the combined evidence; ``"combined"``: the baselines are the conjugate update
@@ -156,6 +156,28 @@ def test_the_stage_density_lowers_the_certainty_and_leaves_the_executed_directio
     np.testing.assert_allclose(c.contacts, g.contacts, atol=1e-7)
     with pytest.raises(ValueError, match="direction_evidence must be one of"):
         GraspPredictor.from_checkpoint(fitted, direction_evidence="posterior")
+
+    # the model: its direction is the flow evidence's posterior, its parent's; set to combined, the full one
+    model, parent_model = flow.model, GraspPredictor.from_checkpoint(smoke_ckpt).model
+    pts = torch.rand(1, 1024, 3) * 0.2
+    nrm = torch.nn.functional.normalize(torch.randn(1, 1024, 3), dim=-1)
+    with torch.no_grad():
+        mine, theirs = model(pts, nrm, use_folding=False), parent_model(pts, nrm, use_folding=False)
+        torch.testing.assert_close(mine.direction, theirs.direction)
+        torch.testing.assert_close(mine.flow_log_evidence, theirs.log_evidence)
+        model.set_direction_evidence("combined")
+        assert model(pts, nrm, use_folding=False).direction.equal(mine.posterior_direction)
+    model.set_direction_evidence("flow")
+    with pytest.raises(ValueError, match="direction_evidence must be one of"):
+        model.set_direction_evidence("stage")
+    # the evaluation reports the executed direction's error, and the certainty of the combined evidence
+    from vmfcontact.evaluate import evaluate
+
+    ev = {c: evaluate(ckpt=c, out=tmp_path / f"eval_{i}.json") for i, c in enumerate((smoke_ckpt, fitted))}
+    before, after = (ev[c]["test"] for c in (smoke_ckpt, fitted))
+    assert after["angle_deg"] == pytest.approx(before["angle_deg"], rel=1e-6)
+    assert after["log_evidence"] != pytest.approx(before["log_evidence"])
+    assert ev[fitted]["config"]["direction_evidence"] == "flow"
 
     stored = {**_stored(None, width_offset=0.01), "policy": "model[score]"}
     for ckpt, why in ((smoke_ckpt, None), (fitted, "direction_evidence='combined'")):

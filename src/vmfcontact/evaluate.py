@@ -2,7 +2,7 @@
 
     python -m vmfcontact.evaluate run_dir=outputs/pointnext_bayes_recontrue/2026-01-01_00-00-00
     python -m vmfcontact.evaluate ckpt=PATH/checkpoints/last.ckpt [data_dir=...] [ood_dir=...] [batch_size=8]
-        [out=...] [seed=0] [log_evidence_range=LO,HI] [stage_density=false]
+        [out=...] [seed=0] [log_evidence_range=LO,HI] [stage_density=false] [direction_evidence=flow|combined]
 
 What it reports (per split ``test`` and ``ood``; the same keys as ``metrics.json``, computed by the training
 module's own metric code, :class:`vmfcontact.lit.module.EvalMetrics`): ``one_minus_cos`` and
@@ -28,6 +28,9 @@ saw, generated with ``python -m vmfcontact.generate objects=dir objects.path=...
 upper end at most 44, where the exact posterior update would overflow float32): contacts tied at a clamp
 rank nothing, so a clamp the evidence reaches hides part of its separation. ``stage_density=false``
 evaluates a model with a stage density (``stage_flow=stage2`` in training) on its flow's evidence alone.
+With a stage density the errors are of the direction the predictor executes, the flow evidence's posterior
+(``direction_evidence=flow``, :data:`vmfcontact.nn.model.DIRECTION_EVIDENCE`); ``combined``: the full
+posterior's. The uncertainties are the full posterior's either way.
 
 The test split is the one :class:`SceneDataModule` makes from ``data_dir`` with the checkpoint's stored
 ``split_seed`` and fractions; evaluation uses no rotation or jitter and a fixed seed for point sampling.
@@ -226,6 +229,7 @@ def evaluate(
     seed: int = 0,
     log_evidence_range: tuple[float, float] | None = None,
     stage_density: bool = True,
+    direction_evidence: str = "flow",
 ) -> dict[str, Any]:
     """Evaluate ``ckpt`` (default ``<run_dir>/checkpoints/last.ckpt``); write and return ``eval.json``'s
     content.
@@ -236,6 +240,8 @@ def evaluate(
     log_evidence_range: ``(lo, hi)`` clamp of ``log m`` in nats instead of the checkpoint's (see the module
     docstring; needs a flow). stage_density: False evaluates a model with a stage density
     (:mod:`vmfcontact.nn.stage_density`) on its flow's evidence alone (an ablation; refused without one).
+    direction_evidence: the evidence whose posterior is the evaluated direction of a model with a stage
+    density (``VmfContact.set_direction_evidence``).
     """
     if ckpt is None and run_dir is None:
         raise ValueError("give ckpt=PATH or run_dir=DIR")
@@ -246,6 +252,7 @@ def evaluate(
         run_dir = ckpt.parent.parent if ckpt.parent.name == "checkpoints" else ckpt.parent
     run_dir = Path(run_dir)
     model, objective, cfg, step = load_checkpoint(ckpt)
+    model.set_direction_evidence(direction_evidence)
     if log_evidence_range is not None:
         if model.flow is None:
             raise ValueError("log_evidence_range needs a model with a flow (loss=bayes)")
@@ -288,6 +295,7 @@ def evaluate(
             "seed": seed,
             "log_evidence_range": list(model.flow.log_evidence_range) if model.flow is not None else None,
             "stage_density": model.stage_flow is not None,
+            "direction_evidence": direction_evidence,
         },
         "plots": {},
     }
@@ -335,7 +343,7 @@ def evaluate(
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """CLI: ``python -m vmfcontact.evaluate ckpt=PATH|run_dir=DIR [data_dir= ood_dir=DIR[,DIR...] batch_size=
-    out= seed= log_evidence_range=LO,HI stage_density=false]``."""
+    out= seed= log_evidence_range=LO,HI stage_density=false direction_evidence=flow|combined]``."""
     a = parse_key_values(
         sys.argv[1:] if argv is None else argv,
         (
@@ -348,6 +356,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             "seed",
             "log_evidence_range",
             "stage_density",
+            "direction_evidence",
         ),
     )
     try:
@@ -370,6 +379,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             int(a.get("seed", 0)),
             clamp,
             use_stage == "true",
+            a.get("direction_evidence", "flow"),
         )
     except (OSError, ValueError) as e:  # FileNotFoundError, PermissionError, CheckpointError, SceneFileError
         raise SystemExit(f"[vmfcontact.evaluate] error: {e}") from e

@@ -13,7 +13,8 @@ the poses, its boxes in the collision test) is the one the checkpoint was traine
 widened by ``width_offset`` (m, default 0.01: the hand centred 5 mm further beyond the contact, see
 :data:`WIDTH_OFFSET`; 0: the widths as predicted), and the printed widths are those the poses use. With a
 stage density (``python -m vmfcontact.fit_density``) the grasp's direction stays the one the model was
-trained to predict (``direction_evidence``, :data:`DIRECTION_EVIDENCE`); its evidence lowers the certainty.
+trained to predict (``direction_evidence``, :data:`vmfcontact.nn.model.DIRECTION_EVIDENCE`); its evidence
+lowers the certainty.
 
 Python::
 
@@ -67,7 +68,7 @@ from vmfcontact.gripper import FRANKA, Gripper, check_same_gripper, gripper_from
 
 __all__ = [
     "Grasps", "GraspPredictor", "load_cloud", "match_to_ground_truth", "main", "CLOUD_EXTENSIONS",
-    "WIDTH_OFFSET", "DIRECTION_EVIDENCE",
+    "WIDTH_OFFSET",
 ]  # fmt: skip
 
 CLOUD_EXTENSIONS = (".ply", ".pcd", ".npy", ".npz")
@@ -77,18 +78,6 @@ opens fully on its way in, so what collides is the far finger, placed by a width
 widths miss the far side the camera does not see); centring the hand 5 mm further beyond the contact was
 chosen on clearing piles of objects outside the test sets (0 / 5 / 10 / 15 / 20 mm: 71 / 75 / 81 / 81 / 74%
 success, 67 / 74 / 83 / 76 / 63% of the objects cleared). 0: the model's widths as predicted."""
-
-DIRECTION_EVIDENCE = ("flow", "combined")
-"""Which evidence updates the prior into the executed baseline direction (``GraspPredictor``,
-``direction_evidence``; it matters only for a model with a stage density, ``model.stage_flow``):
-
-* ``flow`` (default): the flow's own, the one the Bayesian loss trained the posterior with. A stage density,
-  fitted afterwards or trained beside the flow, then lowers the certainty (``posterior_kappa``, what the
-  rankings and OOD flags read) and leaves the direction as trained.
-* ``combined``: the stage density's too (the model's full posterior, ``GraspOutput.direction``). Its lower
-  evidence pulls some directions towards the prior, the negated normal: on ~6% of the best contacts of
-  fresh everyday views by more than 1 degree, by up to 118. In clearing that cost 6.3 points of success on
-  everyday piles (paired by round, p 0.01; ``results/cpu/README.md``, "Stop 41")."""
 
 
 def _as_cloud(x: Any, name: str) -> np.ndarray:
@@ -134,8 +123,9 @@ class GraspPredictor:
             is placed (:data:`WIDTH_OFFSET`, 1 cm): the hand is centred half of it further along the baseline,
             beyond the contact, and checked for the wider grasp. ``Grasps.widths`` are these widths, the ones
             the poses are placed with. 0: the model's widths.
-        direction_evidence: ``"flow"`` or ``"combined"`` (:data:`DIRECTION_EVIDENCE`): whether a stage
-            density's evidence moves the executed direction too, or only the certainty.
+        direction_evidence: ``"flow"`` or ``"combined"``
+            (:data:`vmfcontact.nn.model.DIRECTION_EVIDENCE`): whether a stage density's evidence moves the
+            executed direction too, or only the certainty (``VmfContact.set_direction_evidence``).
     """
 
     def __init__(
@@ -166,10 +156,7 @@ class GraspPredictor:
         if not (np.isfinite(width_offset) and 0.0 <= width_offset < gripper.max_width):
             raise ValueError(f"width_offset must be in [0, {gripper.max_width}) m, got {width_offset!r}")
         self.width_offset = float(width_offset)
-        if direction_evidence not in DIRECTION_EVIDENCE:
-            raise ValueError(
-                f"direction_evidence must be one of {DIRECTION_EVIDENCE}, got {direction_evidence!r}"
-            )
+        self.model.set_direction_evidence(direction_evidence)
         self.direction_evidence = direction_evidence
         self.config: dict[str, Any] = {}
 
@@ -310,16 +297,10 @@ class GraspPredictor:
         out_g.approaches = chosen[:, :3, 2].copy()
         return out_g
 
-    def _direction(self, out: Any) -> torch.Tensor:
-        """The executed baselines ``(1, N', 3)``: the posterior of ``direction_evidence``'s evidence."""
-        if self.direction_evidence == "flow" and out.stage_log_density is not None:
-            return out.posterior(out.baseline, out.flow_log_evidence)[0]
-        return out.direction
-
     def _to_grasps(self, out: Any, center: np.ndarray, pick: np.ndarray) -> Grasps:
         c = torch.as_tensor(center, dtype=out.contacts.dtype, device=out.contacts.device)
         contacts = out.contacts[0] + c
-        baseline, approach, width = self._direction(out)[0], out.approach[0], out.width[0]
+        baseline, approach, width = out.direction[0], out.approach[0], out.width[0]
         if self.width_offset:
             width = (width + self.width_offset).clamp(max=self.gripper.max_width)
         poses = contact_grasp_to_pose(contacts, baseline, approach, width, self.gripper.depth)

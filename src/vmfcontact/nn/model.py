@@ -19,7 +19,20 @@ from vmfcontact.nn.precision import float32_region, to_float32
 from vmfcontact.nn.stage_density import StageDensity
 from vmfcontact.ops._checks import trusted_inputs
 
-__all__ = ["VmfContact", "GraspOutput"]
+__all__ = ["VmfContact", "GraspOutput", "DIRECTION_EVIDENCE"]
+
+DIRECTION_EVIDENCE = ("flow", "combined")
+"""Which evidence updates the prior into the predicted baseline ``GraspOutput.direction`` of a model with a
+stage density (``VmfContact.set_direction_evidence``; without one the two are the same):
+
+* ``flow`` (default): the flow's own, the one the Bayesian loss trains the posterior with (a stage density
+  returns it unchanged in training mode). The stage density, fitted afterwards or trained beside the flow,
+  then lowers the certainty (``posterior_kappa``, what the rankings and OOD scores read) and leaves the
+  direction as trained.
+* ``combined``: the stage density's too: the full posterior's mean. Its lower evidence pulls some directions
+  towards the prior, the negated normal: for the committed CPU model's stage-2 density, ~6% of the best
+  contacts of fresh everyday views by more than 1 degree, up to 118. In clearing that cost 6.3 points of
+  success on everyday piles (paired by round, p 0.01; ``results/cpu/README.md``, "Stop 41" and "Stop 42")."""
 
 
 @dataclass
@@ -39,7 +52,9 @@ class GraspOutput(Posterior):
       log_density ``(B, N')`` the flow's log-density of each contact's latent (its KL loss is ``-mean``);
       stage_log_density ``(B, N')`` the stage density's (with a ``stage_flow``; log_evidence then combines
       both); flow_log_evidence ``(B, N')`` the flow's own log m, the one the Bayesian loss trains on (equal
-      to log_evidence without a stage density).
+      to log_evidence without a stage density); flow_posterior_direction ``(B, N', 3)`` the posterior mean
+      of that evidence (with a stage density only); direction_evidence: which of the two posteriors'
+      means ``direction`` is (:data:`DIRECTION_EVIDENCE`).
     Scores: approach_scores ``(B, N', T)``; score_logit ``(B, N')`` (grasp success, pre-sigmoid).
     features ``(B, N', C)`` the contact features the heads saw.
     Certainty (``total_uncertainty``, ``certainty``, ``evidence``): the
@@ -65,6 +80,8 @@ class GraspOutput(Posterior):
     flow_log_evidence: Tensor | None = None
     posterior_direction: Tensor | None = None
     posterior_kappa: Tensor | None = None
+    flow_posterior_direction: Tensor | None = None
+    direction_evidence: str = "flow"
     patches: Tensor | None = None
 
     def float32(self) -> GraspOutput:
@@ -74,11 +91,14 @@ class GraspOutput(Posterior):
 
     @property
     def direction(self) -> Tensor:
-        """The predicted baseline ``(B, N', 3)``: the posterior mean where there is a posterior, else mu_c.
+        """The predicted baseline ``(B, N', 3)``: the posterior mean where there is a posterior, else mu_c;
+        with a stage density, the posterior of ``direction_evidence``'s evidence (the flow's by default).
 
         With little evidence the posterior stays near the prior and the Bayesian loss moves mu_c only to
         rotate the posterior, so mu_c alone is not the Bayesian model's estimate.
         """
+        if self.direction_evidence == "flow" and self.flow_posterior_direction is not None:
+            return self.flow_posterior_direction
         return self.baseline if self.posterior_direction is None else self.posterior_direction
 
     def posterior(self, mean: Tensor, log_evidence: Tensor | None = None) -> tuple[Tensor, Tensor]:
@@ -109,6 +129,9 @@ class VmfContact(nn.Module):
         folding: the FoldingNet head; None without reconstruction.
         prior_concentration: k0 of the prior ``vMF(-n_c, k0)``.
         exact_posterior: conjugate update (default) or the paper's form.
+
+    ``direction_evidence`` (:meth:`set_direction_evidence`, not part of the config): which evidence the
+    predicted direction of a model with a stage density uses (:data:`DIRECTION_EVIDENCE`; ``flow``).
     """
 
     def __init__(
@@ -136,6 +159,14 @@ class VmfContact(nn.Module):
         self.stage_flow = stage_flow
         self.prior_concentration = float(prior_concentration)
         self.exact_posterior = bool(exact_posterior)
+        self.direction_evidence = "flow"
+
+    def set_direction_evidence(self, value: str) -> None:
+        """``flow`` or ``combined`` (:data:`DIRECTION_EVIDENCE`): the evidence whose posterior is
+        ``GraspOutput.direction`` from now on, for a model with a stage density."""
+        if value not in DIRECTION_EVIDENCE:
+            raise ValueError(f"direction_evidence must be one of {DIRECTION_EVIDENCE}, got {value!r}")
+        self.direction_evidence = value
 
     def forward(
         self,
@@ -220,6 +251,9 @@ class VmfContact(nn.Module):
                     out.log_evidence, out.stage_log_density, *self.flow.log_evidence_range
                 )
             out.posterior_direction, out.posterior_kappa = out.posterior(h.mean)
+            if self.stage_flow is not None:
+                out.flow_posterior_direction = out.posterior(h.mean, out.flow_log_evidence)[0]
+        out.direction_evidence = self.direction_evidence
         return out
 
     def parameter_groups(self) -> dict[str, list[nn.Parameter]]:
