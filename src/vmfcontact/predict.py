@@ -157,7 +157,6 @@ class GraspPredictor:
             raise ValueError(f"width_offset must be in [0, {gripper.max_width}) m, got {width_offset!r}")
         self.width_offset = float(width_offset)
         self.model.set_direction_evidence(direction_evidence)
-        self.direction_evidence = direction_evidence
         self.config: dict[str, Any] = {}
 
     @classmethod
@@ -183,6 +182,11 @@ class GraspPredictor:
         pred = cls(model, num_points=int(cfg["data"]["num_points"]), device=device, **kwargs)
         pred.config, pred.step = cfg, step
         return pred
+
+    @property
+    def direction_evidence(self) -> str:
+        """The model's (``VmfContact.set_direction_evidence``): whose evidence places the directions."""
+        return self.model.direction_evidence
 
     @property
     def has_flow(self) -> bool:
