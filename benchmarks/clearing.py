@@ -4,6 +4,7 @@
     python benchmarks/clearing.py --ckpt CKPT --settings everyday:pile,blobs:pile --policies model,oracle
     python benchmarks/clearing.py --ckpt CKPT --gripper robotiq_2f85 --out results/grippers/robotiq_2f85
     python benchmarks/clearing.py --compare A.json B.json [C.json D.json ...]   # B minus A, paired by round
+    python benchmarks/clearing.py --compare A.json B.json C.json D.json --pooled  # and over all the pairs
 
 Every run is ``python -m vmfcontact.clear`` with its defaults (640x480 noisy view, collision check on,
 grasp drawn among the 10 best by score) and ``rounds`` x 5 objects, seed 0: round r is the same scene for
@@ -16,6 +17,8 @@ earlier calls, with their rounds and seed where they differ).
 ``--compare`` pairs stored runs of the same objects, layout and seed round by round
 (:func:`vmfcontact.clear.paired_difference`): the second of each pair minus the first, clearing and success in
 points with 95% bootstrap intervals over the rounds and the p of a test that swaps the runs within rounds.
+``--pooled`` adds a row over all the pairs (e.g. a table's settings): the rates pooled over their rounds, each
+pair's rounds resampled within that pair.
 """
 
 from __future__ import annotations
@@ -53,24 +56,30 @@ def run(out: Path, policy: str, objects: str, layout: str, args: argparse.Namesp
     return stored_or_run(path, overrides, "clearing", cwd=ROOT)  # a stored run only when it is current
 
 
-def compare(files: list[str]) -> str:
-    """A markdown table of :func:`paired_difference` for each pair of stored runs (A B [C D ...])."""
+def compare(files: list[str], pooled: bool = False) -> str:
+    """A markdown table of :func:`paired_difference` for each pair of stored runs (A B [C D ...]); with
+    ``pooled`` a last row over all the pairs' rounds (each pair's rounds resampled within the pair)."""
     if len(files) % 2:
         raise SystemExit(f"--compare takes pairs of runs (A B [C D ...]), got {len(files)} files")
     lines = [
         "| A | B | rounds (same outcome) | clearing, B - A (points, 95% CI; swap test p) | success, B - A |",
         "|---|---|---|---|---|",
     ]
+    cell = lambda v: f"{v[0]:+.1f} ({v[1]:+.1f} to {v[2]:+.1f}; p {v[3]:.2f})"  # noqa: E731
+    row = lambda fa, fb, d: (  # noqa: E731
+        f"| {fa} | {fb} | {d['rounds']} ({d['same']}) | {cell(d['clearing'])} | {cell(d['success'])} |"
+    )
+    runs = []
     for fa, fb in zip(files[::2], files[1::2]):
         try:
-            runs = [json.loads(Path(f).read_text()) for f in (fa, fb)]
-            d = paired_difference(*runs)
+            runs.append([json.loads(Path(f).read_text()) for f in (fa, fb)])
+            d = paired_difference(*runs[-1])
         except (OSError, json.JSONDecodeError, KeyError, ValueError) as e:
             raise SystemExit(f"--compare {fa} {fb}: {type(e).__name__}: {e}") from None
-        cell = lambda v: f"{v[0]:+.1f} ({v[1]:+.1f} to {v[2]:+.1f}; p {v[3]:.2f})"  # noqa: E731
-        lines.append(
-            f"| {fa} | {fb} | {d['rounds']} ({d['same']}) | {cell(d['clearing'])} | {cell(d['success'])} |"
-        )
+        lines.append(row(fa, fb, d))
+    if pooled:
+        d = paired_difference([a for a, _ in runs], [b for _, b in runs])
+        lines.append(row(f"pooled: the {len(runs)} A runs", f"the {len(runs)} B runs", d))
     return "\n".join(lines)
 
 
@@ -78,6 +87,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument(
         "--compare", nargs="+", metavar="JSON", help="pairs of stored runs: B minus A, paired by round"
+    )
+    ap.add_argument(
+        "--pooled", action="store_true", help="with --compare: a last row over all the pairs' rounds"
     )
     ap.add_argument("--ckpt", help="the model's checkpoint (needed with policy model)")
     ap.add_argument("--rounds", type=int, default=40)
@@ -93,7 +105,7 @@ def main() -> None:
     )
     args = ap.parse_args()
     if args.compare:
-        print(compare(args.compare))
+        print(compare(args.compare, args.pooled))
         return
     if "model" in args.policies.split(",") and not args.ckpt:
         ap.error("--ckpt is needed for policy model")

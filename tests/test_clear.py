@@ -596,6 +596,43 @@ def test_paired_difference_is_the_difference_of_the_pooled_rates_with_a_round_bo
             paired_difference(a, other)
 
 
+def test_paired_difference_pools_settings_with_each_settings_rounds_resampled_within_it():
+    from itertools import product
+
+    from vmfcontact.clear import paired_difference
+
+    a = _run_result([(5, 3, ["held"] * 3 + ["dropped"]), (5, 5, ["held"] * 5)])
+    b = _run_result([(5, 4, ["held"] * 4), (5, 5, ["held"] * 5)])
+    c = {**_run_result([(4, 1, ["held", "collision"]), (4, 4, ["held"] * 4)]), "objects": "everyday"}
+    d = {**_run_result([(4, 3, ["held"] * 3), (4, 2, ["held"] * 2 + ["dropped"])]), "objects": "everyday"}
+    assert paired_difference([a], [b]) == paired_difference(a, b)  # one pair: the same, resamples included
+    pooled = paired_difference([a, c], [b, d], n_boot=20000)
+    assert pooled["rounds"] == 4 and pooled["same"] == 1
+    assert pooled["clearing"][0] == pytest.approx(100 * ((4 + 5 + 3 + 2) - (3 + 5 + 1 + 4)) / 18)
+    assert pooled["success"][0] == pytest.approx(100 * ((4 + 5 + 3 + 2) / 15 - (3 + 5 + 1 + 4) / 15))
+    # the bootstrap: every pair's 2 rounds resampled within the pair, 4 x 4 equally likely draws, enumerated
+    ca, cb, pl = np.array([3, 5, 1, 4]), np.array([4, 5, 3, 2]), np.array([5, 5, 4, 4])
+    draws = [
+        list(s) + [2 + i for i in t] for s in product(range(2), repeat=2) for t in product(range(2), repeat=2)
+    ]
+    exact = np.array([100 * (cb[i].sum() - ca[i].sum()) / pl[i].sum() for i in draws])
+    lo, hi = np.quantile(exact, [0.025, 0.975], method="inverted_cdf")
+    assert pooled["clearing"][1] == pytest.approx(lo, abs=1e-9) and pooled["clearing"][2] == pytest.approx(hi)
+    # the swap test: the 3 rounds whose clearing differs, every way of swapping them, enumerated
+    diffs = cb - ca  # placed counts are the same in both runs
+    flips = np.array(list(product((1, -1), repeat=3)))
+    null = np.abs(flips @ diffs[[0, 2, 3]]) / pl.sum() * 100
+    assert pooled["clearing"][3] == pytest.approx(np.mean(null >= abs(diffs.sum()) / pl.sum() * 100 - 1e-9))
+    for args, match in (
+        (([a, c], [b]), "equally long"),
+        (([], []), "non-empty"),
+        ((a, [b]), "two results, or two lists"),
+        (([a, c], [b, {**d, "seed": 1}]), "pair 2: the runs are of different seed"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            paired_difference(*args)
+
+
 def test_the_clearing_benchmark_compares_stored_runs_round_by_round(tmp_path):
     a = _run_result([(5, 3, ["held"] * 3), (5, 5, ["held"] * 5)])
     b = _run_result([(5, 5, ["held"] * 5), (5, 5, ["held"] * 5)])
@@ -608,6 +645,10 @@ def test_the_clearing_benchmark_compares_stored_runs_round_by_round(tmp_path):
     )
     assert r.returncode == 0, r.stderr
     assert "| 2 (1) | +20.0 (" in r.stdout  # 10 of 10 against 8 of 10 cleared
+    pair = [str(tmp_path / "a.json"), str(tmp_path / "b.json")]
+    r = subprocess.run([*cli, *pair, *pair, "--pooled"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "| pooled: the 2 A runs | the 2 B runs | 4 (2) | +20.0 (" in r.stdout
     r = subprocess.run(
         [*cli, str(tmp_path / "a.json"), str(tmp_path / "bad.json")], capture_output=True, text=True
     )

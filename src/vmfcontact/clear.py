@@ -509,26 +509,9 @@ def table(results: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def paired_difference(
-    a: Mapping[str, Any], b: Mapping[str, Any], n_boot: int = 4000, seed: int = 0
-) -> dict[str, Any]:
-    """``b`` minus ``a``, two clearing results (``run``'s dicts) of the same rounds, paired by round.
-
-    Round r of a seed starts from the same pile whatever the policy (``sim.clearing.open_round``), so two
-    runs of the same objects, layout and seed can be compared round by round. The tables' Wilson intervals
-    treat every object or attempt as independent, of the others and of the other run; this resamples whole
-    rounds, which keeps both the pairing and the correlation within a round. Both rates are ratios of sums
-    over the rounds the two share (clearing: objects cleared / placed; success: held / attempts), in points
-    (%), with 95% percentile intervals of a bootstrap over those rounds (``n_boot`` resamples, ``seed``), and
-    the two-sided p of a permutation test that swaps the two runs' counts within each round at random. When
-    only a few rounds differ (two near-identical policies) the bootstrap interval is too narrow: four rounds
-    that all differ one way exclude zero from it, while the swap test gives them p = 2 / 16.
-
-    Returns ``{"rounds", "same" (rounds with equal cleared and held counts), "clearing": (diff, lo, hi, p),
-    "success": (diff, lo, hi, p)}``. Raises ValueError naming the difference when the runs are of other
-    objects, layouts, seeds or scene settings (``sim.scene``, e.g. object scales), share no round, or place
-    different numbers of objects in a shared round.
-    """
+def _paired_counts(a: Mapping[str, Any], b: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """The rounds two results share, as counts ``(rounds, 4)`` each: cleared, placed, held, attempts.
+    Raises ValueError naming the difference when they are not the same piles (:func:`paired_difference`)."""
     for key in ("objects", "layout", "seed"):
         if a.get(key) != b.get(key):
             raise ValueError(f"the runs are of different {key}: {a.get(key)!r} and {b.get(key)!r}")
@@ -550,7 +533,7 @@ def paired_difference(
                 "other: not the same piles"
             )
 
-    def counts(recs: Mapping[int, Any]) -> np.ndarray:  # (rounds, 4): cleared, placed, held, attempts
+    def counts(recs: Mapping[int, Any]) -> np.ndarray:
         return np.array(
             [
                 (
@@ -564,11 +547,58 @@ def paired_difference(
             dtype=np.float64,
         )
 
-    ca, cb = counts(ra), counts(rb)
+    return counts(ra), counts(rb)
+
+
+def paired_difference(
+    a: Mapping[str, Any] | Sequence[Mapping[str, Any]],
+    b: Mapping[str, Any] | Sequence[Mapping[str, Any]],
+    n_boot: int = 4000,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """``b`` minus ``a``, two clearing results (``run``'s dicts) of the same rounds, paired by round.
+
+    Round r of a seed starts from the same pile whatever the policy (``sim.clearing.open_round``), so two
+    runs of the same objects, layout and seed can be compared round by round. The tables' Wilson intervals
+    treat every object or attempt as independent, of the others and of the other run; this resamples whole
+    rounds, which keeps both the pairing and the correlation within a round. Both rates are ratios of sums
+    over the rounds the two share (clearing: objects cleared / placed; success: held / attempts), in points
+    (%), with 95% percentile intervals of a bootstrap over those rounds (``n_boot`` resamples, ``seed``), and
+    the two-sided p of a permutation test that swaps the two runs' counts within each round at random. When
+    only a few rounds differ (two near-identical policies) the bootstrap interval is too narrow: four rounds
+    that all differ one way exclude zero from it, while the swap test gives them p = 2 / 16.
+
+    ``a`` and ``b`` may also be equally long lists of results, paired in order (e.g. the settings of a
+    table): the rates are then pooled over every pair's shared rounds, and the bootstrap resamples each
+    pair's rounds within that pair, so every setting keeps its number of rounds.
+
+    Returns ``{"rounds", "same" (rounds with equal cleared and held counts), "clearing": (diff, lo, hi, p),
+    "success": (diff, lo, hi, p)}``. Raises ValueError naming the difference when the runs are of other
+    objects, layouts, seeds or scene settings (``sim.scene``, e.g. object scales), share no round, or place
+    different numbers of objects in a shared round (with lists: naming the pair, from 1), or when the lists
+    differ in length or are empty.
+    """
+    if isinstance(a, Mapping) or isinstance(b, Mapping):
+        if not (isinstance(a, Mapping) and isinstance(b, Mapping)):
+            raise ValueError("give two results, or two lists of results")
+        pairs = [_paired_counts(a, b)]
+    else:
+        if len(a) != len(b) or not len(a):
+            raise ValueError(f"give two equally long, non-empty lists of results, got {len(a)} and {len(b)}")
+        pairs = []
+        for k, (x, y) in enumerate(zip(a, b), 1):
+            try:
+                pairs.append(_paired_counts(x, y))
+            except ValueError as e:
+                raise ValueError(f"pair {k}: {e}") from None
+    ca, cb = (np.concatenate([p[i] for p in pairs]) for i in (0, 1))
     rng = np.random.default_rng(seed)
-    pick = np.concatenate(
-        [np.arange(len(rounds))[None], rng.integers(len(rounds), size=(n_boot, len(rounds)))]
-    )
+    start, resampled = 0, []
+    for p in pairs:  # each pair's rounds resampled among themselves
+        n = len(p[0])
+        resampled.append(start + rng.integers(n, size=(n_boot, n)))
+        start += n
+    pick = np.concatenate([np.arange(len(ca))[None], np.concatenate(resampled, axis=1)])
     sa, sb = ca[pick].sum(1), cb[pick].sum(1)  # (1 + n_boot, 4): the run itself, then the resamples
 
     def diff(xa: np.ndarray, xb: np.ndarray, num: int, den: int) -> np.ndarray:
@@ -599,7 +629,7 @@ def paired_difference(
         return float(d[0]), float(lo), float(hi), swap_p(num, den)
 
     same = int(((ca[:, 0] == cb[:, 0]) & (ca[:, 2] == cb[:, 2])).sum())
-    return {"rounds": len(rounds), "same": same, "clearing": points(0, 1), "success": points(2, 3)}
+    return {"rounds": len(ca), "same": same, "clearing": points(0, 1), "success": points(2, 3)}
 
 
 def main() -> None:
