@@ -53,8 +53,8 @@ class GraspOutput(Posterior):
       stage_log_density ``(B, N')`` the stage density's (with a ``stage_flow``; log_evidence then combines
       both); flow_log_evidence ``(B, N')`` the flow's own log m, the one the Bayesian loss trains on (equal
       to log_evidence without a stage density); flow_posterior_direction ``(B, N', 3)`` the posterior mean
-      of that evidence (with a stage density only); direction_evidence: which of the two posteriors'
-      means ``direction`` is (:data:`DIRECTION_EVIDENCE`).
+      of that evidence (only where a stage density combined the two, in eval mode); direction_evidence:
+      which of the two posteriors' means ``direction`` is (:data:`DIRECTION_EVIDENCE`).
     Scores: approach_scores ``(B, N', T)``; score_logit ``(B, N')`` (grasp success, pre-sigmoid).
     features ``(B, N', C)`` the contact features the heads saw.
     Certainty (``total_uncertainty``, ``certainty``, ``evidence``): the
@@ -251,7 +251,7 @@ class VmfContact(nn.Module):
                     out.log_evidence, out.stage_log_density, *self.flow.log_evidence_range
                 )
             out.posterior_direction, out.posterior_kappa = out.posterior(h.mean)
-            if self.stage_flow is not None:
+            if out.log_evidence is not out.flow_log_evidence:  # eval mode: the stage density lowered it
                 out.flow_posterior_direction = out.posterior(h.mean, out.flow_log_evidence)[0]
         out.direction_evidence = self.direction_evidence
         return out
